@@ -1,0 +1,345 @@
+"""The data-collection envs and the four downstream tasks of ReSkill (appendix B and E).
+
+All share the block layout of :mod:`reskill_rl.envs.layout` (hook tasks extend it), so one skill
+model serves Slippery Push, Table Cleanup and Pyramid Stack. Each class docstring states its
+success test; the reward is 1 on exactly the steps where it holds.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import mujoco
+import numpy as np
+from gymnasium_robotics.envs.fetch.fetch_env import DEFAULT_CAMERA_CONFIG
+
+from reskill_rl.envs import procedural
+from reskill_rl.envs.fetch_base import FetchTaskEnv
+from reskill_rl.envs.layout import HOOK_LAYOUT
+from reskill_rl.envs.params import Param
+from reskill_rl.envs.scene import (
+    BLOCK_HALF,
+    TABLE_TOP_Z,
+    Hook,
+    Tray,
+    add_free_block,
+    add_tray,
+    block_scene,
+    hook_scene,
+    set_table_friction,
+)
+
+BLOCK_REST_Z = TABLE_TOP_Z + BLOCK_HALF
+
+
+def success_radius(default: float, doc: str = "success radius (m), 3-D") -> Param:
+    return Param(default, 0.0, 0.5, low_open=True, doc=doc)
+
+
+class BlockEnv(FetchTaskEnv):
+    """Shared start of the block tasks: the block within 15 cm of the gripper's start, on the table,
+    at least 10 cm from the gripper and 5 cm from the goal (the reference's rule)."""
+
+    object_range: ClassVar[float] = 0.15
+
+    def _build_spec(self) -> mujoco.MjSpec:
+        return block_scene()
+
+    def _place_objects(self, goal: np.ndarray) -> None:
+        start = self.initial_gripper_xpos[:2]
+        xy = self.sample_xy(start, self.object_range, [(start, 0.1), (goal, 0.05)] + self._keep_block_away())
+        self.set_free_joint("object0:joint", [xy[0], xy[1], BLOCK_REST_Z])
+
+    def _keep_block_away(self) -> list[tuple[np.ndarray, float]]:
+        """Further (point, distance) constraints on the block's start."""
+        return []
+
+    def block_distance(self) -> float:
+        """3-D distance (m) from the block to the goal."""
+        return float(np.linalg.norm(self.site_pos(self._object_site) - self.goal))
+
+
+class FetchBlockSkillsEnv(BlockEnv):
+    """Data collection for the block skills: one 5 cm block on an empty table, random block and goal.
+
+    Goal: 15 cm around the gripper's start in x, 50 cm in y (the reference adds U(-0.35, 0.35)
+    to y), on the table surface, so goals cover the whole table, the tray's area included.
+
+    Success: the block's centre is within ``distance_threshold`` (default 4 cm, 3-D) of the goal.
+    """
+
+    horizon = 50
+    summary = "data collection: one 5 cm block, random block and goal on an empty table"
+    params = {**FetchTaskEnv.params, "distance_threshold": success_radius(0.04)}
+
+    def _draw_goal(self) -> np.ndarray:
+        goal = self.initial_gripper_xpos[:3] + self.np_random.uniform(-0.15, 0.15, size=3)
+        goal[1] += self.np_random.uniform(-0.35, 0.35)
+        goal[2] = BLOCK_REST_Z
+        return goal
+
+    def _success(self) -> bool:
+        return self.block_distance() < self.distance_threshold
+
+
+class SlipperyPushEnv(BlockEnv):
+    """Push the block to a fixed goal on a table of much lower friction, the gripper held closed.
+
+    Physics change: the table's sliding friction is ``friction`` (default 0.25, against 1.0 in the
+    collection scene), and the table's contact priority makes every contact with it use exactly
+    that value. The fingers are held shut and the gripper command is ignored.
+
+    Goal: fixed at (1.3162, 0.7075, 0.4245), the reference's.
+
+    Success: the block's centre is within ``distance_threshold`` (default 4 cm, 3-D) of the goal.
+    """
+
+    horizon = 100
+    summary = "table friction 0.25 (was 1.0), gripper held closed, fixed goal"
+    block_gripper = True
+    params = {
+        **FetchTaskEnv.params,
+        "distance_threshold": success_radius(0.04),
+        "friction": Param(0.25, 0.0, 1.0, low_open=True, doc="table sliding friction"),
+    }
+    GOAL = (1.3162, 0.7075, BLOCK_REST_Z)
+
+    def _build_spec(self) -> mujoco.MjSpec:
+        spec = block_scene()
+        set_table_friction(spec, self.config["friction"])
+        return spec
+
+    def _draw_goal(self) -> np.ndarray:
+        return np.array(self.GOAL)
+
+    def _success(self) -> bool:
+        return self.block_distance() < self.distance_threshold
+
+
+class TableCleanupEnv(BlockEnv):
+    """Put the block into a rigid tray that was not in the collection scene.
+
+    Physics change: a static tray (``scene.Tray``: 24 cm base plate at (1.40, 1.06), walls
+    flaring out to a rim about 5 cm above the base, higher than the 3 cm the pick-and-place
+    controller lifts) is fixed on the table. The block starts clear of the tray's footprint.
+
+    Goal: the centre of the tray, resting on its base (``desired_goal``).
+
+    Success: the block's centre lies over the base plate (|dx|, |dy| < 12 cm from the goal), below
+    the rim, and no finger touches the block (it was placed, not held).
+    """
+
+    horizon = 50
+    summary = "a rigid tray (rim 5 cm high) on the table; the goal is inside it"
+    tray = Tray()
+
+    def _build_spec(self) -> mujoco.MjSpec:
+        spec = block_scene()
+        add_tray(spec, self.tray)
+        return spec
+
+    def _use_model(self, model: mujoco.MjModel) -> None:
+        super()._use_model(model)
+        self._block_geoms = self.geom_ids("object0")
+
+    def _keep_block_away(self) -> list[tuple[np.ndarray, float]]:
+        # The footprint's circumscribed circle plus the block's diagonal keeps the block off the rim.
+        return [(np.array(self.tray.centre), self.tray.outer_half * np.sqrt(2) + 2 * BLOCK_HALF)]
+
+    def _draw_goal(self) -> np.ndarray:
+        return np.array([*self.tray.centre, self.tray.base_top_z + BLOCK_HALF])
+
+    def _success(self) -> bool:
+        inside = bool(self.compute_reward(self.site_pos(self._object_site), self.goal, None))
+        return inside and not self.touches_fingers(self._block_geoms)
+
+    def compute_reward(self, achieved_goal, desired_goal, info):
+        """1 where the block lies inside the tray (over its base, below its rim), vectorised; the
+        env's reward also needs the block released, which goal relabelling cannot see."""
+        achieved_goal, desired_goal = np.asarray(achieved_goal), np.asarray(desired_goal)
+        over_base = np.all(np.abs(achieved_goal[..., :2] - desired_goal[..., :2]) < self.tray.base_half, axis=-1)
+        return (over_base & (achieved_goal[..., 2] < self.tray.rim_z)).astype(np.float32)
+
+
+class PyramidStackEnv(BlockEnv):
+    """Balance the small red block (5 cm, 2 kg) on a larger blue block (7 cm, 10 kg).
+
+    Physics change: a second free block ``object1``, 7 cm tall, more than the 3 cm the
+    collection controllers lift. Both blocks start within 10 cm of the gripper's start, at least
+    10 cm apart.
+
+    Observation: as the reference does, ``desired_goal`` is the blue block's current position, so
+    the blue block sits in the state slot where the goal sat in the collection data and
+    "move the block to the goal" skills carry the red block towards it. ``achieved_goal`` is the
+    red block's position.
+
+    Success: the red block's centre is within ``distance_threshold`` (default 3 cm, in xy) of the
+    blue block's, its height is within 1 cm of resting on the blue top face, and no finger
+    touches it (it is balanced, not held).
+    """
+
+    horizon = 50
+    summary = "a second, 7 cm blue block to stack on; goal slot = blue block position"
+    object_range = 0.10
+    params = {**FetchTaskEnv.params, "distance_threshold": success_radius(0.03, "success radius (m), in xy")}
+    BLUE_HALF = 0.035
+    BLUE_MASS = 10.0
+    extra_joints = {"object1:joint": [1.25, 0.85, 0.435, 1.0, 0.0, 0.0, 0.0]}
+
+    def _build_spec(self) -> mujoco.MjSpec:
+        spec = block_scene()
+        add_free_block(
+            spec, "object1", self.BLUE_HALF, self.BLUE_MASS, (0.1, 0.2, 0.8, 1.0), (1.25, 0.85, TABLE_TOP_Z + self.BLUE_HALF)
+        )
+        return spec
+
+    def _use_model(self, model: mujoco.MjModel) -> None:
+        super()._use_model(model)
+        self._blue_site = self._site_id("object1")
+        self._red_geoms = self.geom_ids("object0")
+
+    def _draw_goal(self) -> np.ndarray:
+        start = self.initial_gripper_xpos[:2]
+        xy = self.sample_xy(start, self.object_range, [(start, 0.1)])
+        return np.array([xy[0], xy[1], TABLE_TOP_Z + self.BLUE_HALF])
+
+    def _place_objects(self, goal: np.ndarray) -> None:
+        self.set_free_joint("object1:joint", goal)
+        start = self.initial_gripper_xpos[:2]
+        xy = self.sample_xy(start, self.object_range, [(start, 0.1), (goal, 0.1)])
+        self.set_free_joint("object0:joint", [xy[0], xy[1], BLOCK_REST_Z])
+
+    def _step_callback(self) -> None:
+        super()._step_callback()
+        self.goal = self.site_pos(self._blue_site)
+
+    def _success(self) -> bool:
+        red, blue = self.site_pos(self._object_site), self.site_pos(self._blue_site)
+        centred = np.linalg.norm(red[:2] - blue[:2]) < self.distance_threshold
+        resting = abs(red[2] - (blue[2] + self.BLUE_HALF + BLOCK_HALF)) < 0.01
+        return bool(centred and resting) and not self.touches_fingers(self._red_geoms)
+
+
+class HookEnv(FetchTaskEnv):
+    """Shared pieces of the hook tasks: a longer table, an L-shaped hook and an object out of reach.
+
+    The hook starts at (1.35, 0.35), its bar along x, its grasp point 25 cm behind the bar's centre
+    and over the table's edge. The object starts at x = 1.8 + U(-0.05, 0.10),
+    y = 0.75 + U(-0.05, 0.05), beyond the arm's reach; the goal is fixed at (1.65, 0.75).
+
+    Success: the object's centre is within ``distance_threshold`` (default 5 cm) of the goal in
+    xy (objects of different heights rest at different z).
+    """
+
+    layout = HOOK_LAYOUT
+    horizon = 100
+    params = {**FetchTaskEnv.params, "distance_threshold": success_radius(0.05, "success radius (m), in xy")}
+    hook = Hook()
+    GOAL_XY = (1.65, 0.75)
+    extra_joints = {"hook:joint": [1.35, 0.35, TABLE_TOP_Z + 0.015, 1.0, 0.0, 0.0, 0.0]}
+
+    def _build_spec(self) -> mujoco.MjSpec:
+        return hook_scene(self.hook)
+
+    def _use_model(self, model: mujoco.MjModel) -> None:
+        super()._use_model(model)
+        self._hook_site = self._site_id("hook")
+        self._hook_grasp_site = self._site_id("hook:grasp")
+
+    def _object_rest_z(self) -> float:
+        return BLOCK_REST_Z
+
+    def _draw_goal(self) -> np.ndarray:
+        return np.array([*self.GOAL_XY, self._object_rest_z()])
+
+    def _place_objects(self, goal: np.ndarray) -> None:
+        hook_z = TABLE_TOP_Z + self.hook.bar_half[2]
+        self.set_free_joint("hook:joint", [*self.hook.start, hook_z])
+        x = 1.8 + self.np_random.uniform(-0.05, 0.10)
+        y = 0.75 + self.np_random.uniform(-0.05, 0.05)
+        self.set_free_joint("object0:joint", [x, y, self._object_rest_z()])
+
+    def _extra_observation(self, grip_pos: np.ndarray) -> list[np.ndarray]:
+        _, object_ang_vel = self.site_velocity(self._object_site)
+        hook_pos = self.site_pos(self._hook_site)
+        hook_vel, hook_ang_vel = self.site_velocity(self._hook_site)
+        return [
+            self.site_euler(self._object_site),
+            object_ang_vel,
+            hook_pos,
+            self.site_euler(self._hook_site),
+            hook_vel,
+            hook_ang_vel,
+            hook_pos - grip_pos,
+        ]
+
+    def hook_grasp_pos(self) -> np.ndarray:
+        """World position of the hook's grasp point (m)."""
+        return self.site_pos(self._hook_grasp_site)
+
+    def _success(self) -> bool:
+        distance = np.linalg.norm(self.site_pos(self._object_site)[:2] - self.goal[:2])
+        return bool(distance < self.distance_threshold)
+
+
+class FetchHookSkillsEnv(HookEnv):
+    """Data collection for the hook skills: the 5 cm block out of reach and an L-shaped hook.
+
+    Success: as :class:`HookEnv` (block within 5 cm of the goal in xy).
+    """
+
+    summary = "data collection: a 5 cm block out of reach and an L-shaped hook"
+
+
+class ComplexHookEnv(HookEnv):
+    """The hook task with unseen objects and random rigid bumps on the table.
+
+    Physics change: each reset draws, from the env's seeded RNG, one object of a procedurally
+    generated held-out set (:mod:`reskill_rl.envs.procedural`: boxes, cylinders, convex
+    polytopes, L and T compounds of 0.5-3 kg; the set has ``object_set_size`` objects fixed by
+    ``object_set_seed``) and 8-9 thin boxes at most 5 mm high, fixed on the table between the
+    hook and the goal. The scene is recompiled with MjSpec at every reset (about 15 ms), so the
+    same seed gives the same sequence of scenes and different seeds different ones.
+
+    Success: as :class:`HookEnv` (object centre within 5 cm of the goal in xy).
+    """
+
+    summary = "random unseen objects (set of 50) and 8-9 rigid bumps (<= 5 mm) on the table"
+    params = {
+        **HookEnv.params,
+        "object_set_size": Param(50, 1, 10_000, integer=True, doc="objects in the held-out set"),
+        "object_set_seed": Param(0, 0, 2**31 - 1, integer=True, doc="seed that generates the set"),
+    }
+    BUMP_AREA = ((1.45, 2.0), (0.45, 1.05))
+
+    def __init__(self, *args, **kwargs):
+        self._scene: procedural.HookScene | None = None
+        super().__init__(*args, **kwargs)
+
+    @property
+    def scene(self) -> procedural.HookScene:
+        """The scene of the current episode."""
+        return self._scene
+
+    def _build_spec(self) -> mujoco.MjSpec:
+        if self._scene is None:  # before the first reset: the set's first object, no bumps
+            self._objects = procedural.object_set(self.config["object_set_size"], self.config["object_set_seed"])
+            self._scene = procedural.HookScene(self._objects[0])
+        spec = hook_scene(self.hook)
+        procedural.add_scene(spec, self._scene)
+        return spec
+
+    def _reset_sim(self) -> bool:
+        choice = int(self.np_random.integers(len(self._objects)))
+        bumps = procedural.random_bumps(self.np_random, *self.BUMP_AREA)
+        self._scene = procedural.HookScene(self._objects[choice], bumps)
+        self._use_model(self._build_spec().compile())
+        if self.mujoco_renderer is not None:  # the renderer holds the old model
+            from gymnasium.envs.mujoco.mujoco_rendering import MujocoRenderer
+
+            self.mujoco_renderer.close()
+            self.mujoco_renderer = MujocoRenderer(self.model, self.data, DEFAULT_CAMERA_CONFIG, self.width, self.height)
+        return super()._reset_sim()
+
+    def _object_rest_z(self) -> float:
+        return TABLE_TOP_Z + self._scene.object.rest_height + procedural.BUMP_MAX_HEIGHT
