@@ -1,8 +1,8 @@
 """Scenes built with MuJoCo's own model editing (:class:`mujoco.MjSpec`) on the gymnasium-robotics
 Fetch assets.
 
-Every scene starts from gymnasium-robotics' ``fetch/push.xml`` (robot, table, one 5 cm block
-``object0``) and is edited here, so no XML is copied into this project. Lengths are metres
+Every scene starts from gymnasium-robotics' ``fetch/pick_and_place.xml`` (robot with finger
+actuators, table, one 5 cm block ``object0``; ``push.xml`` has no finger actuators) and is edited here, so no XML is copied into this project. Lengths are metres
 and masses kilograms; MuJoCo box sizes are half-extents.
 """
 
@@ -21,7 +21,7 @@ BLOCK_HALF = 0.025
 """Half-edge of the red data-collection block (m): a 5 cm cube of 2 kg."""
 
 
-def fetch_asset_path(name: str = "push.xml") -> str:
+def fetch_asset_path(name: str = "pick_and_place.xml") -> str:
     """Absolute path of a gymnasium-robotics Fetch asset."""
     import gymnasium_robotics
 
@@ -143,7 +143,7 @@ class Hook:
     head_pos: tuple[float, float] = (0.4, 0.085)
     grasp_offset: float = -0.25
     start: tuple[float, float] = (1.35, 0.35)
-    mass: float = 0.5
+    mass: float = 0.15
 
 
 HOOK_TABLE_CENTRE = (1.65, 0.75, 0.2)

@@ -1,0 +1,1 @@
+"""Evaluation, reports, plots and benchmarks. Nothing in the package imports this room back."""

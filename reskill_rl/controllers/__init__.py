@@ -1,0 +1,38 @@
+"""Scripted controllers (appendix E.1) and the Perlin noise that perturbs them.
+
+``CONTROLLERS`` maps the names the CLI takes to the controller classes; a controller is a
+reactive map from the flat state (numpy ``[S]``) to an unclipped action ``[4]``. For TorchRL,
+:class:`ControllerPolicy` runs one on the ``"state"`` key of a TensorDict.
+"""
+
+from reskill_rl.controllers.base import Controller
+from reskill_rl.controllers.block import PickPlaceController, PushController
+from reskill_rl.controllers.hook import HookController
+from reskill_rl.controllers.noise import PerlinNoise, PerlinNoiseConfig
+from reskill_rl.controllers.policy import ControllerPolicy
+
+CONTROLLERS: dict[str, type[Controller]] = {
+    "push": PushController,
+    "pick_place": PickPlaceController,
+    "hook": HookController,
+}
+
+
+def make_controller(name: str) -> Controller:
+    """The controller called ``name``; ``ValueError`` listing the known names otherwise."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+    return CONTROLLERS[name]()
+
+
+__all__ = [
+    "CONTROLLERS",
+    "Controller",
+    "ControllerPolicy",
+    "HookController",
+    "PerlinNoise",
+    "PerlinNoiseConfig",
+    "PickPlaceController",
+    "PushController",
+    "make_controller",
+]

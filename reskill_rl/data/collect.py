@@ -1,0 +1,266 @@
+"""Parallel, resumable collection of scripted demonstrations into a sharded dataset.
+
+Episodes are numbered 0..N-1 and episode ``e`` draws everything (its env reset seed, which
+controller runs it, its noise) from ``SeedSequence([seed, e])``, so the data does not depend on
+how episodes are split among workers. Episodes are grouped in shards of ``shard_size``; each
+worker process collects whole shards and writes each one atomically (a temporary folder renamed
+when complete), so a run killed at any moment loses at most the shards in progress and
+``resume=True`` collects only the missing ones.
+
+Workers are processes of the standard library's ``ProcessPoolExecutor`` running plain
+gymnasium envs: a TorchRL collector would add its per-step TensorDict round trip (about 0.6 ms,
+as long as the simulator step itself) to work that needs no tensors until a shard is written.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from reskill_rl.controllers import CONTROLLERS, make_controller
+from reskill_rl.controllers.noise import PerlinNoiseConfig
+from reskill_rl.data.episodes import Episode, episode_rng, run_episode
+from reskill_rl.data.format import (
+    FORMAT_VERSION,
+    MANIFEST,
+    SHARD_META,
+    SHARDS,
+    file_sizes,
+    read_manifest,
+    shard_dir,
+    write_json_atomic,
+)
+from reskill_rl.envs.registration import TASKS, env_class
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """What a dataset is made of; two runs with equal configs make equal data.
+
+    Attributes:
+        env_id: a registered data-collection env, e.g. ``"reskill/FetchBlockSkills-v0"``.
+        controllers: names from :data:`reskill_rl.controllers.CONTROLLERS`; each episode picks one
+            uniformly (the reference's 50/50 push and pick-and-place for blocks).
+        episodes: episodes attempted (the paper collects 40,000).
+        seed: the run's seed.
+        shard_size: episodes per shard (the unit of resumption).
+        min_length: trajectories shorter than this are dropped; the paper keeps those longer
+            than the skill horizon H = 10, so 11.
+        noise: Perlin noise on the position actions, or ``None`` for clean controllers.
+    """
+
+    env_id: str
+    controllers: tuple[str, ...]
+    episodes: int
+    seed: int = 0
+    shard_size: int = 200
+    min_length: int = 11
+    noise: PerlinNoiseConfig | None = field(default_factory=PerlinNoiseConfig)
+
+    def __post_init__(self):
+        if self.env_id not in TASKS:
+            raise ValueError(f"unknown env id {self.env_id!r}; known ids: {', '.join(TASKS)}")
+        if not self.controllers:
+            raise ValueError("at least one controller is needed")
+        layout = env_class(self.env_id).layout
+        for name in self.controllers:
+            if name not in CONTROLLERS:
+                raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+            if CONTROLLERS[name].layout != layout:
+                raise ValueError(
+                    f"controller {name!r} reads the {CONTROLLERS[name].layout.name} state layout, "
+                    f"but {self.env_id} has the {layout.name} layout"
+                )
+        for name, value, low in (("episodes", self.episodes, 1), ("shard_size", self.shard_size, 1), ("min_length", self.min_length, 1)):
+            if not isinstance(value, int) or value < low:
+                raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+
+    @property
+    def num_shards(self) -> int:
+        return -(-self.episodes // self.shard_size)
+
+    def shard_episodes(self, index: int) -> range:
+        return range(index * self.shard_size, min((index + 1) * self.shard_size, self.episodes))
+
+    def to_dict(self) -> dict:
+        config = asdict(self)
+        config["controllers"] = list(self.controllers)
+        return config
+
+    @classmethod
+    def from_dict(cls, config: dict) -> "CollectConfig":
+        noise = config.get("noise")
+        return cls(**{**config, "controllers": tuple(config["controllers"]), "noise": PerlinNoiseConfig(**noise) if noise else None})
+
+
+def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bool = False, progress: bool = True) -> dict:
+    """Collect the dataset of ``config`` into ``out`` and return its manifest.
+
+    Raises:
+        FileExistsError: ``out`` already holds a dataset and ``resume`` is False, or holds files
+            that are not a dataset. Nothing there is touched.
+        ValueError: ``out`` holds a dataset made with another config (the message lists what
+            differs).
+    """
+    out = Path(out)
+    _prepare(config, out, resume)
+    done = {index: meta for index in range(config.num_shards) if (meta := _read_shard_meta(out, index))}
+    todo = [index for index in range(config.num_shards) if index not in done]
+    bar = tqdm(
+        total=config.episodes,
+        initial=sum(meta["attempted"] for meta in done.values()),
+        desc=f"collect {config.env_id}",
+        unit="ep",
+        disable=not progress,
+    )
+    with bar:
+        if workers <= 1:
+            for index in todo:
+                done[index] = collect_shard(config.to_dict(), str(out), index)
+                bar.update(done[index]["attempted"])
+        else:
+            context = get_context("spawn")  # fork would copy torch's thread pools into workers
+            with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
+                futures = [pool.submit(collect_shard, config.to_dict(), str(out), index) for index in todo]
+                for future in as_completed(futures):
+                    meta = future.result()
+                    done[meta["index"]] = meta
+                    bar.update(meta["attempted"])
+    manifest = _manifest(config, [done[index] for index in sorted(done)])
+    write_json_atomic(out / MANIFEST, manifest)
+    return manifest
+
+
+def _prepare(config: CollectConfig, out: Path, resume: bool) -> None:
+    if (out / MANIFEST).exists():
+        manifest = read_manifest(out)
+        differs = sorted(k for k in set(manifest["config"]) | set(config.to_dict()) if manifest["config"].get(k) != config.to_dict().get(k))
+        if differs:
+            raise ValueError(
+                f"{out} holds a dataset made with another config (differs in {differs}: "
+                f"on disk {[manifest['config'].get(k) for k in differs]}, asked {[config.to_dict().get(k) for k in differs]}); "
+                "choose another --out"
+            )
+        if not resume:
+            state = "complete" if manifest["complete"] else f"{len(manifest['shards'])}/{config.num_shards} shards"
+            raise FileExistsError(f"{out} already holds a dataset ({state}); pass --resume to finish it, or choose another --out")
+    elif out.exists() and any(out.iterdir()):
+        raise FileExistsError(f"{out} is not empty and holds no {MANIFEST}: not a dataset folder, so nothing is written there")
+    (out / SHARDS).mkdir(parents=True, exist_ok=True)
+    for stale in (out / SHARDS).glob(".tmp_*"):  # shards a killed run left half-written
+        shutil.rmtree(stale)
+    if not (out / MANIFEST).exists():
+        write_json_atomic(out / MANIFEST, _manifest(config, []))
+
+
+def _manifest(config: CollectConfig, shards: list[dict]) -> dict:
+    layout = env_class(config.env_id).layout
+    totals = {"attempted": 0, "kept": 0, "steps": 0}
+    per_controller = {name: {"attempted": 0, "kept": 0, "successes": 0} for name in config.controllers}
+    for meta in shards:
+        for key in totals:
+            totals[key] += meta[key]
+        for name, counts in meta["controllers"].items():
+            for key, value in counts.items():
+                per_controller[name][key] += value
+    return {
+        "format_version": FORMAT_VERSION,
+        "config": config.to_dict(),
+        "layout": {"name": layout.name, "state_dim": layout.state_dim, "fields": layout.names()},
+        "action_dim": 4,
+        "complete": len(shards) == config.num_shards,
+        "shards": [meta["index"] for meta in shards],
+        "counts": {**totals, "controllers": per_controller},
+    }
+
+
+def _read_shard_meta(out: Path, index: int) -> dict | None:
+    path = shard_dir(out, index) / SHARD_META
+    if not path.is_file():
+        return None
+    meta = json.loads(path.read_text())
+    meta.pop("files")
+    return meta
+
+
+def _init_worker() -> None:
+    import torch
+
+    torch.set_num_threads(1)  # one simulator per core; torch only writes the shard
+
+
+_ENVS: dict = {}
+
+
+def collect_shard(config_dict: dict, out: str, index: int) -> dict:
+    """Collect shard ``index`` and write it to ``out``; returns its metadata (counts)."""
+    import gymnasium as gym
+
+    import reskill_rl  # noqa: F401  (registers the ids in a fresh worker)
+
+    config = CollectConfig.from_dict(config_dict)
+    if config.env_id not in _ENVS:
+        _ENVS[config.env_id] = gym.make(config.env_id)
+    env = _ENVS[config.env_id]
+    controllers = [make_controller(name) for name in config.controllers]
+    counts = {name: {"attempted": 0, "kept": 0, "successes": 0} for name in config.controllers}
+    kept: list[tuple[int, int, Episode]] = []
+    episodes = config.shard_episodes(index)
+    for episode_index in episodes:
+        rng = episode_rng(config.seed, episode_index)
+        choice = int(rng.integers(len(controllers)))
+        episode = run_episode(env, controllers[choice], rng, config.noise, stop_on_success=True)
+        name = config.controllers[choice]
+        counts[name]["attempted"] += 1
+        counts[name]["successes"] += int(episode.success)
+        if len(episode) >= config.min_length:
+            counts[name]["kept"] += 1
+            kept.append((episode_index, choice, episode))
+    meta = {
+        "index": index,
+        "attempted": len(episodes),
+        "kept": len(kept),
+        "steps": sum(len(episode) for _, _, episode in kept),
+        "controllers": counts,
+    }
+    _write_shard(Path(out), index, kept, meta, env_class(config.env_id).layout.state_dim)
+    return meta
+
+
+def _write_shard(out: Path, index: int, kept: list, meta: dict, state_dim: int) -> None:
+    import torch
+    from tensordict import TensorDict
+
+    lengths = np.array([len(episode) for _, _, episode in kept], dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+
+    def stacked(attribute: str, width: int) -> torch.Tensor:
+        if not kept:
+            return torch.zeros(0, width)
+        return torch.from_numpy(np.concatenate([getattr(episode, attribute) for _, _, episode in kept]))
+
+    steps = TensorDict(
+        states=stacked("states", state_dim), actions=stacked("actions", 4), raw_actions=stacked("raw_actions", 4), batch_size=[int(lengths.sum())]
+    )
+    trajectories = TensorDict(
+        start=torch.from_numpy(starts),
+        length=torch.from_numpy(lengths),
+        controller=torch.tensor([choice for _, choice, _ in kept], dtype=torch.int64),
+        success=torch.tensor([episode.success for _, _, episode in kept], dtype=torch.bool),
+        episode=torch.tensor([episode_index for episode_index, _, _ in kept], dtype=torch.int64),
+        batch_size=[len(kept)],
+    )
+    final = shard_dir(out, index)
+    tmp = final.parent / f".tmp_{final.name}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    TensorDict(steps=steps, trajectories=trajectories).memmap(tmp)
+    write_json_atomic(tmp / SHARD_META, {**meta, "files": file_sizes(tmp)})
+    tmp.rename(final)

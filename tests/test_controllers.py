@@ -1,0 +1,88 @@
+"""Scripted controllers and their Perlin noise."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import reskill_rl  # noqa: F401
+from reskill_rl.controllers import ControllerPolicy, PerlinNoise, PerlinNoiseConfig, PushController, make_controller
+from reskill_rl.data.episodes import episode_rng, run_episode
+from reskill_rl.envs import make_env
+
+
+@pytest.mark.parametrize(
+    "name, env_id, episodes, at_least",
+    [
+        ("push", "reskill/FetchBlockSkills-v0", 12, 10),
+        ("pick_place", "reskill/FetchBlockSkills-v0", 12, 10),
+        ("hook", "reskill/FetchHookSkills-v0", 6, 5),
+    ],
+)
+def test_clean_controllers_reach_their_goal_on_the_collection_env(name, env_id, episodes, at_least):
+    env = gym.make(env_id)
+    controller = make_controller(name)
+    wins = [run_episode(env, controller, episode_rng(0, e), None, stop_on_success=True).success for e in range(episodes)]
+    assert sum(wins) >= at_least
+
+
+def test_pick_and_place_never_lifts_the_block_more_than_3_cm():
+    env = gym.make("reskill/FetchBlockSkills-v0")
+    controller = make_controller("pick_place")
+    highest = 0.0
+    for e in range(6):
+        episode = run_episode(env, controller, episode_rng(1, e), None, stop_on_success=False)
+        highest = max(highest, float(episode.states[:, 12].max()))  # object z
+    assert 0.425 + 0.005 < highest <= 0.425 + 0.03 + 0.005  # it does lift, but no more than 3 cm
+
+
+def test_push_controller_fails_on_the_slippery_table_where_it_succeeds_on_the_collection_table():
+    def final_success(env_id):
+        env = gym.make(env_id)
+        return np.mean([run_episode(env, PushController(), episode_rng(2, e), None, stop_on_success=False).success for e in range(8)])
+
+    assert final_success("reskill/FetchBlockSkills-v0") >= 0.75
+    assert final_success("reskill/SlipperyPush-v0") <= 0.25
+
+
+def test_controller_refuses_a_state_of_the_wrong_layout():
+    with pytest.raises(ValueError, match=r"\(43,\)"):
+        make_controller("hook")(np.zeros(22))
+    with pytest.raises(ValueError, match="unknown controller"):
+        make_controller("teleport")
+
+
+def test_noise_is_smooth_starts_at_zero_and_differs_across_trajectories():
+    rng = np.random.default_rng(0)
+    noises = [PerlinNoise(100, rng).values for _ in range(20)]
+    for values in noises:
+        assert values.shape == (100, 3)
+        np.testing.assert_allclose(values[0], 0.0)  # the reference's drift starts at exactly 0
+        assert np.abs(np.diff(values, axis=0)).max() < 0.01  # small step-to-step change
+    assert np.abs(noises[0][-1]).max() > 0.01  # but it does drift
+    assert len({tuple(np.sign(v[-1]).tolist()) for v in noises}) > 1
+    strong = PerlinNoiseConfig(amplitude=1.0, time_scale=0.01, octaves=3, random_offset=True)
+    values = PerlinNoise(200, np.random.default_rng(1), strong).values
+    assert np.abs(values[0]).max() > 0  # a random offset starts elsewhere
+    assert np.abs(np.diff(values, axis=0)).max() < 0.25 < np.ptp(values, axis=0).max()
+
+
+def test_noise_is_seeded_and_leaves_the_gripper_alone():
+    a = PerlinNoise(50, np.random.default_rng(5)).action_noise(30)
+    b = PerlinNoise(50, np.random.default_rng(5)).action_noise(30)
+    np.testing.assert_array_equal(a, b)
+    assert a[3] == 0.0
+
+
+def test_bad_noise_parameters_are_refused():
+    with pytest.raises(ValueError, match="octaves"):
+        PerlinNoiseConfig(octaves=0)
+
+
+def test_controller_policy_runs_in_a_torchrl_rollout():
+    env = make_env("reskill/FetchBlockSkills-v0", seed=0)
+    rollout = env.rollout(50, ControllerPolicy(PushController(), PerlinNoiseConfig(), seed=0))
+    assert rollout["action"].shape == (rollout.shape[0], 4)
+    assert rollout["action"].abs().max() <= 1.0
+    assert rollout["next", "is_success"].any()
