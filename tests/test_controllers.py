@@ -8,7 +8,7 @@ import pytest
 
 import reskill_rl  # noqa: F401
 from reskill_rl.controllers import ControllerPolicy, PerlinNoise, PerlinNoiseConfig, PushController, make_controller
-from reskill_rl.data.episodes import episode_rng, run_episode
+from reskill_rl.data.episodes import episode_rng, seeded_episode
 from reskill_rl.envs import make_env
 
 
@@ -23,7 +23,7 @@ from reskill_rl.envs import make_env
 def test_clean_controllers_reach_their_goal_on_the_collection_env(name, env_id, episodes, at_least):
     env = gym.make(env_id)
     controller = make_controller(name)
-    wins = [run_episode(env, controller, episode_rng(0, e), None, stop_on_success=True).success for e in range(episodes)]
+    wins = [seeded_episode(env, controller, episode_rng(0, e), None, stop_on_success=True).success for e in range(episodes)]
     assert sum(wins) >= at_least
 
 
@@ -32,7 +32,7 @@ def test_pick_and_place_never_lifts_the_block_more_than_3_cm():
     controller = make_controller("pick_place")
     highest = 0.0
     for e in range(6):
-        episode = run_episode(env, controller, episode_rng(1, e), None, stop_on_success=False)
+        episode = seeded_episode(env, controller, episode_rng(1, e), None, stop_on_success=False)
         highest = max(highest, float(episode.states[:, 12].max()))  # object z
     assert 0.425 + 0.005 < highest <= 0.425 + 0.03 + 0.005  # it does lift, but no more than 3 cm
 
@@ -40,7 +40,7 @@ def test_pick_and_place_never_lifts_the_block_more_than_3_cm():
 def test_push_controller_fails_on_the_slippery_table_where_it_succeeds_on_the_collection_table():
     def final_success(env_id):
         env = gym.make(env_id)
-        return np.mean([run_episode(env, PushController(), episode_rng(2, e), None, stop_on_success=False).success for e in range(8)])
+        return np.mean([seeded_episode(env, PushController(), episode_rng(2, e), None, stop_on_success=False).success for e in range(8)])
 
     assert final_success("reskill/FetchBlockSkills-v0") >= 0.75
     assert final_success("reskill/SlipperyPush-v0") <= 0.25

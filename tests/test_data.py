@@ -86,7 +86,8 @@ def test_resume_after_a_killed_run_gives_the_same_counts(two_worker_dataset, tmp
     with pytest.raises(FileExistsError, match="--resume"):
         collect(small_config(), killed, workers=1, progress=False)
     resumed = collect(small_config(), killed, workers=1, resume=True, progress=False)
-    assert resumed["counts"] == manifest["counts"] and resumed["complete"]
+    timeless = lambda counts: {k: v for k, v in counts.items() if k != "seconds"}  # noqa: E731
+    assert timeless(resumed["counts"]) == timeless(manifest["counts"]) and resumed["complete"]
     assert torch.equal(SkillDataset(killed).steps["states"], SkillDataset(out).steps["states"])
     assert not list((killed / "shards").glob(".tmp_*"))
 

@@ -39,11 +39,11 @@ def success_rate(controller: str, env_id: str, episodes: int, seed: int, noise: 
 
     import reskill_rl  # noqa: F401  (registers the ids in a fresh worker)
     from reskill_rl.controllers import make_controller
-    from reskill_rl.data.episodes import episode_rng, run_episode
+    from reskill_rl.data.episodes import episode_rng, seeded_episode
 
     env = gym.make(env_id)
     policy = make_controller(controller)
-    wins = [run_episode(env, policy, episode_rng(seed, e), noise, stop_on_success=False).success for e in range(episodes)]
+    wins = [seeded_episode(env, policy, episode_rng(seed, e), noise, stop_on_success=False).success for e in range(episodes)]
     env.close()
     return float(np.mean(wins))
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
@@ -26,7 +27,7 @@ from tqdm.auto import tqdm
 
 from reskill_rl.controllers import CONTROLLERS, make_controller
 from reskill_rl.controllers.noise import PerlinNoiseConfig
-from reskill_rl.data.episodes import Episode, episode_rng, run_episode
+from reskill_rl.data.episodes import Episode, episode_rng, seeded_episode
 from reskill_rl.data.format import (
     FORMAT_VERSION,
     MANIFEST,
@@ -162,7 +163,7 @@ def _prepare(config: CollectConfig, out: Path, resume: bool) -> None:
 
 def _manifest(config: CollectConfig, shards: list[dict]) -> dict:
     layout = env_class(config.env_id).layout
-    totals = {"attempted": 0, "kept": 0, "steps": 0}
+    totals = {"attempted": 0, "kept": 0, "steps": 0, "env_steps": 0, "seconds": 0.0}
     per_controller = {name: {"attempted": 0, "kept": 0, "successes": 0} for name in config.controllers}
     for meta in shards:
         for key in totals:
@@ -178,6 +179,7 @@ def _manifest(config: CollectConfig, shards: list[dict]) -> dict:
         "complete": len(shards) == config.num_shards,
         "shards": [meta["index"] for meta in shards],
         "counts": {**totals, "controllers": per_controller},
+        # "env_steps" counts dropped trajectories too; "seconds" is worker time summed over shards.
     }
 
 
@@ -212,11 +214,13 @@ def collect_shard(config_dict: dict, out: str, index: int) -> dict:
     controllers = [make_controller(name) for name in config.controllers]
     counts = {name: {"attempted": 0, "kept": 0, "successes": 0} for name in config.controllers}
     kept: list[tuple[int, int, Episode]] = []
+    started, env_steps = time.perf_counter(), 0
     episodes = config.shard_episodes(index)
     for episode_index in episodes:
         rng = episode_rng(config.seed, episode_index)
         choice = int(rng.integers(len(controllers)))
-        episode = run_episode(env, controllers[choice], rng, config.noise, stop_on_success=True)
+        episode = seeded_episode(env, controllers[choice], rng, config.noise, stop_on_success=True)
+        env_steps += len(episode)
         name = config.controllers[choice]
         counts[name]["attempted"] += 1
         counts[name]["successes"] += int(episode.success)
@@ -228,6 +232,8 @@ def collect_shard(config_dict: dict, out: str, index: int) -> dict:
         "attempted": len(episodes),
         "kept": len(kept),
         "steps": sum(len(episode) for _, _, episode in kept),
+        "env_steps": env_steps,
+        "seconds": time.perf_counter() - started,
         "controllers": counts,
     }
     _write_shard(Path(out), index, kept, meta, env_class(config.env_id).layout.state_dim)

@@ -44,15 +44,18 @@ def flat_state(obs: dict) -> np.ndarray:
 def run_episode(
     env: gym.Env,
     controller: Controller,
-    rng: np.random.Generator,
-    noise: PerlinNoiseConfig | None,
+    reset_seed: int,
+    noise: PerlinNoise | None,
     stop_on_success: bool,
 ) -> Episode:
-    """Reset ``env`` with a seed drawn from ``rng`` and run ``controller`` until the time limit,
-    or, with ``stop_on_success``, until the first step where the task succeeds (that step kept)."""
+    """Reset ``env`` with ``reset_seed`` and run ``controller``, its position actions perturbed by
+    ``noise``, until the time limit or, with ``stop_on_success``, until the first step where the
+    task succeeds (that step kept)."""
     horizon = env.spec.max_episode_steps
-    obs, _ = env.reset(seed=int(rng.integers(2**31)))
-    perturbation = PerlinNoise(horizon, rng, noise).values if noise is not None else np.zeros((horizon, 3))
+    obs, _ = env.reset(seed=reset_seed)
+    perturbation = noise.values if noise is not None else np.zeros((horizon, 3))
+    if len(perturbation) < horizon:
+        raise ValueError(f"the noise covers {len(perturbation)} steps, the episode may last {horizon}")
     states, raw = [], []
     success = False
     for t in range(horizon):
@@ -72,3 +75,16 @@ def run_episode(
         raw_actions=raw_actions,
         success=success,
     )
+
+
+def seeded_episode(
+    env: gym.Env,
+    controller: Controller,
+    rng: np.random.Generator,
+    noise: PerlinNoiseConfig | None,
+    stop_on_success: bool,
+) -> Episode:
+    """:func:`run_episode` with the reset seed, then the noise, drawn from ``rng``."""
+    reset_seed = int(rng.integers(2**31))
+    sequence = PerlinNoise(env.spec.max_episode_steps, rng, noise) if noise is not None else None
+    return run_episode(env, controller, reset_seed, sequence, stop_on_success)
