@@ -147,3 +147,19 @@ def test_collect_command(tmp_path, capsys):
     assert SkillDataset(out, val_fraction=0.25).state_dim == 43
     assert main(args) == 2  # a second run into the same folder says so instead of rewriting it
     assert "--resume" in capsys.readouterr().err
+
+
+def test_replaying_the_stored_actions_from_the_reset_seed_repeats_the_trajectory(two_worker_dataset):
+    import gymnasium as gym
+    import numpy as np
+
+    out, _ = two_worker_dataset
+    data = SkillDataset(out)
+    env = gym.make(BLOCK)
+    for i in (0, 5):
+        start, length = int(data.trajectories["start"][i]), int(data.trajectories["length"][i])
+        obs, _ = env.reset(seed=int(data.trajectories["reset_seed"][i]))
+        for t in range(length):
+            state = np.concatenate([obs["observation"], obs["desired_goal"]]).astype(np.float32)
+            np.testing.assert_allclose(state, data.steps["states"][start + t].numpy(), atol=1e-6)
+            obs, *_ = env.step(data.steps["actions"][start + t].numpy())

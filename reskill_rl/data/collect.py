@@ -261,6 +261,7 @@ def _write_shard(out: Path, index: int, kept: list, meta: dict, state_dim: int) 
         controller=torch.tensor([choice for _, choice, _ in kept], dtype=torch.int64),
         success=torch.tensor([episode.success for _, _, episode in kept], dtype=torch.bool),
         episode=torch.tensor([episode_index for episode_index, _, _ in kept], dtype=torch.int64),
+        reset_seed=torch.tensor([episode.reset_seed for _, _, episode in kept], dtype=torch.int64),
         batch_size=[len(kept)],
     )
     final = shard_dir(out, index)

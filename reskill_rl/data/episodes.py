@@ -20,12 +20,15 @@ class Episode:
         actions: float32 ``[T, 4]``, what the env executed (clipped to ``[-1, 1]``).
         raw_actions: float32 ``[T, 4]``, the controller's output plus noise, before clipping.
         success: whether ``info["is_success"]`` held at the last step.
+        reset_seed: the seed the env was reset with; replaying ``actions`` from it repeats the
+            trajectory exactly.
     """
 
     states: np.ndarray
     actions: np.ndarray
     raw_actions: np.ndarray
     success: bool
+    reset_seed: int
 
     def __len__(self) -> int:
         return len(self.states)
@@ -74,6 +77,7 @@ def run_episode(
         actions=np.clip(raw_actions, -1.0, 1.0),
         raw_actions=raw_actions,
         success=success,
+        reset_seed=reset_seed,
     )
 
 

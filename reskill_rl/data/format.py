@@ -7,7 +7,8 @@ memmap (``TensorDict.memmap``) with two sub-TensorDicts:
   the env executed), ``raw_actions`` float32 ``[N, 4]`` (controller output plus noise);
 - ``trajectories`` ``[E]``: ``start`` and ``length`` (int64, rows of ``steps``), ``controller``
   (int64, index into the manifest's ``controllers``), ``success`` (bool), ``episode`` (int64, the
-  global episode index that seeded it).
+  global episode index that seeded it), ``reset_seed`` (int64: ``env.reset(seed=...)`` then the
+  ``actions`` replay the trajectory exactly).
 
 A shard is written to a temporary folder and renamed when complete, so a shard folder on disk is
 always whole. The manifest records the config that made the data and, when done, the counts.
