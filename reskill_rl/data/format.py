@@ -53,6 +53,8 @@ def verify_shard(folder: Path) -> dict:
         meta = json.loads(meta_path.read_text())
     except json.JSONDecodeError as error:
         raise ValueError(f"{meta_path} is corrupt: {error}") from error
+    if not isinstance(meta.get("files"), dict):
+        raise ValueError(f"{meta_path} lists no file sizes: the shard was not written by this format; re-collect it")
     for name, size in meta["files"].items():
         path = folder / name
         if not path.is_file():
