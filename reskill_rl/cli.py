@@ -91,6 +91,26 @@ def _controllers(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train_skills(args: argparse.Namespace) -> int:
+    import yaml
+
+    from reskill_rl.training.skills import MODEL, SkillTrainingConfig, train_skills
+
+    values = {}
+    if args.config:
+        try:
+            values = yaml.safe_load(open(args.config)) or {}
+        except (OSError, yaml.YAMLError) as error:
+            raise ValueError(f"cannot read the config {args.config}: {error}") from error
+    if args.steps is not None:
+        values["steps"] = args.steps
+    config = SkillTrainingConfig.from_dict(values, source=args.config or "defaults")
+    metrics = train_skills(config, args.data, args.out, resume=args.resume, logger=args.logger)
+    print(f"wrote {args.out}/{MODEL}: validation reconstruction MSE {metrics['loss_reconstruction']:.5f}, prior NLL {metrics['prior_nll']:.3f}")
+    print(f"pictures: {args.out}/reconstruction.png, {args.out}/prior_skills.png")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="reskill", description="Residual Skill Policies on TorchRL and MuJoCo.")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -118,6 +138,15 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--workers", type=int, default=workers_default)
     _add_noise_args(report)
     report.set_defaults(run=_controllers)
+
+    skills = commands.add_parser("train-skills", help="train the skill VAE and its real NVP prior on a dataset")
+    skills.add_argument("--data", required=True, help="a dataset folder made by reskill collect")
+    skills.add_argument("--out", required=True, help="run folder (checkpoints, logs, pictures)")
+    skills.add_argument("--steps", type=int, default=None, help="optimiser steps (overrides the config)")
+    skills.add_argument("--config", default=None, help="yaml of SkillTrainingConfig fields, e.g. recipes/skills_block.yaml")
+    skills.add_argument("--resume", action="store_true", help="continue a run from its last checkpoint")
+    skills.add_argument("--logger", choices=("csv", "wandb"), default="csv", help="wandb runs offline")
+    skills.set_defaults(run=_train_skills)
     return parser
 
 

@@ -1,0 +1,237 @@
+"""Training the skill model (VAE + real NVP prior) on a demonstration dataset.
+
+The loop reads like TorchRL's sota scripts: build data, model, loss, optimiser and logger from a
+config, then ``for step: sample -> loss -> backward -> step``, validating, logging and
+checkpointing on the way. It lives in the package, not only in ``recipes/``, because the
+``reskill train-skills`` command runs it from any install.
+
+A run folder holds ``config.json`` (the resolved config), ``checkpoint.pt`` (model, optimiser,
+step and RNG state, for ``resume``), ``skills.pt`` (the final model: state_dict + config +
+normalisation statistics, :func:`reskill_rl.modules.load_skill_model` reads it),
+``metrics.csv`` and TorchRL's logger folder, and the pictures of :mod:`reskill_rl.analysis.skill_plots`.
+Every file loads with ``weights_only=True``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import torch
+from tqdm.auto import tqdm
+
+from reskill_rl.data.dataset import SkillDataset
+from reskill_rl.modules import SkillModel, check_state_size, load_skill_model, save_skill_model
+from reskill_rl.objectives.skill_loss import DEFAULT_BETA, SkillPriorLoss
+
+CHECKPOINT, MODEL, CONFIG, METRICS = "checkpoint.pt", "skills.pt", "config.json", "metrics.csv"
+LOSS_KEYS = ("loss_reconstruction", "loss_kl", "loss_prior")
+
+
+@dataclass
+class SkillTrainingConfig:
+    """Everything a skill-training run depends on (the paper's values by default).
+
+    Attributes:
+        steps: optimiser steps (one batch each).
+        batch_size, lr: 128 and 1e-4 (appendix A.0.1), one Adam over the VAE and the prior
+            (their losses share no parameter, so this equals two optimisers at the same rate).
+        beta: KL weight, see :data:`reskill_rl.objectives.skill_loss.DEFAULT_BETA`.
+        horizon: skill length H.
+        val_fraction: share of trajectories held out.
+        val_every, val_windows: validate every ``val_every`` steps on ``val_windows`` fixed windows.
+        log_every: log training scalars every so many steps.
+        checkpoint_every: write ``checkpoint.pt`` every so many steps (and at the end).
+        seed: seeds the model's initialisation and the batch sampling.
+        model: keyword arguments of :class:`~reskill_rl.modules.SkillModel` (besides ``state_dim``).
+    """
+
+    steps: int = 20_000
+    batch_size: int = 128
+    lr: float = 1e-4
+    beta: float = DEFAULT_BETA
+    horizon: int = 10
+    val_fraction: float = 0.01
+    val_every: int = 1000
+    val_windows: int = 2048
+    log_every: int = 100
+    checkpoint_every: int = 2000
+    seed: int = 0
+    model: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self):
+        positive = ("steps", "batch_size", "horizon", "val_every", "val_windows", "log_every", "checkpoint_every")
+        bad = [name for name in positive if not isinstance(getattr(self, name), int) or getattr(self, name) < 1]
+        if bad or not self.lr > 0 or self.beta < 0:
+            raise ValueError(f"bad skill-training config {bad or ['lr/beta']}: integers >= 1, lr > 0, beta >= 0; got {asdict(self)}")
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], source: str = "config") -> "SkillTrainingConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"{source}: unknown skill-training settings {unknown}; known: {sorted(known)}")
+        return cls(**values)
+
+
+def train_skills(
+    config: SkillTrainingConfig,
+    data_dir: str | Path,
+    out_dir: str | Path,
+    resume: bool = False,
+    logger: str = "csv",
+    progress: bool = True,
+    plots: bool = True,
+) -> dict[str, float]:
+    """Train a skill model on the dataset at ``data_dir`` into ``out_dir``; returns the final
+    validation metrics.
+
+    Raises:
+        FileExistsError: ``out_dir`` holds a run and ``resume`` is False.
+        ValueError: resuming with another config, or a checkpoint whose state size differs from
+            the dataset's (the message names both sizes).
+    """
+    out = Path(out_dir)
+    _prepare_run(out, config, data_dir, resume)
+    torch.manual_seed(config.seed)
+    train = SkillDataset(data_dir, config.horizon, "train", config.val_fraction)
+    val = SkillDataset(data_dir, config.horizon, "val", config.val_fraction)
+    model = SkillModel(train.state_dim, action_dim=train.action_dim, horizon=config.horizon, **config.model)
+    model.normalizer.fit(train.states())
+    loss_fn = SkillPriorLoss(model, beta=config.beta)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    sampler = torch.Generator().manual_seed(config.seed)
+    start_step = 0
+    if resume and (out / CHECKPOINT).exists():
+        start_step = _load_checkpoint(out / CHECKPOINT, model, optimizer, sampler, train.state_dim, data_dir)
+    val_batch = val.sample(config.val_windows, torch.Generator().manual_seed(config.seed + 1))
+    log = _Logger(out, logger)
+    bar = tqdm(range(start_step, config.steps), initial=start_step, total=config.steps, desc="train skills", disable=not progress)
+    metrics: dict[str, float] = {}
+    started = time.perf_counter()
+    for step in bar:
+        model.train()
+        losses = loss_fn(train.sample(config.batch_size, sampler))
+        total = sum(losses[key] for key in LOSS_KEYS)
+        optimizer.zero_grad()
+        total.backward()
+        optimizer.step()
+        done = step + 1
+        if done % config.log_every == 0:
+            scalars = {f"train/{key}": float(value.detach()) for key, value in losses.items()}
+            scalars["train/windows_per_s"] = config.log_every * config.batch_size / max(time.perf_counter() - started, 1e-9)
+            started = time.perf_counter()
+            log.scalars(scalars, done)
+            bar.set_postfix(rec=f"{scalars['train/loss_reconstruction']:.4f}", nll=f"{scalars['train/prior_nll']:.2f}")
+        if done % config.val_every == 0 or done == config.steps:
+            metrics = validate(loss_fn, val_batch)
+            log.scalars({f"val/{key}": value for key, value in metrics.items()}, done)
+            log.row({"step": done, **metrics})
+        if done % config.checkpoint_every == 0 or done == config.steps:
+            _save_checkpoint(out / CHECKPOINT, model, optimizer, sampler, done)
+    log.close()
+    save_skill_model(out / MODEL, model, {"steps": config.steps, "dataset": str(data_dir), "val": metrics})
+    if plots:
+        from reskill_rl.analysis.skill_plots import plot_prior_skills, plot_reconstructions
+
+        trained, _ = load_skill_model(out / MODEL)
+        plot_reconstructions(trained, val, out / "reconstruction.png")
+        plot_prior_skills(trained, train.manifest["config"]["env_id"], out / "prior_skills.png")
+    return metrics
+
+
+@torch.no_grad()
+def validate(loss_fn: SkillPriorLoss, batch, seed: int = 0) -> dict[str, float]:
+    """Loss entries on a fixed validation batch, the model in eval mode (BatchNorm running stats).
+
+    The posterior sample is drawn under a fixed seed in a forked RNG, so validations compare
+    like with like and do not move the training run's random stream (a resumed run then
+    repeats an uninterrupted one exactly).
+    """
+    model = loss_fn.skill_model
+    was_training = model.training
+    model.eval()
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        losses = loss_fn(batch)
+    model.train(was_training)
+    return {key: float(value) for key, value in losses.items()}
+
+
+def _prepare_run(out: Path, config: SkillTrainingConfig, data_dir, resume: bool) -> None:
+    config_path = out / CONFIG
+    record = {"config": asdict(config), "data": str(Path(data_dir).resolve())}
+    if config_path.exists():
+        if not resume:
+            raise FileExistsError(f"{out} already holds a skill-training run; pass --resume to continue it, or choose another --out")
+        on_disk = json.loads(config_path.read_text())
+        if on_disk["config"] != record["config"]:
+            differs = sorted(k for k in record["config"] if on_disk["config"].get(k) != record["config"][k])
+            raise ValueError(f"{out} was trained with another config (differs in {differs}); resume with the same one")
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    config_path.write_text(json.dumps(record, indent=2, sort_keys=True))
+
+
+def _save_checkpoint(path: Path, model, optimizer, sampler: torch.Generator, step: int) -> None:
+    payload = {
+        "step": step,
+        "config": dict(model.config),
+        "model": model.state_dict(),
+        "optimizer": optimizer.state_dict(),
+        "sampler_state": sampler.get_state(),
+        "torch_rng_state": torch.get_rng_state(),
+    }
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(payload, tmp)
+    os.replace(tmp, path)
+
+
+def _load_checkpoint(path: Path, model, optimizer, sampler: torch.Generator, state_dim: int, data_dir) -> int:
+    try:
+        payload = torch.load(path, weights_only=True)
+    except Exception as error:
+        raise ValueError(f"cannot read the training checkpoint {path}: {type(error).__name__}: {error}") from error
+    check_state_size(SkillModel(**payload["config"]), state_dim, f"the dataset at {data_dir}")
+    model.load_state_dict(payload["model"])
+    optimizer.load_state_dict(payload["optimizer"])
+    sampler.set_state(payload["sampler_state"])
+    torch.set_rng_state(payload["torch_rng_state"])
+    return int(payload["step"])
+
+
+class _Logger:
+    """TorchRL's CSV logger (always) or its offline wandb logger, plus ``metrics.csv`` of validations."""
+
+    def __init__(self, out: Path, backend: str):
+        from torchrl.record.loggers import CSVLogger, WandbLogger
+
+        if backend == "wandb":
+            self.logger = WandbLogger(exp_name="skills", offline=True, save_dir=str(out), project="reskill_rl")
+        elif backend == "csv":
+            self.logger = CSVLogger(exp_name="skills", log_dir=str(out / "logs"))
+        else:
+            raise ValueError(f"logger must be 'csv' or 'wandb', got {backend!r}")
+        self.path = out / METRICS
+
+    def scalars(self, values: dict[str, float], step: int) -> None:
+        for name, value in values.items():
+            self.logger.log_scalar(name, value, step=step)
+
+    def row(self, values: dict[str, float]) -> None:
+        new = not self.path.exists()
+        with self.path.open("a", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(values))
+            if new:
+                writer.writeheader()
+            writer.writerow(values)
+
+    def close(self) -> None:
+        experiment = getattr(self.logger, "experiment", None)
+        if hasattr(experiment, "finish"):
+            experiment.finish()

@@ -1,0 +1,29 @@
+"""The skill models shipped in the package."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from reskill_rl.envs import make_env
+from reskill_rl.shipped import family_of, load_shipped_skills, shipped_skills_path
+
+
+def test_the_block_skill_model_is_shipped_and_serves_the_block_tasks():
+    model, extra = load_shipped_skills(family_of("reskill/SlipperyPush-v0"))
+    assert model.state_dim == 22 and extra["steps"] > 0
+    assert extra["val"]["loss_reconstruction"] < 0.02
+    env = make_env("reskill/TableCleanup-v0", seed=0)
+    state = env.reset()["state"].unsqueeze(0)
+    with torch.no_grad():
+        z = model.prior.sample(state, torch.Generator().manual_seed(0))
+        action = model.decoder(z, state)
+    assert action.shape == (1, 4) and action.abs().max() < 1
+
+
+def test_families_and_missing_models_are_named():
+    assert family_of("reskill/ComplexHook-v0") == "hook"
+    with pytest.raises(ValueError, match="no shipped skill family"):
+        family_of("FetchPush-v4")
+    with pytest.raises(ValueError, match="unknown skill family"):
+        shipped_skills_path("arm")
