@@ -26,3 +26,26 @@ EPISODE_REWARD = "episode_reward"
 
 PIXELS = "pixels"
 """Rendered frame, uint8 ``[H, W, 3]``, only when the env is made with ``from_pixels=True``."""
+
+
+# Skill windows (batch ``[B]``), read by the skill model and its loss, made by reskill_rl.data.
+WINDOW_STATES = "states"
+"""States of an H-step skill window, float32 ``[H, S]``."""
+
+WINDOW_ACTIONS = "actions"
+"""Actions the env executed in the window, float32 ``[H, 4]`` in ``[-1, 1]``."""
+
+WINDOW_RAW_ACTIONS = "raw_actions"
+"""The controller's actions before clipping, float32 ``[H, 4]``."""
+
+Z_LOC = "z_loc"
+"""Posterior mean of the skill latent, float32 ``[Z]``."""
+
+Z_SCALE = "z_scale"
+"""Posterior standard deviation of the skill latent, float32 ``[Z]``."""
+
+SKILL_Z = "z"
+"""A skill latent, float32 ``[Z]`` (a posterior sample when training)."""
+
+DECODED_ACTIONS = "decoded_actions"
+"""The decoder's actions for a window, float32 ``[H, 4]``."""

@@ -14,10 +14,11 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
+from reskill_rl import keys
 from reskill_rl.data.format import read_manifest, shard_dir, verify_shard
 from reskill_rl.envs.registration import env_class
 
-STATES, ACTIONS, RAW_ACTIONS = "states", "actions", "raw_actions"
+STATES, ACTIONS, RAW_ACTIONS = keys.WINDOW_STATES, keys.WINDOW_ACTIONS, keys.WINDOW_RAW_ACTIONS
 """Keys of a window batch: float32 ``[B, H, S]``, ``[B, H, 4]`` (executed) and ``[B, H, 4]`` (raw)."""
 
 

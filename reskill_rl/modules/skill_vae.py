@@ -21,21 +21,12 @@ from tensordict.nn import (
 )
 from torch import Tensor, nn
 
+from reskill_rl import keys
 from reskill_rl.modules.normalization import StateNormalizer
 
-# --- TensorDict keys -------------------------------------------------------------------------
-STATES = "states"
-"""Raw states of a skill window, float32 ``[H, S]``."""
-ACTIONS = "actions"
-"""Actions taken in those states, float32 ``[H, A]``, in ``[-1, 1]``."""
-Z_LOC = "z_loc"
-"""Posterior mean ``mu_z``, float32 ``[Z]``."""
-Z_SCALE = "z_scale"
-"""Posterior std ``sigma_z`` (> 0), float32 ``[Z]``."""
-Z = "z"
-"""Skill latent: a reparameterised posterior sample (or the mean in deterministic mode), float32 ``[Z]``."""
-DECODED_ACTIONS = "decoded_actions"
-"""Decoder actions for every state of the window, float32 ``[H, A]``, strictly inside ``(-1, 1)``."""
+# TensorDict keys, named once in reskill_rl.keys (shapes there).
+STATES, ACTIONS = keys.WINDOW_STATES, keys.WINDOW_ACTIONS
+Z_LOC, Z_SCALE, Z, DECODED_ACTIONS = keys.Z_LOC, keys.Z_SCALE, keys.SKILL_Z, keys.DECODED_ACTIONS
 
 ACTION_BOUND = 1.0 - 1e-6
 """Decoder output is ``ACTION_BOUND * tanh(x)``: float32 ``tanh`` rounds to exactly 1.0 for
