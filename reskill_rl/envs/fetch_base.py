@@ -147,7 +147,7 @@ class FetchTaskEnv(MujocoFetchEnv):
         grip_pos = self.site_pos(self._grip_site)
         grip_vel, _ = self.site_velocity(self._grip_site)
         object_pos = self.site_pos(self._object_site)
-        object_vel, _ = self.site_velocity(self._object_site)
+        object_vel, object_ang_vel = self.site_velocity(self._object_site)
         observation = np.concatenate(
             [
                 grip_pos,
@@ -157,7 +157,7 @@ class FetchTaskEnv(MujocoFetchEnv):
                 object_pos,
                 object_pos - grip_pos,
                 object_vel - grip_vel,
-                *self._extra_observation(grip_pos),
+                *self._extra_observation(grip_pos, object_ang_vel),
             ]
         )
         return {
@@ -166,7 +166,7 @@ class FetchTaskEnv(MujocoFetchEnv):
             "desired_goal": np.asarray(self.goal, dtype=np.float64).copy(),
         }
 
-    def _extra_observation(self, grip_pos: np.ndarray) -> list[np.ndarray]:
+    def _extra_observation(self, grip_pos: np.ndarray, object_ang_vel: np.ndarray) -> list[np.ndarray]:
         """Entries after the 19 robot-and-object ones (see the layout); none for block tasks."""
         return []
 

@@ -259,8 +259,7 @@ class HookEnv(FetchTaskEnv):
         y = 0.75 + self.np_random.uniform(-0.05, 0.05)
         self.set_free_joint("object0:joint", [x, y, self._object_rest_z()])
 
-    def _extra_observation(self, grip_pos: np.ndarray) -> list[np.ndarray]:
-        _, object_ang_vel = self.site_velocity(self._object_site)
+    def _extra_observation(self, grip_pos: np.ndarray, object_ang_vel: np.ndarray) -> list[np.ndarray]:
         hook_pos = self.site_pos(self._hook_site)
         hook_vel, hook_ang_vel = self.site_velocity(self._hook_site)
         return [
