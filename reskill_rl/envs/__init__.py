@@ -9,7 +9,7 @@ Importing :mod:`reskill_rl` registers these gymnasium ids (see ``reskill envs``)
 
 from reskill_rl.envs.layout import BLOCK_LAYOUT, HOOK_LAYOUT, StateLayout
 from reskill_rl.envs.registration import DOWNSTREAM_TASKS, TASKS, env_class, register_envs
-from reskill_rl.envs.torchrl_env import make_env, state_dim
+from reskill_rl.envs.torchrl_env import make_env
 
 __all__ = [
     "BLOCK_LAYOUT",
@@ -20,5 +20,4 @@ __all__ = [
     "env_class",
     "register_envs",
     "make_env",
-    "state_dim",
 ]

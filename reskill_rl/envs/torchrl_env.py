@@ -10,7 +10,6 @@ from torchrl.envs import (
     CatTensors,
     Compose,
     DoubleToFloat,
-    EnvBase,
     GymEnv,
     InitTracker,
     RewardSum,
@@ -93,8 +92,3 @@ class _SuccessReader(default_info_dict_reader):
         value = bool(info_dict.get(keys.SUCCESS, False))
         tensordict.set(keys.SUCCESS, torch.tensor([value], device=tensordict.device))
         return tensordict
-
-
-def state_dim(env: EnvBase) -> int:
-    """Size of the flat ``"state"`` of a TorchRL env made by :func:`make_env`."""
-    return env.observation_spec[keys.STATE].shape[-1]
