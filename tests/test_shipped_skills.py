@@ -21,6 +21,15 @@ def test_the_block_skill_model_is_shipped_and_serves_the_block_tasks():
     assert action.shape == (1, 4) and action.abs().max() < 1
 
 
+def test_the_hook_skill_model_is_shipped_and_serves_complex_hook():
+    model, extra = load_shipped_skills(family_of("reskill/ComplexHook-v0"))
+    assert model.state_dim == 43 and extra["val"]["loss_reconstruction"] < 0.02
+    state = make_env("reskill/ComplexHook-v0", seed=0).reset()["state"].unsqueeze(0)
+    with torch.no_grad():
+        action = model.decoder(model.prior.sample(state), state)
+    assert action.shape == (1, 4)
+
+
 def test_families_and_missing_models_are_named():
     assert family_of("reskill/ComplexHook-v0") == "hook"
     with pytest.raises(ValueError, match="no shipped skill family"):
