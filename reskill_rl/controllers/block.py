@@ -46,12 +46,11 @@ class PushController(Controller):
         lateral = np.linalg.norm(behind - along * direction)
         low = grip[2] < block[2] + 0.015
         if low and lateral < 0.012 and -self.standoff - 0.02 < along < 0:
-            # In position: push along the goal line, steering back onto it.
-            target_xy = goal[:2] + self.standoff * direction * 0.5
-            correction = push_xy + (along + self.standoff) * direction  # nearest point on the line
-            target = np.array([*(target_xy + (correction - grip[:2])), push_z])
-            step = self.gain * 0.5 * (target - grip)
-            return np.array([*step, CLOSE])
+            # In position: push towards just past the goal, steering back onto the goal line
+            # (``on_line`` is the point of the block-goal line nearest the gripper).
+            on_line = block[:2] + along * direction
+            target_xy = goal[:2] + 0.5 * self.standoff * direction + (on_line - grip[:2])
+            return np.array([*(0.5 * self.gain * (np.array([*target_xy, push_z]) - grip)), CLOSE])
         if np.linalg.norm(grip[:2] - push_xy) > 0.01:
             # Travel above the block's height, so the gripper never knocks it on the way.
             safe_z = block[2] + self.hover

@@ -87,13 +87,21 @@ class SkillDataset:
         >>> batch = data.sample(128)        # TensorDict [128]: states [128, 10, 22], actions [128, 10, 4]
     """
 
-    def __init__(self, root: str | Path, horizon: int = 10, split: str = "train", val_fraction: float = 0.01, split_seed: int = 0):
+    def __init__(
+        self,
+        root: str | Path,
+        horizon: int = 10,
+        split: str = "train",
+        val_fraction: float = 0.01,
+        split_seed: int = 0,
+        loaded: tuple[dict, TensorDict, TensorDict] | None = None,
+    ):
         if split not in ("train", "val"):
             raise ValueError(f"split must be 'train' or 'val', got {split!r}")
         if not 0 < val_fraction < 1:
             raise ValueError(f"val_fraction must be in (0, 1), got {val_fraction}")
         self.root, self.horizon, self.split = Path(root), horizon, split
-        self.manifest, self.steps, trajectories = load_steps(root)
+        self.manifest, self.steps, trajectories = loaded if loaded is not None else load_steps(root)
         order = torch.randperm(trajectories.shape[0], generator=torch.Generator().manual_seed(split_seed))
         n_val = max(1, round(val_fraction * trajectories.shape[0]))
         chosen = order[:n_val] if split == "val" else order[n_val:]
@@ -102,11 +110,14 @@ class SkillDataset:
         usable = lengths >= horizon
         if not usable.any():
             raise ValueError(f"no {split} trajectory of {self.root} is at least {horizon} steps long")
-        counts = (lengths[usable] - horizon + 1)
-        first = torch.repeat_interleave(self.trajectories["start"][usable], counts)
-        within = torch.arange(counts.sum()) - torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)
-        self.window_starts = first + within
+        self.window_starts = _ranges(self.trajectories["start"][usable], lengths[usable] - horizon + 1)
         """Row of ``steps`` where each valid window begins, int64 ``[W]``."""
+
+    @classmethod
+    def splits(cls, root: str | Path, horizon: int = 10, val_fraction: float = 0.01, split_seed: int = 0) -> tuple["SkillDataset", "SkillDataset"]:
+        """``(train, val)``, reading the dataset from disk once for both."""
+        loaded = load_steps(root)
+        return tuple(cls(root, horizon, split, val_fraction, split_seed, loaded) for split in ("train", "val"))
 
     def __len__(self) -> int:
         return self.window_starts.shape[0]
@@ -121,8 +132,7 @@ class SkillDataset:
 
     def states(self) -> torch.Tensor:
         """Every state of this split's trajectories, ``[N, S]`` (for normalisation statistics)."""
-        rows = torch.cat([torch.arange(s, s + n) for s, n in zip(self.trajectories["start"].tolist(), self.trajectories["length"].tolist())])
-        return self.steps[STATES][rows]
+        return self.steps[STATES][_ranges(self.trajectories["start"], self.trajectories["length"])]
 
     def windows(self, window_index: torch.Tensor) -> TensorDict:
         """The windows with the given indices (into ``window_starts``): a TensorDict ``[B]``."""
@@ -134,3 +144,9 @@ class SkillDataset:
     def sample(self, batch_size: int, generator: torch.Generator | None = None) -> TensorDict:
         """``batch_size`` windows drawn uniformly (with replacement) over all valid starts."""
         return self.windows(torch.randint(len(self), (batch_size,), generator=generator))
+
+
+def _ranges(starts: torch.Tensor, counts: torch.Tensor) -> torch.Tensor:
+    """``cat([arange(s, s + n) for s, n in zip(starts, counts)])``, without a Python loop."""
+    offsets = torch.arange(int(counts.sum())) - torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)
+    return torch.repeat_interleave(starts, counts) + offsets
