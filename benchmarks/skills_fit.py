@@ -15,7 +15,7 @@ timed blocks, to damp noise from other processes; ratios come from the same run.
 
 ``--quality N`` also trains both architectures for ``N`` steps (``--seeds`` seeds each; a single
 run is not enough, the spread between initialisations is as large as the difference) on the same
-seeded synthetic windows (:func:`synthetic_windows`) and prints held-out reconstruction MSE, the
+seeded synthetic windows (:func:`reskill_rl.bench.skills_fit.synthetic_windows`) and prints held-out reconstruction MSE, the
 prior's NLL of the posterior means, and how well decoded prior samples match the data (see
 :func:`prior_sample_errors`).
 """
@@ -23,56 +23,14 @@ prior's NLL of the posterior means, and how well decoded prior samples match the
 from __future__ import annotations
 
 import argparse
-import math
 import time
 
 import torch
 from tensordict import TensorDict
 
+from reskill_rl.bench.skills_fit import BATCH, EPOCH_WINDOWS, HORIZON, STATE_DIM, FitStepper, synthetic_windows
 from reskill_rl.modules import ACTIONS, STATES, SkillModel
 from reskill_rl.objectives import SkillPriorLoss
-
-BATCH, HORIZON, STATE_DIM, ACTION_DIM = 128, 10, 22, 4
-EPOCH_WINDOWS = 40_000 * 30
-
-
-def synthetic_windows(n: int, state_dim: int = STATE_DIM, n_modes: int = 4, seed: int = 0, world_seed: int = 0):
-    """``n`` seeded windows whose actions are a smooth function of the state, a discrete mode and a scalar.
-
-    ``a_t = tanh(W_m u_t + b_m + c v_m)`` with ``u_t`` the state in its own normalised
-    coordinates, mode ``m ~ softmax(2 V u_0)`` (state-dependent, so the prior must condition on
-    ``s_0``), ``c ~ U(-1, 1)``; ``u_{t+1} = 0.9 u_t + 0.3 P a_t + 0.05 noise``. Raw states are
-    ``offset + scale * u`` with scales from 0.01 to 1 and two constant dims, like real states.
-    ``world_seed`` fixes ``W, b, v, V, P``; ``seed`` the windows. Returns a TensorDict ``[n]`` of
-    ``states [n, H, S]``, ``actions [n, H, 4]``, plus ``mode`` and ``c``, and the world dict.
-    """
-    world_gen = torch.Generator().manual_seed(world_seed)
-    W = torch.randn(n_modes, ACTION_DIM, state_dim, generator=world_gen) / math.sqrt(state_dim)
-    b = torch.randn(n_modes, ACTION_DIM, generator=world_gen)
-    v = torch.randn(n_modes, ACTION_DIM, generator=world_gen)
-    V = torch.randn(n_modes, state_dim, generator=world_gen) / math.sqrt(state_dim)
-    P = torch.randn(state_dim, ACTION_DIM, generator=world_gen) / math.sqrt(ACTION_DIM)
-    scale = torch.logspace(-2, 0, state_dim)[torch.randperm(state_dim, generator=world_gen)]
-    offset = torch.randn(state_dim, generator=world_gen)
-    constant = torch.zeros(state_dim, dtype=torch.bool)
-    constant[-2:] = True  # e.g. a goal height that never changes
-    gen = torch.Generator().manual_seed(seed)
-    u = torch.randn(n, state_dim, generator=gen)
-    mode = torch.multinomial(torch.softmax(2.0 * u @ V.T, -1), 1, generator=gen).squeeze(-1)
-    c = torch.rand(n, 1, generator=gen) * 2 - 1
-    states, actions = [], []
-    for _ in range(HORIZON):
-        u = torch.where(constant, torch.zeros_like(u), u)
-        a = torch.tanh(torch.einsum("nas,ns->na", W[mode], u) + b[mode] + c * v[mode])
-        states.append(offset + scale * u)
-        actions.append(a)
-        u = 0.9 * u + 0.3 * a @ P.T + 0.05 * torch.randn(n, state_dim, generator=gen)
-    td = TensorDict(
-        {STATES: torch.stack(states, 1), ACTIONS: torch.stack(actions, 1), "mode": mode, "c": c.squeeze(-1)},
-        batch_size=[n],
-    )
-    world = {"W": W, "b": b, "v": v, "scale": scale, "offset": offset}
-    return td, world
 
 
 def best_fit_error(decoded: torch.Tensor, states: torch.Tensor, world: dict, n_c: int = 41) -> torch.Tensor:
@@ -147,29 +105,9 @@ def train(model: SkillModel, data: TensorDict, steps: int, lr: float = 1e-3, bet
 
 def throughput(model: SkillModel, steps: int, repeats: int) -> float:
     """Windows per second of the joint training step (best of ``repeats`` blocks of ``steps`` steps)."""
-    data, _ = synthetic_windows(BATCH * 4, seed=1)
-    model.normalizer.fit(data[STATES])
-    loss = SkillPriorLoss(model)
-    optim = torch.optim.Adam(model.parameters(), lr=1e-4)
-    model.train()
-    batches = [data[i * BATCH : (i + 1) * BATCH] for i in range(4)]
-
-    def step(batch):
-        out = loss(batch)
-        total = out["loss_reconstruction"] + out["loss_kl"] + out["loss_prior"]
-        optim.zero_grad(set_to_none=True)
-        total.backward()
-        optim.step()
-
-    for i in range(5):
-        step(batches[i % 4])
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for i in range(steps):
-            step(batches[i % 4])
-        best = min(best, time.perf_counter() - start)
-    return BATCH * steps / best
+    stepper = FitStepper(model)
+    stepper(5)  # warm-up
+    return BATCH * steps / min(stepper(steps) for _ in range(repeats))
 
 
 def latency(fn, calls: int, repeats: int) -> float:

@@ -7,6 +7,9 @@ import os
 import sys
 from typing import Sequence
 
+QUICKSTART_ENV_STEPS = 300_000
+"""The quickstart's budget: about 10 minutes of one core (see docs/agent.md)."""
+
 
 def _envs(args: argparse.Namespace) -> int:
     from reskill_rl.envs.params import HORIZON
@@ -111,6 +114,115 @@ def _train_skills(args: argparse.Namespace) -> int:
     return 0
 
 
+def _reskill_config(args: argparse.Namespace):
+    from reskill_rl.training.reskill_config import ReSkillConfig
+
+    overrides = {}
+    for name in ("env_steps", "seed", "skills", "workers"):
+        value = getattr(args, name, None)
+        if value is not None:
+            overrides[name] = value
+    if getattr(args, "no_residual", False):
+        overrides["residual"] = False
+    return ReSkillConfig.for_task(args.task, overlays=tuple(args.config or ()), **overrides)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from reskill_rl.training.reskill import train_reskill
+    from reskill_rl.training.reskill_config import ReSkillConfig
+
+    if args.resume:
+        from reskill_rl.training.reskill import CONFIG
+
+        config_path = os.path.join(args.resume, CONFIG)
+        if not os.path.isfile(config_path):
+            raise FileNotFoundError(f"nothing to resume in {args.resume}: no {CONFIG}")
+        import json
+
+        values = json.load(open(config_path))
+        if args.env_steps is not None:
+            values["env_steps"] = args.env_steps
+        config, out = ReSkillConfig.from_dict(values, source=config_path), args.resume
+    else:
+        if args.task is None or args.out is None:
+            raise ValueError("give --task and --out (or --resume DIR)")
+        config, out = _reskill_config(args), args.out
+    summary = train_reskill(config, out, resume=bool(args.resume), logger=args.logger)
+    print(f"{config.task}: success {summary['final_success_rate']:.2f} (best {summary['best_success_rate']:.2f}) "
+          f"after {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min")
+    print(f"run folder: {out} (metrics.csv, summary.json, checkpoint.pt)")
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    import torch
+
+    from reskill_rl.analysis.video import write_gif
+    from reskill_rl.training.reskill import evaluate, load_agent, make_skill_env, record_episode
+
+    torch.set_num_threads(1)
+    agent, skill_model, config, progress = load_agent(args.run)
+    env = make_skill_env(config, skill_model, agent.residual, args.seed, num_envs=min(args.episodes, config.num_envs))
+    try:
+        result = evaluate(env, agent.policy, args.episodes, args.seed)
+    finally:
+        env.close()
+    print(f"{config.task} at {progress['env_steps']} env steps (residual weight {agent.residual.gate.weight():.2f}): "
+          f"success {result['success_rate']:.2f}, return {result['episode_return']:.1f} over {args.episodes} episodes")
+    if args.video:
+        frames, success = record_episode(agent, skill_model, config, args.seed)
+        print(f"video of one episode ({'solved' if success else 'not solved'}): {write_gif(frames, args.video)}")
+    return 0
+
+
+def _quickstart(args: argparse.Namespace) -> int:
+    import time
+
+    import torch
+
+    from reskill_rl.analysis.learning_curves import plot_learning_curves
+    from reskill_rl.analysis.video import write_gif
+    from reskill_rl.training.reskill import load_agent, record_episode, train_reskill
+    from reskill_rl.training.reskill_config import ReSkillConfig
+
+    torch.set_num_threads(1)
+    out = args.out or os.path.join("runs", "quickstart", time.strftime("%Y%m%d-%H%M%S"))
+    config = ReSkillConfig.for_task("slippery_push", env_steps=args.env_steps, seed=args.seed,
+                                    eval_every=max(1, args.env_steps // 15), checkpoint_every=args.env_steps)
+    print(f"ReSkill on Slippery Push from the shipped block skills: {config.env_steps} env steps into {out}")
+    summary = train_reskill(config, out)
+    curve = plot_learning_curves({"ReSkill": [out]}, os.path.join(out, "learning_curve.png"),
+                                 title=f"Slippery Push, seed {config.seed}")
+    agent, skill_model, config, _ = load_agent(out)
+    frames, success = record_episode(agent, skill_model, config, seed=args.seed + 7)
+    video = write_gif(frames, os.path.join(out, "final_policy.gif"))
+    print(f"success {summary['final_success_rate']:.2f} (best {summary['best_success_rate']:.2f}) "
+          f"in {summary['wall_time_s'] / 60:.1f} min")
+    print(f"learning curve: {curve}")
+    print(f"final policy ({'solved' if success else 'not solved'}): {video}")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from reskill_rl.bench import format_table, run_bench
+
+    if args.json and not Path(args.json).resolve().parent.is_dir():
+        raise FileNotFoundError(f"no folder for --json {args.json}")
+    stages = [name.strip() for name in args.stages.split(",") if name.strip()] if args.stages else None
+    result = run_bench(quick=args.quick, budget_scale=args.budget_scale, min_rounds=args.min_rounds, stages=stages)
+    print(format_table(result))
+    text = json.dumps(result, indent=2)
+    if args.json:
+        Path(args.json).write_text(text + "\n")
+        print(f"wrote {args.json}")
+    else:
+        print(text)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="reskill", description="Residual Skill Policies on TorchRL and MuJoCo.")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -147,6 +259,43 @@ def build_parser() -> argparse.ArgumentParser:
     skills.add_argument("--resume", action="store_true", help="continue a run from its last checkpoint")
     skills.add_argument("--logger", choices=("csv", "wandb"), default="csv", help="wandb runs offline")
     skills.set_defaults(run=_train_skills)
+
+    from reskill_rl.training.reskill_config import TASK_IDS
+
+    train = commands.add_parser("train", help="train ReSkill on a downstream task")
+    train.add_argument("--task", choices=sorted(TASK_IDS), help="the downstream task")
+    train.add_argument("--out", help="run folder (config, checkpoints, metrics.csv, summary.json)")
+    train.add_argument("--skills", default=None, help="skill checkpoint (default: the shipped one of the task's family)")
+    train.add_argument("--env-steps", type=int, default=None, help="training budget in env steps (default: the recipe's)")
+    train.add_argument("--seed", type=int, default=None)
+    train.add_argument("--workers", type=int, default=None, help="collector processes (default 1)")
+    train.add_argument("--config", action="append", help="yaml overlay of ReSkillConfig fields (repeatable), "
+                       "e.g. reskill_rl/recipes/reference.yaml for the reference code's PPO")
+    train.add_argument("--no-residual", action="store_true", help='the "ReSkill, no residual" ablation')
+    train.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
+    train.add_argument("--logger", choices=("csv", "wandb"), default="csv", help="wandb runs offline")
+    train.set_defaults(run=_train)
+
+    evaluate = commands.add_parser("evaluate", help="success rate of a trained ReSkill run, and a video")
+    evaluate.add_argument("run", help="a run folder of reskill train")
+    evaluate.add_argument("--episodes", type=int, default=50)
+    evaluate.add_argument("--seed", type=int, default=2_000_003, help="first episode's seed (apart from training's)")
+    evaluate.add_argument("--video", default=None, help="write one episode as a GIF here")
+    evaluate.set_defaults(run=_evaluate)
+
+    quick = commands.add_parser("quickstart", help="the main job: ReSkill on Slippery Push, curve and video (~15 min)")
+    quick.add_argument("--env-steps", type=int, default=QUICKSTART_ENV_STEPS)
+    quick.add_argument("--seed", type=int, default=0)
+    quick.add_argument("--out", default=None, help="run folder (default runs/quickstart/<time>)")
+    quick.set_defaults(run=_quickstart)
+
+    bench = commands.add_parser("bench", help="speed of every stage against the simulator's own, measured in one sitting")
+    bench.add_argument("--quick", action="store_true", help="about a minute (CI, checking a change); the full run takes 5-10")
+    bench.add_argument("--json", default=None, help="write the results here (default: print them after the table)")
+    bench.add_argument("--stages", default=None, help="comma-separated subset of env_raw,env_torchrl,skill_env,collect,train,skills_fit")
+    bench.add_argument("--budget-scale", type=float, default=1.0, help="multiply every stage's measuring time (0: the minimum rounds only)")
+    bench.add_argument("--min-rounds", type=int, default=3, help="at least this many subject/baseline rounds per stage")
+    bench.set_defaults(run=_bench)
     return parser
 
 

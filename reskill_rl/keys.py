@@ -49,3 +49,44 @@ SKILL_Z = "z"
 
 DECODED_ACTIONS = "decoded_actions"
 """The decoder's actions for a window, float32 ``[H, 4]``."""
+
+
+# The ReSkill agent (reskill_rl.agent). Outer (skill-level) keys, one row per skill:
+HL_ACTION = "g"
+"""The high-level action: a point of the skill prior's Gaussian base space, float32 ``[Z]``;
+the skill is ``z = prior.inverse(g, s)`` at the skill's first state."""
+
+HL_ACTION_LOG_PROB = "g_log_prob"
+"""Log-probability of :data:`HL_ACTION` under the high-level policy when it was sampled, float32 ``[]``."""
+
+SKILL_LEN = "skill_len"
+"""Inner env steps the skill ran, float32 ``[1]``: ``H``, or fewer when the episode ended inside it.
+GAE reads it as ``steps_to_next_obs`` (the high-level discount is ``gamma ** skill_len``)."""
+
+INNER = "inner"
+"""The skill's inner steps, a nested TensorDict of shape ``[H]`` (under ``"next"``); the keys below."""
+
+# Inner-step keys (inside INNER, shape ``[H]`` per skill, one entry per env step):
+DECODED_ACTION = "decoded_action"
+"""The decoder's action ``a'_t = decoder(z, s_t)``, float32 ``[4]`` in ``[-1, 1]``."""
+
+RESIDUAL = "residual"
+"""The residual policy's unscaled correction ``delta_t``, float32 ``[4]``."""
+
+RESIDUAL_LOG_PROB = "residual_log_prob"
+"""Log-probability of :data:`RESIDUAL` when it was sampled, float32 ``[]``."""
+
+RESIDUAL_WEIGHT = "residual_weight"
+"""The residual gate's weight ``w`` when the step was taken, float32 ``[1]``."""
+
+ACTION = "action"
+"""The executed action ``clip(a'_t + w * delta_t, -1, 1)``, float32 ``[4]``."""
+
+NEXT_STATE = "next_state"
+"""The state after the inner step, float32 ``[S]``."""
+
+NEXT_DECODED_ACTION = "next_decoded_action"
+"""``decoder(z, s_{t+1})`` with the same ``z``: the residual critic's bootstrap input, float32 ``[4]``."""
+
+VALID = "valid"
+"""Whether the inner step was taken, bool ``[1]`` (False after the episode ended inside the skill)."""

@@ -18,7 +18,7 @@ reconstruction MSE averaged over every action entry.
 
 Chosen by measurement (default architecture, batch 128, Adam 1e-3, held-out windows; "real-ish":
 37k windows of a scripted push/grasp controller with smooth noise on FetchBlockSkills;
-"synthetic": :func:`benchmarks.skills_fit.synthetic_windows`). "Coverage" is the mean over windows
+"synthetic": :func:`reskill_rl.bench.skills_fit.synthetic_windows`). "Coverage" is the mean over windows
 of the best of 8 prior samples ``z = f^-1(g ~ N(0, I), s_0)``, decoded on the window's states,
 MSE to the true actions; "precision" (synthetic only) the MSE of a decoded prior sample to the
 nearest valid skill. 12k steps (reference-equivalent beta = 1e-8 summed = 1.28e-6 here):

@@ -14,7 +14,6 @@ Every file loads with ``weights_only=True``.
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import time
@@ -28,6 +27,7 @@ from tqdm.auto import tqdm
 from reskill_rl.data.dataset import SkillDataset
 from reskill_rl.modules import SkillModel, check_state_size, load_skill_model, save_skill_model
 from reskill_rl.objectives.skill_loss import DEFAULT_BETA, SkillPriorLoss
+from reskill_rl.training.run_logger import RunLogger
 
 CHECKPOINT, MODEL, CONFIG, METRICS = "checkpoint.pt", "skills.pt", "config.json", "metrics.csv"
 LOSS_KEYS = ("loss_reconstruction", "loss_kl", "loss_prior")
@@ -109,7 +109,7 @@ def train_skills(
     if resume and (out / CHECKPOINT).exists():
         start_step = _load_checkpoint(out / CHECKPOINT, model, optimizer, sampler, train.state_dim, data_dir)
     val_batch = val.sample(config.val_windows, torch.Generator().manual_seed(config.seed + 1))
-    log = _Logger(out, logger)
+    log = RunLogger(out, logger, exp_name="skills", metrics_name=METRICS)
     bar = tqdm(range(start_step, config.steps), initial=start_step, total=config.steps, desc="train skills", disable=not progress)
     metrics: dict[str, float] = {}
     started = time.perf_counter()
@@ -202,35 +202,3 @@ def _load_checkpoint(path: Path, model, optimizer, sampler: torch.Generator, sta
     sampler.set_state(payload["sampler_state"])
     torch.set_rng_state(payload["torch_rng_state"])
     return int(payload["step"])
-
-
-class _Logger:
-    """TorchRL's CSV logger (always) or its offline wandb logger, plus ``metrics.csv`` of validations."""
-
-    def __init__(self, out: Path, backend: str):
-        from torchrl.record.loggers import CSVLogger, WandbLogger
-
-        if backend == "wandb":
-            self.logger = WandbLogger(exp_name="skills", offline=True, save_dir=str(out), project="reskill_rl")
-        elif backend == "csv":
-            self.logger = CSVLogger(exp_name="skills", log_dir=str(out / "logs"))
-        else:
-            raise ValueError(f"logger must be 'csv' or 'wandb', got {backend!r}")
-        self.path = out / METRICS
-
-    def scalars(self, values: dict[str, float], step: int) -> None:
-        for name, value in values.items():
-            self.logger.log_scalar(name, value, step=step)
-
-    def row(self, values: dict[str, float]) -> None:
-        new = not self.path.exists()
-        with self.path.open("a", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=list(values))
-            if new:
-                writer.writeheader()
-            writer.writerow(values)
-
-    def close(self) -> None:
-        experiment = getattr(self.logger, "experiment", None)
-        if hasattr(experiment, "finish"):
-            experiment.finish()

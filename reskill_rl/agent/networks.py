@@ -1,0 +1,153 @@
+"""The agent's policies and critics: small MLPs over normalised states.
+
+Both levels follow the SpinningUp PPO the paper uses: separate actor and critic MLPs, and a
+Gaussian policy whose standard deviation is a learned, state-independent parameter (clamped to
+``std_range``, as in the reference). TorchRL's ``AddStateIndependentNormalScale`` has only a lower
+bound, hence :class:`GaussianHead`. States pass through the skill model's frozen
+:class:`~reskill_rl.modules.StateNormalizer` (fitted on the demonstrations), so raw positions in
+metres and velocities in m/step reach the MLPs on one scale.
+
+Shapes: ``state [..., S]``, ``z [..., Z]``, ``decoded_action [..., A]``, ``g [..., Z]``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from tensordict.nn import TensorDictModule
+from torch import Tensor, nn
+from torchrl.modules import IndependentNormal, MLP, ProbabilisticActor, ValueOperator
+
+from reskill_rl import keys
+from reskill_rl.agent.gate import ResidualGate
+from reskill_rl.modules import StateNormalizer
+
+ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
+RESIDUAL_IN_KEYS = [keys.STATE, keys.SKILL_Z, keys.DECODED_ACTION]
+"""What the residual policy and its critic read: ``(s_t, z, a'_t)`` (appendix B)."""
+
+
+class StateMLP(nn.Module):
+    """``MLP(concat(normalizer(state), *extras))``; the last layer starts at ``out_init_scale`` of its
+    default size, so a fresh policy's mean is near 0 (the prior's mode, or no correction)."""
+
+    def __init__(
+        self,
+        normalizer: StateNormalizer,
+        extra_dim: int,
+        out_dim: int,
+        hidden: Sequence[int] = (64, 64),
+        activation: str = "tanh",
+        out_init_scale: float = 1.0,
+    ) -> None:
+        super().__init__()
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
+        self.normalizer = normalizer
+        self.net = MLP(
+            in_features=normalizer.state_dim + extra_dim,
+            out_features=out_dim,
+            num_cells=list(hidden),
+            activation_class=ACTIVATIONS[activation],
+        )
+        with torch.no_grad():
+            last = self.net[-1]
+            last.weight.mul_(out_init_scale)
+            last.bias.zero_()
+
+    def forward(self, state: Tensor, *extras: Tensor) -> Tensor:
+        return self.net(torch.cat([self.normalizer(state), *extras], dim=-1))
+
+
+class GaussianHead(nn.Module):
+    """``(state, *extras) -> (loc, scale)``: a :class:`StateMLP` mean and a state-independent scale.
+
+    Args:
+        init_log_std: the starting ``log(scale)`` (the reference: -0.5, i.e. 0.61).
+        std_range: the scale is clamped to it (the reference: (0.2, 1.0)).
+    """
+
+    def __init__(
+        self,
+        normalizer: StateNormalizer,
+        extra_dim: int,
+        out_dim: int,
+        hidden: Sequence[int] = (64, 64),
+        activation: str = "tanh",
+        init_log_std: float = -0.5,
+        std_range: tuple[float, float] = (0.2, 1.0),
+        out_init_scale: float = 0.01,
+    ) -> None:
+        super().__init__()
+        low, high = std_range
+        if not 0 < low <= high:
+            raise ValueError(f"std_range must be 0 < low <= high, got {std_range}")
+        self.mean = StateMLP(normalizer, extra_dim, out_dim, hidden, activation, out_init_scale)
+        self.log_std = nn.Parameter(torch.full((out_dim,), float(init_log_std)))
+        self.log_std_range = (math.log(low), math.log(high))
+
+    def forward(self, state: Tensor, *extras: Tensor) -> tuple[Tensor, Tensor]:
+        loc = self.mean(state, *extras)
+        scale = self.log_std.clamp(*self.log_std_range).exp().expand_as(loc)
+        return loc, scale
+
+
+class ResidualPolicy(nn.Module):
+    """The low-level policy ``pi_LL(delta | s_t, z, a'_t)`` and the gate ``w`` that scales it.
+
+    :meth:`sample` is the skill env's per-step fast path (plain tensors, no TensorDict);
+    :func:`residual_actor` wraps the same head for TorchRL's ``ClipPPOLoss``. Both give the
+    log-probability of ``IndependentNormal(loc, scale)``, summed over the action dims.
+    """
+
+    def __init__(self, head: GaussianHead, gate: ResidualGate) -> None:
+        super().__init__()
+        self.head, self.gate = head, gate
+
+    def forward(self, state: Tensor, z: Tensor, decoded_action: Tensor) -> tuple[Tensor, Tensor]:
+        return self.head(state, z, decoded_action)
+
+    def sample(
+        self, state: Tensor, z: Tensor, decoded_action: Tensor, deterministic: bool = False
+    ) -> tuple[Tensor, Tensor]:
+        """``delta [..., A]`` (the mean when ``deterministic``) and its log-probability ``[...]``."""
+        loc, scale = self.head(state, z, decoded_action)
+        if deterministic:
+            delta = loc
+        else:
+            delta = loc + scale * torch.randn_like(loc)
+        log_prob = -(((delta - loc) / scale).pow(2) / 2 + scale.log() + 0.5 * math.log(2 * math.pi)).sum(-1)
+        return delta, log_prob
+
+
+def high_level_actor(head: GaussianHead) -> ProbabilisticActor:
+    """``state -> g ~ IndependentNormal(loc, scale)`` with ``g_log_prob``: the collector's policy and
+    the high-level ``ClipPPOLoss`` actor."""
+    return ProbabilisticActor(
+        TensorDictModule(head, in_keys=[keys.STATE], out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"],
+        out_keys=[keys.HL_ACTION],
+        distribution_class=IndependentNormal,
+        return_log_prob=True,
+        log_prob_key=keys.HL_ACTION_LOG_PROB,
+    )
+
+
+def residual_actor(residual: ResidualPolicy) -> ProbabilisticActor:
+    """``(state, z, decoded_action) -> residual`` with ``residual_log_prob``, for the residual
+    ``ClipPPOLoss`` on flattened inner steps."""
+    return ProbabilisticActor(
+        TensorDictModule(residual, in_keys=RESIDUAL_IN_KEYS, out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"],
+        out_keys=[keys.RESIDUAL],
+        distribution_class=IndependentNormal,
+        return_log_prob=True,
+        log_prob_key=keys.RESIDUAL_LOG_PROB,
+    )
+
+
+def critic(net: StateMLP, in_keys: Sequence[str]) -> ValueOperator:
+    """``V(in_keys) -> state_value [..., 1]``."""
+    return ValueOperator(net, in_keys=list(in_keys))

@@ -1,0 +1,265 @@
+"""``SkillEnv``: a TorchRL env whose action picks a skill, which runs for ``H`` env steps.
+
+Why an ``EnvBase`` over gymnasium envs rather than a ``Transform`` looping ``parent.step``: a
+TorchRL step round trip (TensorDict build, spec checks, ``step_mdp``) costs about as much as a
+Fetch simulator step, and a skill makes ``H`` of them. Here the inner loop is plain tensors and
+numpy, batched over the ``num_envs`` gymnasium envs the env holds (one decoder and one residual
+pass per inner step for all of them), and one TensorDict is written per skill. TorchRL sees an
+ordinary batched env: collectors, ``rollout`` and ``check_env_specs`` work unchanged.
+
+One outer step, per sub-env (appendix A.0.2, B; Eq. 4):
+
+1. ``z = prior.inverse(g, s_0)`` at the skill's first state;
+2. for ``t < H``: ``a'_t = decoder(z, s_t)``; ``delta_t ~ pi_LL(s_t, z, a'_t)``;
+   execute ``clip(a'_t + w * delta_t, -1, 1)``; stop early when the episode ends;
+3. return the summed reward, the last state, done flags, ``skill_len`` and the inner steps.
+
+Outer keys (batch ``[N]``): in ``"g" [Z]``; out ``"state" [S]``, ``"reward" [1]``,
+``"done"``/``"terminated"``/``"truncated"`` ``[1]``, ``"is_success" [1]`` (at the skill's last
+step), ``"episode_reward" [1]``, ``"skill_len" [1]`` and ``"inner"``, a TensorDict of batch
+``[N, H]`` holding per inner step ``state``, ``next_state`` ``[S]``, ``z [Z]``,
+``decoded_action``, ``next_decoded_action``, ``residual``, ``action`` ``[A]``,
+``residual_log_prob []``, ``residual_weight``, ``reward`` ``[1]`` and ``done``,
+``terminated``, ``truncated``, ``is_success``, ``valid`` (bool ``[1]``). Rows after an episode
+ended inside a skill have ``valid = False``, zero reward and ``done = True``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.envs.utils import ExplorationType, exploration_type
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from reskill_rl import keys
+from reskill_rl.agent.networks import ResidualPolicy
+from reskill_rl.envs.params import HORIZON, resolve
+from reskill_rl.envs.registration import TASKS, env_class, register_envs
+from reskill_rl.modules import SkillModel, check_state_size
+
+_DETERMINISTIC = (ExplorationType.DETERMINISTIC, ExplorationType.MODE, ExplorationType.MEAN)
+_BOOL_KEYS = (keys.VALID, "done", "terminated", "truncated", keys.SUCCESS)
+
+
+class SkillEnv(EnvBase):
+    """``num_envs`` copies of a reskill task, stepped one skill at a time.
+
+    Args:
+        env_id: a registered task id, e.g. ``"reskill/SlipperyPush-v0"``.
+        skill_model: a trained :class:`~reskill_rl.modules.SkillModel` of the task's state size;
+            it is put in eval mode and frozen.
+        residual: the low-level policy; ``None`` executes the decoded actions unchanged. When the
+            env is registered with a collector whose policy has a ``residual`` attribute (see
+            :class:`~reskill_rl.agent.policy.ReSkillPolicy`), that one is used, so a worker
+            always runs the weights the collector last synced.
+        num_envs: sub-envs, stepped in turn in this process; decoder and residual run batched.
+        seed: sub-env ``i`` is reset with ``seed + i`` the first time, then draws from its own RNG.
+        record_frames: render sub-env 0 after every inner step into :attr:`frames` (uint8
+            ``[frame_size, frame_size, 3]``).
+        **overrides: ``horizon`` and the task's parameters, as for :func:`reskill_rl.envs.make_env`.
+    """
+
+    def __init__(
+        self,
+        env_id: str,
+        skill_model: SkillModel,
+        residual: ResidualPolicy | None = None,
+        *,
+        num_envs: int = 1,
+        seed: int | None = None,
+        record_frames: bool = False,
+        frame_size: int = 480,
+        **overrides: Any,
+    ) -> None:
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+        super().__init__(batch_size=torch.Size([num_envs]), device="cpu")
+        register_envs()
+        task = env_class(env_id)
+        horizon = overrides.pop("horizon", None)
+        horizon = TASKS[env_id][1] if horizon is None else HORIZON.validate("horizon", horizon)
+        resolve(task.params, overrides, env_id)
+        check_state_size(skill_model, task.layout.state_dim, env_id)
+        self.env_id, self.episode_steps, self.num_envs = env_id, horizon, num_envs
+        self.skill_model = skill_model.eval().requires_grad_(False)
+        self.horizon = int(skill_model.horizon)
+        self.state_dim, self.z_dim, self.action_dim = task.layout.state_dim, skill_model.z_dim, skill_model.action_dim
+        self._own_residual = residual
+        self.record_frames = record_frames
+        self.frames: list[np.ndarray] = []
+        render = dict(render_mode="rgb_array", width=frame_size, height=frame_size) if record_frames else {}
+        self.envs = [
+            gym.make(env_id, max_episode_steps=horizon, disable_env_checker=True, **render, **overrides)
+            for _ in range(num_envs)
+        ]
+        self.env_steps = 0
+        """Inner env steps taken by this env since it was made (all sub-envs)."""
+        self._seed = seed
+        self._seeded = np.zeros(num_envs, dtype=bool)
+        self._state = torch.zeros(num_envs, self.state_dim)
+        self._episode_reward = torch.zeros(num_envs, 1)
+        self._make_specs()
+
+    # -- specs ---------------------------------------------------------------------------------
+    def _make_specs(self) -> None:
+        n, h, s, z, a = self.num_envs, self.horizon, self.state_dim, self.z_dim, self.action_dim
+        flag = lambda *shape: Categorical(2, shape=shape, dtype=torch.bool)  # noqa: E731
+        inner = Composite(
+            {
+                keys.STATE: Unbounded((n, h, s)),
+                keys.NEXT_STATE: Unbounded((n, h, s)),
+                keys.SKILL_Z: Unbounded((n, h, z)),
+                keys.DECODED_ACTION: Bounded(-1.0, 1.0, (n, h, a)),
+                keys.NEXT_DECODED_ACTION: Bounded(-1.0, 1.0, (n, h, a)),
+                keys.RESIDUAL: Unbounded((n, h, a)),
+                keys.RESIDUAL_LOG_PROB: Unbounded((n, h)),
+                keys.RESIDUAL_WEIGHT: Unbounded((n, h, 1)),
+                keys.ACTION: Bounded(-1.0, 1.0, (n, h, a)),
+                "reward": Unbounded((n, h, 1)),
+                **{key: flag(n, h, 1) for key in _BOOL_KEYS},
+            },
+            shape=(n, h),
+        )
+        self.observation_spec = Composite(
+            {
+                keys.STATE: Unbounded((n, s)),
+                keys.SUCCESS: flag(n, 1),
+                keys.EPISODE_REWARD: Unbounded((n, 1)),
+                keys.SKILL_LEN: Unbounded((n, 1)),
+                keys.INNER: inner,
+            },
+            shape=(n,),
+        )
+        self.action_spec = Composite({keys.HL_ACTION: Unbounded((n, z))}, shape=(n,))
+        self.reward_spec = Composite({"reward": Unbounded((n, 1))}, shape=(n,))
+        self.done_spec = Composite({key: flag(n, 1) for key in ("done", "terminated", "truncated")}, shape=(n,))
+
+    # -- the residual in use -------------------------------------------------------------------
+    @property
+    def residual(self) -> ResidualPolicy | None:
+        """The collector policy's ``residual`` when registered with one, else the constructor's."""
+        collector = self.collector
+        policy = getattr(collector, "policy", None) if collector is not None else None
+        residual = getattr(policy, "residual", None)
+        return residual if isinstance(residual, ResidualPolicy) else self._own_residual
+
+    # -- EnvBase -------------------------------------------------------------------------------
+    def _set_seed(self, seed: int | None) -> None:
+        self._seed = seed
+        self._seeded[:] = False
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = None if tensordict is None else tensordict.get("_reset", None)
+        which = range(self.num_envs) if mask is None else mask.reshape(-1).nonzero().flatten().tolist()
+        for i in which:
+            seed = None
+            if not self._seeded[i] and self._seed is not None:
+                seed = int(self._seed) + i
+            self._seeded[i] = True
+            obs, _ = self.envs[i].reset(seed=seed)
+            self._state[i] = torch.from_numpy(_flat_state(obs))
+            self._episode_reward[i] = 0.0
+            if i == 0 and self.record_frames:
+                self.frames.append(self.envs[0].render())
+        out = self.observation_spec.zero()
+        out.set(keys.STATE, self._state.clone())
+        out.set(keys.EPISODE_REWARD, self._episode_reward.clone())
+        out.update(self.done_spec.zero())
+        return out
+
+    @torch.no_grad()
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        g = tensordict.get(keys.HL_ACTION)
+        if g.shape != (self.num_envs, self.z_dim):
+            raise ValueError(f"SkillEnv expects {keys.HL_ACTION!r} of shape {(self.num_envs, self.z_dim)}, got {tuple(g.shape)}")
+        n, h_max = self.num_envs, self.horizon
+        residual = self.residual
+        deterministic = exploration_type() in _DETERMINISTIC
+        weight = residual.gate.weight() if residual is not None else 0.0
+
+        state = self._state.clone()
+        z = self.skill_model.prior.inverse(g.float(), state)
+        decoded = self.skill_model.decoder(z, state)
+        inner = self.observation_spec[keys.INNER].zero()
+        rec = {key: inner.get(key) for key in inner.keys()}
+        rec[keys.SKILL_Z][:] = z.unsqueeze(1)
+        rec[keys.RESIDUAL_WEIGHT].fill_(weight)
+        next_state_np = state.numpy().copy()
+        reward_np = np.zeros(n, dtype=np.float32)
+        flags_np = np.zeros((n, 3), dtype=bool)  # terminated, truncated, success
+        alive = np.ones(n, dtype=bool)
+        for t in range(h_max):
+            if residual is not None:
+                delta, log_prob = residual.sample(state, z, decoded, deterministic)
+                action = (decoded + weight * delta).clamp(-1.0, 1.0)
+                rec[keys.RESIDUAL][:, t] = delta
+                rec[keys.RESIDUAL_LOG_PROB][:, t] = log_prob
+            else:
+                action = decoded
+            action_np = action.numpy()
+            reward_np[:] = 0.0
+            for i in np.flatnonzero(alive):
+                obs, reward, terminated, truncated, info = self.envs[i].step(action_np[i])
+                next_state_np[i] = _flat_state(obs)
+                reward_np[i] = reward
+                flags_np[i] = terminated, truncated, bool(info.get(keys.SUCCESS, False))
+                if i == 0 and self.record_frames:
+                    self.frames.append(self.envs[0].render())
+            next_state = torch.from_numpy(next_state_np.copy())
+            next_decoded = self.skill_model.decoder(z, next_state)
+            valid = torch.from_numpy(alive.copy()).unsqueeze(-1)
+            rec[keys.STATE][:, t] = state
+            rec[keys.NEXT_STATE][:, t] = next_state
+            rec[keys.DECODED_ACTION][:, t] = decoded
+            rec[keys.NEXT_DECODED_ACTION][:, t] = next_decoded
+            rec[keys.ACTION][:, t] = action
+            rec["reward"][:, t, 0] = torch.from_numpy(reward_np)
+            rec[keys.VALID][:, t] = valid
+            flags = torch.from_numpy(flags_np.copy())
+            rec["terminated"][:, t, 0] = flags[:, 0]
+            rec["truncated"][:, t, 0] = flags[:, 1]
+            rec[keys.SUCCESS][:, t, 0] = flags[:, 2]
+            rec["done"][:, t, 0] = flags[:, 0] | flags[:, 1] | ~valid[:, 0]
+            self.env_steps += int(alive.sum())
+            alive &= ~(flags_np[:, 0] | flags_np[:, 1])
+            state, decoded = next_state, next_decoded
+            if not alive.any():
+                break
+        rec["done"][:, t + 1 :] = True  # steps never taken (all sub-envs ended early)
+
+        valid = rec[keys.VALID]
+        reward = rec["reward"].sum(1)
+        self._state = state
+        self._episode_reward += reward
+        last = valid.squeeze(-1).sum(1) - 1  # index of each sub-env's last inner step
+        rows = torch.arange(n)
+        out = TensorDict(
+            {
+                keys.STATE: state.clone(),
+                "reward": reward,
+                "terminated": rec["terminated"][rows, last],
+                "truncated": rec["truncated"][rows, last],
+                keys.SUCCESS: rec[keys.SUCCESS][rows, last],
+                keys.EPISODE_REWARD: self._episode_reward.clone(),
+                keys.SKILL_LEN: valid.sum(1).float(),
+                keys.INNER: inner,
+            },
+            batch_size=self.batch_size,
+        )
+        out.set("done", out.get("terminated") | out.get("truncated"))
+        return out
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        for env in getattr(self, "envs", []):
+            env.close()
+        super().close(raise_if_closed=raise_if_closed)
+
+
+def _flat_state(obs: dict[str, np.ndarray]) -> np.ndarray:
+    """``observation`` followed by ``desired_goal``, float32 ``[S]`` (the layout of ``make_env``)."""
+    return np.concatenate([obs[keys.OBSERVATION], obs[keys.DESIRED_GOAL]]).astype(np.float32)

@@ -1,0 +1,64 @@
+"""Learning curves of ReSkill runs: success rate against env steps, mean and range over seeds."""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+METRICS = "metrics.csv"
+
+
+def read_metrics(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """``run_dir/metrics.csv`` as columns (``env_steps``, ``success_rate``, ``episode_return``,
+    ``residual_weight``, ...); ``FileNotFoundError`` naming the file if it is missing."""
+    path = Path(run_dir) / METRICS
+    if not path.is_file():
+        raise FileNotFoundError(f"no {METRICS} in {run_dir}: is it a ReSkill run folder?")
+    with path.open() as handle:
+        rows = list(csv.DictReader(handle))
+    if not rows:
+        raise ValueError(f"{path} has no evaluations yet")
+    return {key: np.array([float(row[key]) for row in rows]) for key in rows[0]}
+
+
+def plot_learning_curves(
+    runs: Mapping[str, Sequence[str | Path]], out: str | Path, title: str = "", target: float | None = None
+) -> Path:
+    """One curve per label: the mean success rate over its run folders (one per seed), the band
+    between the lowest and highest seed, and the residual weight ``w`` of the first run (dotted,
+    right axis). Runs are compared on the env steps they share. Returns the PNG's path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    weight_ax = ax.twinx()
+    for label, dirs in runs.items():
+        metrics = [read_metrics(d) for d in dirs]
+        length = min(len(m["env_steps"]) for m in metrics)
+        steps = metrics[0]["env_steps"][:length]
+        success = np.stack([m["success_rate"][:length] for m in metrics])
+        (line,) = ax.plot(steps, success.mean(0), label=f"{label} ({len(dirs)} seed{'s' if len(dirs) > 1 else ''})")
+        if len(dirs) > 1:
+            ax.fill_between(steps, success.min(0), success.max(0), color=line.get_color(), alpha=0.2)
+        weight_ax.plot(steps, metrics[0]["residual_weight"][:length], ":", color=line.get_color(), alpha=0.6)
+    if target is not None:
+        ax.axhline(target, color="grey", lw=0.8, ls="--")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("success rate (deterministic policy)")
+    ax.set_ylim(-0.02, 1.02)
+    weight_ax.set_ylabel("residual weight w (dotted)")
+    weight_ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left")
+    ax.set_title(title)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out

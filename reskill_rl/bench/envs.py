@@ -1,0 +1,77 @@
+"""Stages ``env_raw`` and ``env_torchrl``: the task's simulator step, raw and through TorchRL."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from reskill_rl.bench.timing import Rates, result_row, rounds, timed
+from reskill_rl.envs.registration import register_envs
+
+TASK = "reskill/SlipperyPush-v0"
+"""The task every env stage steps (the ReSkill agent's first target task)."""
+
+REFERENCE = "FetchPush-v4"
+"""gymnasium-robotics' own Fetch task: the simulator speed a user already knows."""
+
+CHUNK_STEPS = 500
+"""Env steps per timed chunk (about 0.4 s at raw speed)."""
+
+
+class RawStepper:
+    """One ``gymnasium.make(env_id)`` env stepped with seeded uniform random actions in ``[-1, 1]^4``
+    and reset at its time limit (resets included, as in real use)."""
+
+    def __init__(self, env_id: str, seed: int = 0) -> None:
+        if env_id == REFERENCE:
+            import gymnasium_robotics
+
+            gym.register_envs(gymnasium_robotics)
+        else:
+            register_envs()
+        self.env = gym.make(env_id)
+        self.env.reset(seed=seed)
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, steps: int = CHUNK_STEPS) -> float:
+        """Take ``steps`` steps; returns the seconds they took (drawing the actions excluded)."""
+        actions = self.rng.uniform(-1.0, 1.0, size=(steps, 4)).astype(np.float32)
+        _, seconds = timed(lambda: self._run(actions))
+        return seconds
+
+    def _run(self, actions: np.ndarray) -> None:
+        for action in actions:
+            _, _, terminated, truncated, _ = self.env.step(action)
+            if terminated or truncated:
+                self.env.reset()
+
+
+def bench_env_raw(budget_s: float, min_rounds: int = 3) -> dict[str, dict]:
+    """``TASK``'s raw gymnasium step vs ``REFERENCE``'s, in alternating chunks of random actions."""
+    ours, reference = RawStepper(TASK), RawStepper(REFERENCE)
+    ours(), reference()  # warm-up
+    subject, baseline = Rates(), Rates()
+    for _ in rounds(budget_s, min_rounds):
+        subject.add(CHUNK_STEPS, ours())
+        baseline.add(CHUNK_STEPS, reference())
+    return {"env_raw": result_row(subject, baseline, f"{REFERENCE}, raw", env=TASK)}
+
+
+def bench_env_torchrl(budget_s: float, min_rounds: int = 3) -> dict[str, dict]:
+    """``make_env(TASK).rollout`` (random actions from the spec, auto-reset) vs the raw step."""
+    from reskill_rl.envs import make_env
+
+    env = make_env(TASK, seed=0)
+    raw = RawStepper(TASK)
+
+    def rollout() -> float:
+        _, seconds = timed(lambda: env.rollout(CHUNK_STEPS, break_when_any_done=False))
+        return seconds
+
+    rollout(), raw()  # warm-up
+    subject, baseline = Rates(), Rates()
+    for _ in rounds(budget_s, min_rounds):
+        subject.add(CHUNK_STEPS, rollout())
+        baseline.add(CHUNK_STEPS, raw())
+    env.close()
+    return {"env_torchrl": result_row(subject, baseline, "env_raw", env=TASK)}

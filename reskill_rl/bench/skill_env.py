@@ -1,0 +1,121 @@
+"""Stage ``skill_env``: skill env rollouts (prior inverse, decoder, residual, bookkeeping) in env steps/s.
+
+Two baselines, both measured in the same rounds: the raw step with random actions (the issue's
+``env_raw``), and the raw step replaying exactly the actions the skill env executed. Skills push
+the block and make contacts, so the simulator itself is slower on them than on random actions;
+only the second ratio isolates the cost of the decoder, the residual and the bookkeeping.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from tensordict import TensorDictBase
+
+from reskill_rl import keys
+from reskill_rl.bench.envs import TASK, RawStepper
+from reskill_rl.bench.timing import Rates, paired_ratio, result_row, rounds, timed
+
+NUM_ENVS = (8, 1)
+"""Sub-envs per skill env; 8 (first, the headline row) is what the trainer uses."""
+
+CHUNK_STEPS = 800
+"""Env steps per timed skill-env chunk (all sub-envs), rounded down to whole skills."""
+
+SEED = 0
+
+
+def make_skill_env(num_envs: int, seed: int = SEED):
+    """A ``SkillEnv`` on ``TASK`` with the shipped block skills and a fresh residual policy."""
+    from reskill_rl.agent.gate import ResidualGate
+    from reskill_rl.agent.networks import GaussianHead, ResidualPolicy
+    from reskill_rl.agent.skill_env import SkillEnv
+    from reskill_rl.shipped import load_shipped_skills
+
+    model, _ = load_shipped_skills("block")
+    head = GaussianHead(model.normalizer, model.z_dim + model.action_dim, model.action_dim)
+    residual = ResidualPolicy(head, ResidualGate())
+    return SkillEnv(TASK, model, residual, num_envs=num_envs, seed=seed)
+
+
+class SkillReplay:
+    """Plain gymnasium envs that repeat a ``SkillEnv``'s episodes, sub-env by sub-env.
+
+    Sub-env ``i`` of a skill env made with ``seed`` is reset with ``seed + i`` the first time and
+    then from its own RNG; ``rollout`` resets every sub-env at its start and after each done skill
+    but the last, so replaying the same resets and actions repeats the same trajectories.
+    """
+
+    def __init__(self, num_envs: int, seed: int = SEED) -> None:
+        self.envs = [gym.make(TASK, disable_env_checker=True) for _ in range(num_envs)]
+        self.seed = seed
+        self.first = True
+        self.exact = True
+        """Whether every replay so far ended in the skill env's own last state."""
+
+    def __call__(self, rollout: TensorDictBase) -> tuple[int, float]:
+        """Replay a rollout of batch ``[N, K]`` (``K`` skills); returns (env steps, seconds)."""
+        inner = rollout["next", keys.INNER]
+        actions = inner[keys.ACTION].numpy()  # [N, K, H, A]
+        valid = inner[keys.VALID][..., 0].numpy()  # [N, K, H]
+        done = rollout["next", "done"][..., 0].numpy()  # [N, K]
+        last_states, seconds = timed(lambda: [self._replay_env(i, actions[i], valid[i], done[i]) for i in range(len(self.envs))])
+        self.first = False
+        expected = rollout["next", keys.STATE][:, -1].numpy()
+        self.exact &= bool(np.allclose(np.stack(last_states), expected, atol=1e-5))
+        return int(valid.sum()), seconds
+
+    def _replay_env(self, i: int, actions: np.ndarray, valid: np.ndarray, done: np.ndarray) -> np.ndarray:
+        """Sub-env ``i``'s part: ``actions [K, H, A]`` where ``valid [K, H]``; its last flat state ``[S]``."""
+        env = self.envs[i]
+        obs, _ = env.reset(seed=self.seed + i if self.first else None)
+        for k in range(len(actions)):
+            for action in actions[k][valid[k]]:
+                obs, *_ = env.step(action)
+            if done[k] and k < len(actions) - 1:
+                obs, _ = env.reset()
+        return np.concatenate([obs[keys.OBSERVATION], obs[keys.DESIRED_GOAL]]).astype(np.float32)
+
+
+def bench_skill_env(budget_s: float, min_rounds: int = 3, num_envs: tuple[int, ...] = NUM_ENVS) -> dict[str, dict]:
+    """Rows ``skill_env`` (the first of ``num_envs``) and ``skill_env[num_envs=n]`` (the others),
+    each given an equal share of ``budget_s``."""
+    rows = {}
+    for index, n in enumerate(num_envs):
+        name = "skill_env" if index == 0 else f"skill_env[num_envs={n}]"
+        rows[name] = measure_skill_env(budget_s / len(num_envs), n, min_rounds)
+    return rows
+
+
+def measure_skill_env(budget_s: float, num_envs: int, min_rounds: int = 3) -> dict:
+    """Rollouts of random ``g`` (sampled from the action spec) on a ``num_envs`` skill env, counted
+    in inner env steps, alternating with the raw step on random actions and on the same actions."""
+    env = make_skill_env(num_envs)
+    replay, raw = SkillReplay(num_envs), RawStepper(TASK)
+    skills = max(1, CHUNK_STEPS // (env.horizon * num_envs))
+
+    def rollout() -> tuple[TensorDictBase, int, float]:
+        before = env.env_steps
+        td, seconds = timed(lambda: env.rollout(skills, break_when_any_done=False))
+        return td, env.env_steps - before, seconds
+
+    td, _, _ = rollout()  # warm-up, replayed too so that the replay stays in step
+    replay(td), raw()
+    subject, same, random = Rates(), Rates(), Rates()
+    for _ in rounds(budget_s, min_rounds):
+        td, steps, seconds = rollout()
+        subject.add(steps, seconds)
+        same.add(*replay(td))
+        random.add(steps, raw(steps))
+    env.close()
+    return result_row(
+        subject,
+        random,
+        "env_raw (random actions)",
+        num_envs=num_envs,
+        skills_per_chunk=skills,
+        same_actions_steps_per_s=same.median,
+        ratio_same_actions=paired_ratio(subject, same),
+        replay_exact=replay.exact,
+    )
+

@@ -1,0 +1,174 @@
+"""``ReSkillConfig``: everything a ReSkill training run depends on, and the per-task recipes.
+
+Defaults are the paper's (appendix B): SpinningUp-style PPO at both levels, clip 0.2, policy lr
+3e-4, gamma 0.99, the gate's ``C = 10k`` and ``k = 3e-4``. Each task's recipe is a yaml in
+``reskill_rl/recipes/`` (shipped with the package, so ``reskill train --task`` works from any
+install); ``reskill_rl/recipes/reference.yaml`` holds the reference code's values
+(``shared/reference/original-reskill.md`` section 6) as an overlay.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+RECIPES_DIR = Path(__file__).resolve().parents[1] / "recipes"
+TASK_IDS = {
+    "slippery_push": "reskill/SlipperyPush-v0",
+    "table_cleanup": "reskill/TableCleanup-v0",
+    "pyramid_stack": "reskill/PyramidStack-v0",
+    "complex_hook": "reskill/ComplexHook-v0",
+}
+"""Task name of ``reskill train --task`` -> gymnasium id."""
+
+
+@dataclass
+class PPOConfig:
+    """One level's PPO (TorchRL ``ClipPPOLoss`` + ``GAE``) and its networks.
+
+    Attributes:
+        lr, critic_lr: Adam learning rates of the actor and the critic (SpinningUp: 3e-4, 1e-3).
+        clip_epsilon, gamma, gae_lambda: PPO clip ratio; discount per env step (see
+            ``ReSkillConfig.hl_discount``); GAE lambda.
+        epochs, minibatches: passes over each batch, and minibatches per pass.
+        entropy_coeff, critic_coeff, max_grad_norm: loss weights and gradient clipping.
+        hidden, activation: actor and critic MLPs (SpinningUp: (64, 64), tanh).
+        init_log_std, std_range: the Gaussian's state-independent log-std and its clamp range.
+    """
+
+    lr: float = 3e-4
+    critic_lr: float = 1e-3
+    clip_epsilon: float = 0.2
+    gamma: float = 0.99
+    gae_lambda: float = 0.97
+    epochs: int = 10
+    minibatches: int = 4
+    entropy_coeff: float = 0.0
+    critic_coeff: float = 1.0
+    max_grad_norm: float = 0.5
+    hidden: list[int] = field(default_factory=lambda: [64, 64])
+    activation: str = "tanh"
+    init_log_std: float = -0.5
+    std_range: list[float] = field(default_factory=lambda: [0.2, 1.0])
+
+    def __post_init__(self):
+        if not (self.lr > 0 and self.critic_lr > 0 and 0 < self.clip_epsilon and 0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1):
+            raise ValueError(f"bad PPO config: lr, critic_lr, clip_epsilon > 0; gamma in (0, 1]; gae_lambda in [0, 1]; got {asdict(self)}")
+        if self.epochs < 1 or self.minibatches < 1:
+            raise ValueError(f"bad PPO config: epochs and minibatches must be >= 1, got {self.epochs}, {self.minibatches}")
+
+
+@dataclass
+class ReSkillConfig:
+    """A ReSkill run: task, budget, collection, gate, both PPOs, evaluation and checkpoints.
+
+    Attributes:
+        task: a key of :data:`TASK_IDS`. env: task overrides (``horizon``, ``friction``, ...).
+        skills: a skill checkpoint; ``None`` uses the shipped model of the task's family.
+        env_steps: training budget in env (inner) steps. seed: seeds torch and the envs.
+        num_envs: sub-envs of the skill env (stepped in one process, decoded in one batch).
+        workers: collector processes; 1 collects in the training process.
+        skills_per_batch: skills per collection batch over all envs (x H env steps).
+        residual: ``False`` is the "ReSkill, no residual" ablation (gate at 0, no residual PPO).
+        gate_center, gate_rate: ``C`` and ``k`` of Eq. 4.
+        hl_discount: ``"env_step"`` discounts a skill by ``gamma ** skill_len`` (TorchRL's
+            ``steps_to_next_obs``), ``"skill"`` by ``gamma`` (the reference).
+        hl, ll: :class:`PPOConfig` of the high-level and the residual policy.
+        eval_every, eval_episodes: evaluate the deterministic policy every so many env steps on
+            the same ``eval_episodes`` seeded episodes (seeds apart from training's).
+        checkpoint_every: env steps between checkpoints (one is always written at the end).
+    """
+
+    task: str = "slippery_push"
+    env: dict[str, Any] = field(default_factory=dict)
+    skills: str | None = None
+    env_steps: int = 2_000_000
+    seed: int = 0
+    num_envs: int = 8
+    workers: int = 1
+    skills_per_batch: int = 400
+    residual: bool = True
+    gate_center: float = 10_000.0
+    gate_rate: float = 3e-4
+    hl_discount: str = "env_step"
+    hl: PPOConfig = field(default_factory=PPOConfig)
+    ll: PPOConfig = field(default_factory=PPOConfig)
+    eval_every: int = 20_000
+    eval_episodes: int = 20
+    checkpoint_every: int = 50_000
+
+    def __post_init__(self):
+        if isinstance(self.hl, dict):
+            self.hl = _from_dict(PPOConfig, self.hl, "hl")
+        if isinstance(self.ll, dict):
+            self.ll = _from_dict(PPOConfig, self.ll, "ll")
+        if self.task not in TASK_IDS:
+            raise ValueError(f"unknown task {self.task!r}; tasks: {', '.join(TASK_IDS)}")
+        if self.hl_discount not in ("env_step", "skill"):
+            raise ValueError(f"hl_discount must be 'env_step' or 'skill', got {self.hl_discount!r}")
+        positive = ("env_steps", "num_envs", "workers", "skills_per_batch", "eval_every", "eval_episodes", "checkpoint_every")
+        bad = [name for name in positive if not isinstance(getattr(self, name), int) or getattr(self, name) < 1]
+        if bad:
+            raise ValueError(f"{', '.join(bad)} must be integers >= 1; got {[getattr(self, name) for name in bad]}")
+        if self.skills_per_batch % (self.num_envs * self.workers):
+            raise ValueError(
+                f"skills_per_batch ({self.skills_per_batch}) must be a multiple of num_envs x workers "
+                f"({self.num_envs} x {self.workers})"
+            )
+
+    @property
+    def env_id(self) -> str:
+        return TASK_IDS[self.task]
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], source: str = "config") -> ReSkillConfig:
+        return _from_dict(cls, values, source)
+
+    @classmethod
+    def for_task(cls, task: str, overlays: tuple[str | Path, ...] = (), **overrides: Any) -> ReSkillConfig:
+        """The task's shipped recipe, then each yaml of ``overlays``, then ``overrides``.
+
+        Nested sections merge key by key, e.g. ``overrides={"hl": {"lr": 1e-4}}`` changes only
+        the high-level learning rate.
+        """
+        if task not in TASK_IDS:
+            raise ValueError(f"unknown task {task!r}; tasks: {', '.join(TASK_IDS)}")
+        values: dict[str, Any] = {}
+        for path in (RECIPES_DIR / f"{task}.yaml", *overlays):
+            _merge(values, read_yaml(path))
+        _merge(values, overrides)
+        values["task"] = task
+        return cls.from_dict(values, source=f"the {task} recipe")
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    """A yaml mapping; ``ValueError`` naming the file when it is missing, malformed or not a mapping."""
+    try:
+        values = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError) as error:
+        raise ValueError(f"cannot read the config {path}: {error}") from error
+    if not isinstance(values, dict):
+        raise ValueError(f"the config {path} must be a mapping of settings, got {type(values).__name__}")
+    return values
+
+
+def _merge(into: dict[str, Any], values: dict[str, Any]) -> None:
+    for key, value in values.items():
+        if isinstance(value, dict) and isinstance(into.get(key), dict):
+            _merge(into[key], value)
+        else:
+            into[key] = value
+
+
+def _from_dict(cls, values: dict[str, Any], source: str):
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ValueError(f"{source}: unknown settings {unknown}; known: {sorted(known)}")
+    return cls(**values)

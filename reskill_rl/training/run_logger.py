@@ -1,0 +1,39 @@
+"""``RunLogger``: TorchRL's CSV logger (always) or its offline wandb logger, plus one ``metrics.csv``."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+
+class RunLogger:
+    """Scalars go to TorchRL's logger (``logs/`` for CSV, or an offline wandb run in the run folder);
+    :meth:`row` appends one row to ``metrics_name`` (header from the first row's keys)."""
+
+    def __init__(self, out: Path, backend: str, exp_name: str, metrics_name: str = "metrics.csv"):
+        from torchrl.record.loggers import CSVLogger, WandbLogger
+
+        if backend == "wandb":
+            self.logger = WandbLogger(exp_name=exp_name, offline=True, save_dir=str(out), project="reskill_rl")
+        elif backend == "csv":
+            self.logger = CSVLogger(exp_name=exp_name, log_dir=str(out / "logs"))
+        else:
+            raise ValueError(f"logger must be 'csv' or 'wandb', got {backend!r}")
+        self.path = out / metrics_name
+
+    def scalars(self, values: dict[str, float], step: int) -> None:
+        for name, value in values.items():
+            self.logger.log_scalar(name, value, step=step)
+
+    def row(self, values: dict[str, float]) -> None:
+        new = not self.path.exists()
+        with self.path.open("a", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(values))
+            if new:
+                writer.writeheader()
+            writer.writerow(values)
+
+    def close(self) -> None:
+        experiment = getattr(self.logger, "experiment", None)
+        if hasattr(experiment, "finish"):
+            experiment.finish()

@@ -1,0 +1,178 @@
+"""The ReSkill agent: skill env, gate, the two batches, weight sync, resume, and learning."""
+
+import json
+import math
+
+import pytest
+import torch
+from torchrl.envs.utils import ExplorationType, check_env_specs, set_exploration_type
+
+from reskill_rl import keys
+from reskill_rl.agent.batches import high_level_batch, low_level_batch, valid_steps
+from reskill_rl.agent.gate import ResidualGate
+from reskill_rl.agent.networks import GaussianHead, ResidualPolicy
+from reskill_rl.agent.skill_env import SkillEnv
+from reskill_rl.shipped import load_shipped_skills
+from reskill_rl.training.reskill import Agent, make_collector, read_checkpoint, train_reskill
+from reskill_rl.training.reskill_config import ReSkillConfig
+
+PUSH = "reskill/SlipperyPush-v0"
+
+
+@pytest.fixture(scope="module")
+def block_skills():
+    return load_shipped_skills("block")[0]
+
+
+def residual_policy(model, enabled=True, center=10_000.0):
+    head = GaussianHead(model.normalizer, model.z_dim + model.action_dim, model.action_dim)
+    return ResidualPolicy(head, ResidualGate(center=center, enabled=enabled))
+
+
+def test_gate_follows_the_logistic_formula():
+    gate = ResidualGate(center=10_000, rate=3e-4)
+    for x in (0, 5_000, 10_000, 20_000, 50_000):
+        gate.set_env_steps(x)
+        assert gate.weight() == pytest.approx(1 / (1 + math.exp(-3e-4 * (x - 10_000))))
+    assert gate.weight(10_000) == pytest.approx(0.5)
+    assert ResidualGate(enabled=False).weight(1e9) == 0.0
+    with pytest.raises(ValueError, match="rate"):
+        ResidualGate(rate=0.0)
+
+
+def test_skill_env_specs_and_the_summed_reward(block_skills):
+    # a generous success radius on a normal table, so that some inner steps are rewarded
+    env = SkillEnv(PUSH, block_skills, residual_policy(block_skills), num_envs=2, seed=0,
+                   friction=1.0, distance_threshold=0.3)
+    check_env_specs(env)
+    rollout = env.rollout(6, break_when_any_done=False)
+    inner = rollout["next", keys.INNER]
+    assert inner.batch_size == torch.Size([2, 6, 10])
+    assert inner["reward"].sum() > 0
+    torch.testing.assert_close(rollout["next", "reward"], inner["reward"].sum(-2))
+    # the residual weight was the gate's, the executed action is the clipped sum
+    w = env.residual.gate.weight()
+    expected = (inner[keys.DECODED_ACTION] + w * inner[keys.RESIDUAL]).clamp(-1, 1)
+    torch.testing.assert_close(inner[keys.ACTION], expected)
+    # inner states chain: each step's next state is the following step's state
+    torch.testing.assert_close(inner[keys.NEXT_STATE][:, :, :-1], inner[keys.STATE][:, :, 1:])
+
+
+def test_a_skill_stops_when_the_episode_ends(block_skills):
+    env = SkillEnv(PUSH, block_skills, residual_policy(block_skills), num_envs=2, seed=1, horizon=15)
+    rollout = env.rollout(4, break_when_any_done=False)
+    assert rollout["next", keys.SKILL_LEN].squeeze(-1).tolist() == [[10, 5, 10, 5]] * 2
+    assert rollout["next", "done"].squeeze(-1).tolist() == [[False, True, False, True]] * 2
+    valid = rollout["next", keys.INNER, keys.VALID].squeeze(-1)
+    assert valid[:, 1].sum(-1).tolist() == [5, 5]
+    assert rollout["next", keys.INNER, "reward"][:, 1, 5:].abs().sum() == 0
+    assert rollout["next", keys.INNER, "done"][:, 1, 4:].all()  # the last taken step and those after it
+    # the episode is 15 env steps: 10 + 5
+    assert int(valid[:, :2].sum()) == 2 * 15
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_without_residual_the_executed_actions_are_the_decoded_ones(block_skills, enabled):
+    # enabled at a gate centre far in the future gives w ~ 0; disabled gives w = 0 exactly
+    residual = residual_policy(block_skills, enabled=enabled, center=1e9)
+    env = SkillEnv(PUSH, block_skills, residual, num_envs=2, seed=2)
+    inner = env.rollout(3)["next", keys.INNER]
+    torch.testing.assert_close(inner[keys.ACTION], inner[keys.DECODED_ACTION])
+    assert inner[keys.RESIDUAL].abs().sum() > 0  # the residual was sampled, only weighted away
+    env_none = SkillEnv(PUSH, block_skills, None, num_envs=1, seed=2)
+    inner = env_none.rollout(2)["next", keys.INNER]
+    torch.testing.assert_close(inner[keys.ACTION], inner[keys.DECODED_ACTION])
+
+
+def test_deterministic_mode_uses_the_means(block_skills):
+    residual = residual_policy(block_skills, center=0.0)
+    residual.gate.set_env_steps(1e6)  # w = 1
+    env = SkillEnv(PUSH, block_skills, residual, num_envs=1, seed=3)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        inner = env.rollout(2)["next", keys.INNER]
+    loc, _ = residual(inner[keys.STATE], inner[keys.SKILL_Z], inner[keys.DECODED_ACTION])
+    torch.testing.assert_close(inner[keys.RESIDUAL], loc)
+
+
+def test_skill_env_rejects_a_wrong_state_size_and_action_shape(block_skills):
+    with pytest.raises(ValueError, match="states of size 22"):
+        SkillEnv("reskill/ComplexHook-v0", block_skills)
+    env = SkillEnv(PUSH, block_skills, num_envs=2)
+    td = env.reset()
+    td[keys.HL_ACTION] = torch.zeros(2, 3)
+    with pytest.raises(ValueError, match="shape"):
+        env._step(td)
+
+
+def tiny_config(**overrides):
+    values = dict(env_steps=400, num_envs=2, skills_per_batch=20, eval_every=200, eval_episodes=2,
+                  checkpoint_every=200, env={"horizon": 50})
+    values.update(overrides)
+    return ReSkillConfig.for_task("slippery_push", **values)
+
+
+def test_both_batches_have_the_documented_keys_and_shapes(block_skills):
+    config = tiny_config()
+    agent = Agent(block_skills, config)
+    collector = make_collector(config, block_skills, agent, total_skills=20)
+    data = next(iter(collector))
+    collector.shutdown()
+    assert data.batch_size == torch.Size([2, 10])  # num_envs x skills per env
+    hl = high_level_batch(data)
+    assert keys.INNER not in hl.keys() and keys.INNER not in hl["next"].keys()
+    for key in (keys.STATE, keys.HL_ACTION, keys.HL_ACTION_LOG_PROB, ("next", keys.STATE), ("next", keys.SKILL_LEN),
+                ("next", "reward"), ("next", "done")):
+        assert key in hl.keys(include_nested=True), key
+    ll = low_level_batch(data)
+    assert ll.batch_size == torch.Size([2, 100])
+    assert ll["next", keys.STATE].shape == (2, 100, 22) and ll[keys.RESIDUAL].shape == (2, 100, 4)
+    # time is contiguous per env: inner steps 0..99 of env 0 are one 50-step episode, then another
+    done = ll["next", "done"][0, :, 0]
+    assert done.nonzero().flatten().tolist() == [49, 99]
+    within = ~done[:-1]
+    torch.testing.assert_close(ll["next", keys.STATE][0, :-1][within], ll[keys.STATE][0, 1:][within])
+    assert valid_steps(ll).batch_size == torch.Size([200])
+    torch.testing.assert_close(ll["next", "reward"].sum(), hl["next", "reward"].sum())
+
+
+def test_residual_weights_reach_the_collector_workers(block_skills):
+    config = tiny_config(workers=2, skills_per_batch=8)
+    agent = Agent(block_skills, config)
+    collector = make_collector(config, block_skills, agent, total_skills=24)
+    batches = iter(collector)
+    try:
+        before = next(batches)["next", keys.INNER, keys.RESIDUAL]
+        with torch.no_grad():  # an "update": the residual's mean becomes +5 everywhere
+            agent.residual.head.mean.net[-1].bias.fill_(5.0)
+        collector.update_policy_weights_()
+        after = next(batches)["next", keys.INNER, keys.RESIDUAL]
+    finally:
+        collector.shutdown()
+    assert before.abs().mean() < 2.0
+    assert (after > 2.0).float().mean() > 0.99
+
+
+def test_training_writes_its_files_and_resume_continues_the_step_count(tmp_path, block_skills):
+    out = tmp_path / "run"
+    summary = train_reskill(tiny_config(), out, progress_bar=False)
+    assert summary["env_steps"] == 400
+    for name in ("config.json", "checkpoint.pt", "metrics.csv", "summary.json"):
+        assert (out / name).is_file(), name
+    header = (out / "metrics.csv").read_text().splitlines()[0].split(",")
+    assert {"env_steps", "success_rate", "episode_return", "residual_weight"} <= set(header)
+    with pytest.raises(FileExistsError):
+        train_reskill(tiny_config(), out, progress_bar=False)
+    resumed = train_reskill(tiny_config(env_steps=800), out, resume=True, progress_bar=False)
+    assert resumed["env_steps"] == 800
+    progress = read_checkpoint(out / "checkpoint.pt")["progress"]
+    assert [row["env_steps"] for row in progress["evaluations"]] == [0, 200, 400, 600, 800]
+    assert json.loads((out / "summary.json").read_text())["env_steps"] == 800
+    with pytest.raises(ValueError, match="differs in"):
+        train_reskill(tiny_config(env_steps=1200, seed=5), out, resume=True, progress_bar=False)
+
+
+def test_a_corrupt_checkpoint_is_reported_with_its_path(tmp_path):
+    path = tmp_path / "checkpoint.pt"
+    path.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match=str(path)):
+        read_checkpoint(path)
