@@ -176,3 +176,25 @@ def test_a_corrupt_checkpoint_is_reported_with_its_path(tmp_path):
     path.write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match=str(path)):
         read_checkpoint(path)
+
+
+def _logged(out, name):
+    import csv
+
+    (path,) = out.glob(f"logs/*/scalars/{name}.csv")
+    return torch.tensor([float(row[1]) for row in csv.reader(path.open())])
+
+
+def test_reskill_learns_a_nearby_goal(tmp_path):
+    """Slippery Push made easy (normal friction, an 8 cm goal, 30-step episodes), 30k env steps:
+    both critics learn to predict returns and the deterministic policy's success rises."""
+    config = ReSkillConfig.for_task("slippery_push", env_steps=30_000, seed=0, num_envs=8, skills_per_batch=160,
+                                    eval_every=5_000, eval_episodes=16,
+                                    env={"horizon": 30, "friction": 1.0, "distance_threshold": 0.08})
+    out = tmp_path / "run"
+    train_reskill(config, out, progress_bar=False)
+    ll_ev, hl_ev = _logged(out, "ll/explained_variance"), _logged(out, "hl/explained_variance")
+    assert ll_ev[:2].mean() < 0.2 and ll_ev[-6:].mean() > 0.45, ll_ev
+    assert hl_ev[-8:].mean() > hl_ev[:2].mean() + 0.1, hl_ev
+    success = torch.tensor([row["success_rate"] for row in read_checkpoint(out / "checkpoint.pt")["progress"]["evaluations"]])
+    assert success[1:].mean() > success[0] + 0.05, success

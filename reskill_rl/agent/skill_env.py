@@ -138,6 +138,10 @@ class SkillEnv(EnvBase):
         self.action_spec = Composite({keys.HL_ACTION: Unbounded((n, z))}, shape=(n,))
         self.reward_spec = Composite({"reward": Unbounded((n, 1))}, shape=(n,))
         self.done_spec = Composite({key: flag(n, 1) for key in ("done", "terminated", "truncated")}, shape=(n,))
+        # zero-filled outputs to clone: Composite.zero() is ~7x slower than a clone (tensordict 0.14
+        # probes for pandas once per field)
+        self._reset_template = self.observation_spec.zero().update(self.done_spec.zero())
+        self._inner_template = self._reset_template.get(keys.INNER)
 
     # -- the residual in use -------------------------------------------------------------------
     @property
@@ -166,10 +170,9 @@ class SkillEnv(EnvBase):
             self._episode_reward[i] = 0.0
             if i == 0 and self.record_frames:
                 self.frames.append(self.envs[0].render())
-        out = self.observation_spec.zero()
+        out = self._reset_template.clone()
         out.set(keys.STATE, self._state.clone())
         out.set(keys.EPISODE_REWARD, self._episode_reward.clone())
-        out.update(self.done_spec.zero())
         return out
 
     @torch.no_grad()
@@ -185,24 +188,24 @@ class SkillEnv(EnvBase):
         state = self._state.clone()
         z = self.skill_model.prior.inverse(g.float(), state)
         decoded = self.skill_model.decoder(z, state)
-        inner = self.observation_spec[keys.INNER].zero()
-        rec = {key: inner.get(key) for key in inner.keys()}
-        rec[keys.SKILL_Z][:] = z.unsqueeze(1)
-        rec[keys.RESIDUAL_WEIGHT].fill_(weight)
+        # per inner step: plain tensors and numpy arrays appended to lists, stacked once per skill
+        steps: dict[str, list] = {key: [] for key in (keys.STATE, keys.NEXT_STATE, keys.DECODED_ACTION,
+                                                      keys.NEXT_DECODED_ACTION, keys.ACTION, keys.RESIDUAL,
+                                                      keys.RESIDUAL_LOG_PROB)}
+        rewards, flags, valids = [], [], []
         next_state_np = state.numpy().copy()
-        reward_np = np.zeros(n, dtype=np.float32)
-        flags_np = np.zeros((n, 3), dtype=bool)  # terminated, truncated, success
         alive = np.ones(n, dtype=bool)
-        for t in range(h_max):
+        for _ in range(h_max):
             if residual is not None:
                 delta, log_prob = residual.sample(state, z, decoded, deterministic)
                 action = (decoded + weight * delta).clamp(-1.0, 1.0)
-                rec[keys.RESIDUAL][:, t] = delta
-                rec[keys.RESIDUAL_LOG_PROB][:, t] = log_prob
+                steps[keys.RESIDUAL].append(delta)
+                steps[keys.RESIDUAL_LOG_PROB].append(log_prob)
             else:
                 action = decoded
             action_np = action.numpy()
-            reward_np[:] = 0.0
+            reward_np = np.zeros(n, dtype=np.float32)
+            flags_np = np.zeros((n, 3), dtype=bool)  # terminated, truncated, success
             for i in np.flatnonzero(alive):
                 obs, reward, terminated, truncated, info = self.envs[i].step(action_np[i])
                 next_state_np[i] = _flat_state(obs)
@@ -212,25 +215,34 @@ class SkillEnv(EnvBase):
                     self.frames.append(self.envs[0].render())
             next_state = torch.from_numpy(next_state_np.copy())
             next_decoded = self.skill_model.decoder(z, next_state)
-            valid = torch.from_numpy(alive.copy()).unsqueeze(-1)
-            rec[keys.STATE][:, t] = state
-            rec[keys.NEXT_STATE][:, t] = next_state
-            rec[keys.DECODED_ACTION][:, t] = decoded
-            rec[keys.NEXT_DECODED_ACTION][:, t] = next_decoded
-            rec[keys.ACTION][:, t] = action
-            rec["reward"][:, t, 0] = torch.from_numpy(reward_np)
-            rec[keys.VALID][:, t] = valid
-            flags = torch.from_numpy(flags_np.copy())
-            rec["terminated"][:, t, 0] = flags[:, 0]
-            rec["truncated"][:, t, 0] = flags[:, 1]
-            rec[keys.SUCCESS][:, t, 0] = flags[:, 2]
-            rec["done"][:, t, 0] = flags[:, 0] | flags[:, 1] | ~valid[:, 0]
+            for key, value in ((keys.STATE, state), (keys.NEXT_STATE, next_state), (keys.DECODED_ACTION, decoded),
+                               (keys.NEXT_DECODED_ACTION, next_decoded), (keys.ACTION, action)):
+                steps[key].append(value)
+            rewards.append(reward_np)
+            flags.append(flags_np)
+            valids.append(alive.copy())
             self.env_steps += int(alive.sum())
             alive &= ~(flags_np[:, 0] | flags_np[:, 1])
             state, decoded = next_state, next_decoded
             if not alive.any():
                 break
-        rec["done"][:, t + 1 :] = True  # steps never taken (all sub-envs ended early)
+        taken = len(valids)
+        inner = self._inner_template.clone()
+        rec = {key: inner.get(key) for key in inner.keys()}
+        for key, values in steps.items():
+            if values:
+                rec[key][:, :taken] = torch.stack(values, dim=1)
+        rec[keys.SKILL_Z][:] = z.unsqueeze(1)
+        rec[keys.RESIDUAL_WEIGHT].fill_(weight)
+        rec["reward"][:, :taken, 0] = torch.from_numpy(np.stack(rewards, axis=1))
+        valid = torch.from_numpy(np.stack(valids, axis=1))
+        flag = torch.from_numpy(np.stack(flags, axis=1))
+        rec[keys.VALID][:, :taken, 0] = valid
+        rec["terminated"][:, :taken, 0] = flag[..., 0]
+        rec["truncated"][:, :taken, 0] = flag[..., 1]
+        rec[keys.SUCCESS][:, :taken, 0] = flag[..., 2]
+        rec["done"][:, :taken, 0] = flag[..., 0] | flag[..., 1] | ~valid
+        rec["done"][:, taken:] = True  # steps never taken (every sub-env ended early)
 
         valid = rec[keys.VALID]
         reward = rec["reward"].sum(1)

@@ -24,6 +24,12 @@ TASK_IDS = {
 }
 """Task name of ``reskill train --task`` -> gymnasium id."""
 
+RESIDUAL_INIT_LOG_STD = -1.6
+"""The residual starts at std 0.2 (the reference: 0.61, clamped to at least 0.2). Measured on
+Slippery Push, seed 0, 150k env steps: with 0.61 the fully gated-in residual's noise wrecked the
+prior's pushes (eval return 7.3 -> 0 at 40k steps, 0.0-0.1 success at 300k); with 0.2 the return
+rose to 17-21 and success to 0.1-0.25 by 150k (docs/agent.md)."""
+
 
 @dataclass
 class PPOConfig:
@@ -76,7 +82,8 @@ class ReSkillConfig:
         gate_center, gate_rate: ``C`` and ``k`` of Eq. 4.
         hl_discount: ``"env_step"`` discounts a skill by ``gamma ** skill_len`` (TorchRL's
             ``steps_to_next_obs``), ``"skill"`` by ``gamma`` (the reference).
-        hl, ll: :class:`PPOConfig` of the high-level and the residual policy.
+        hl, ll: :class:`PPOConfig` of the high-level and the residual policy (the residual starts
+            narrower: :data:`RESIDUAL_INIT_LOG_STD`).
         eval_every, eval_episodes: evaluate the deterministic policy every so many env steps on
             the same ``eval_episodes`` seeded episodes (seeds apart from training's).
         checkpoint_every: env steps between checkpoints (one is always written at the end).
@@ -95,7 +102,7 @@ class ReSkillConfig:
     gate_rate: float = 3e-4
     hl_discount: str = "env_step"
     hl: PPOConfig = field(default_factory=PPOConfig)
-    ll: PPOConfig = field(default_factory=PPOConfig)
+    ll: PPOConfig = field(default_factory=lambda: PPOConfig(init_log_std=RESIDUAL_INIT_LOG_STD, std_range=[0.05, 1.0]))
     eval_every: int = 20_000
     eval_episodes: int = 20
     checkpoint_every: int = 50_000
