@@ -3,9 +3,9 @@
     python benchmarks/learning_curves.py --tasks slippery_push,table_cleanup --seeds 0,1,2 \\
         --env-steps 300000 --parallel 2 --out runs/curves --png docs/images/learning_curves.png
 
-Runs are separate ``reskill train`` processes (``--parallel`` at a time, one torch thread each); a
-run folder that already holds a ``summary.json`` is kept, so a killed sweep continues where it
-stopped. The PNG has one panel per task (mean over seeds, band from the worst to the best seed).
+Runs are separate ``reskill train`` processes (``--parallel`` at a time, one torch thread each). A
+run folder whose ``summary.json`` already has the budget is kept, and one with a checkpoint is
+resumed, so a killed sweep continues where it stopped and a finished one can be extended. The PNG has one panel per task (mean over seeds, band from the worst to the best seed).
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ from pathlib import Path
 
 def run(task: str, seed: int, env_steps: int, out: Path) -> dict:
     folder = out / f"{task}_seed{seed}"
-    if not (folder / "summary.json").is_file():
+    summary = folder / "summary.json"
+    if not summary.is_file() or json.loads(summary.read_text())["env_steps"] < env_steps:
         env = dict(os.environ, OMP_NUM_THREADS="1")
         command = [sys.executable, "-m", "reskill_rl.cli", "train", "--task", task, "--seed", str(seed),
                    "--env-steps", str(env_steps)]

@@ -128,6 +128,8 @@ def _reskill_config(args: argparse.Namespace):
 
 
 def _train(args: argparse.Namespace) -> int:
+    import torch
+
     from reskill_rl.training.reskill import train_reskill
     from reskill_rl.training.reskill_config import ReSkillConfig
 
@@ -147,6 +149,7 @@ def _train(args: argparse.Namespace) -> int:
         if args.task is None or args.out is None:
             raise ValueError("give --task and --out (or --resume DIR)")
         config, out = _reskill_config(args), args.out
+    torch.set_num_threads(1)  # small MLPs: one thread is faster, and two spin against the env workers
     summary = train_reskill(config, out, resume=bool(args.resume), logger=args.logger)
     print(f"{config.task}: success {summary['final_success_rate']:.2f} (best {summary['best_success_rate']:.2f}) "
           f"after {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min")
@@ -161,7 +164,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from reskill_rl.training.reskill import evaluate, load_agent, make_skill_env, record_episode
 
     torch.set_num_threads(1)
-    agent, skill_model, config, progress = load_agent(args.run)
+    agent, skill_model, config, progress = load_agent(args.run_dir)
     env = make_skill_env(config, skill_model, agent.residual, args.seed, num_envs=min(args.episodes, config.num_envs))
     try:
         result = evaluate(env, agent.policy, args.episodes, args.seed)
@@ -277,7 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.set_defaults(run=_train)
 
     evaluate = commands.add_parser("evaluate", help="success rate of a trained ReSkill run, and a video")
-    evaluate.add_argument("run", help="a run folder of reskill train")
+    evaluate.add_argument("run_dir", metavar="RUN", help="a run folder of reskill train")
     evaluate.add_argument("--episodes", type=int, default=50)
     evaluate.add_argument("--seed", type=int, default=2_000_003, help="first episode's seed (apart from training's)")
     evaluate.add_argument("--video", default=None, help="write one episode as a GIF here")

@@ -198,3 +198,20 @@ def test_reskill_learns_a_nearby_goal(tmp_path):
     assert hl_ev[-8:].mean() > hl_ev[:2].mean() + 0.1, hl_ev
     success = torch.tensor([row["success_rate"] for row in read_checkpoint(out / "checkpoint.pt")["progress"]["evaluations"]])
     assert success[1:].mean() > success[0] + 0.05, success
+
+
+def test_the_commands_train_evaluate_and_quickstart(tmp_path, capsys):
+    from reskill_rl.cli import main
+
+    run = tmp_path / "quick"
+    assert main(["quickstart", "--env-steps", "400", "--out", str(run)]) == 0
+    printed = capsys.readouterr().out
+    for name in ("learning_curve.png", "final_policy.gif", "metrics.csv", "summary.json"):
+        assert (run / name).is_file(), name
+        assert name not in ("learning_curve.png", "final_policy.gif") or str(run / name) in printed
+    assert main(["evaluate", str(run), "--episodes", "2", "--video", str(tmp_path / "ep.gif")]) == 0
+    assert "success" in capsys.readouterr().out and (tmp_path / "ep.gif").stat().st_size > 0
+    assert main(["evaluate", str(tmp_path / "nowhere")]) == 2
+    assert "no ReSkill checkpoint" in capsys.readouterr().err
+    assert main(["train", "--task", "slippery_push", "--out", str(run)]) == 2  # refuses to overwrite a run
+    assert "already holds a ReSkill run" in capsys.readouterr().err

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import platform
 import subprocess
@@ -34,15 +35,17 @@ class Plan:
             ``min_rounds`` rounds, and ``train`` at least one training run, so a stage may take longer).
         collect_episodes: episodes per worker in one collection round.
         train_env_steps: env steps of one training run (a multiple of 4,000, one PPO batch).
+        train_all_workers: also train with one collector worker per core (``train[workers=N]``).
     """
 
     seconds: dict[str, float]
     collect_episodes: int
     train_env_steps: int
+    train_all_workers: bool = False
 
     def scaled(self, factor: float) -> Plan:
         """This plan with every stage's seconds multiplied by ``factor``."""
-        return Plan({k: v * factor for k, v in self.seconds.items()}, self.collect_episodes, self.train_env_steps)
+        return dataclasses.replace(self, seconds={k: v * factor for k, v in self.seconds.items()})
 
 
 QUICK = Plan(
@@ -56,6 +59,7 @@ FULL = Plan(
     {"env_raw": 20, "env_torchrl": 20, "skill_env": 90, "collect": 90, "train": 60, "skills_fit": 20},
     collect_episodes=400,
     train_env_steps=12_000,
+    train_all_workers=True,
 )
 """About 6 minutes on 2 cores; at most 10."""
 
@@ -67,9 +71,17 @@ def stage_functions(plan: Plan, min_rounds: int) -> dict[str, Callable[[float], 
         "env_torchrl": lambda budget_s: bench_env_torchrl(budget_s, min_rounds),
         "skill_env": lambda budget_s: bench_skill_env(budget_s, min_rounds),
         "collect": lambda budget_s: bench_collect(budget_s, min_rounds, episodes=plan.collect_episodes),
-        "train": lambda budget_s: bench_train(budget_s, env_steps=plan.train_env_steps),
+        "train": lambda budget_s: _train_rows(budget_s, plan),
         "skills_fit": lambda budget_s: bench_skills_fit(budget_s, min_rounds),
     }
+
+
+def _train_rows(budget_s: float, plan: Plan) -> dict[str, dict]:
+    rows = bench_train(budget_s, env_steps=plan.train_env_steps)
+    cores = os.cpu_count() or 1
+    if plan.train_all_workers and cores > 1:  # worker start-up (seconds) would dominate a quick run
+        rows.update(bench_train(budget_s, env_steps=2 * plan.train_env_steps, workers=cores))
+    return rows
 
 
 def run_bench(

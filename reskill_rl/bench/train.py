@@ -17,22 +17,25 @@ from reskill_rl.bench.timing import Rates, result_row, rounds, timed
 RECIPE = "slippery_push"
 
 
-def train_once(env_steps: int, out: Path) -> dict:
-    """Train ``RECIPE`` for ``env_steps`` (seed 0) into ``out``; the trainer's summary, plus
-    ``outer_wall_s``, the whole call's seconds (set-up and the first evaluation included)."""
+def train_once(env_steps: int, out: Path, workers: int = 1) -> dict:
+    """Train ``RECIPE`` for ``env_steps`` (seed 0) with ``workers`` collector processes into ``out``;
+    the trainer's summary, plus ``outer_wall_s``, the whole call's seconds (set-up, worker start-up
+    and the first evaluation included)."""
     from reskill_rl.training.reskill import train_reskill
     from reskill_rl.training.reskill_config import ReSkillConfig
 
     config = ReSkillConfig.for_task(
-        RECIPE, env_steps=env_steps, seed=0, eval_every=env_steps, eval_episodes=1, checkpoint_every=env_steps
+        RECIPE, env_steps=env_steps, seed=0, eval_every=env_steps, eval_episodes=1, checkpoint_every=env_steps,
+        workers=workers,
     )
     summary, seconds = timed(lambda: train_reskill(config, out, progress_bar=False))
     return {**summary, "outer_wall_s": seconds}
 
 
-def bench_train(budget_s: float, env_steps: int = 4000) -> dict[str, dict]:
-    """Rounds of (raw chunk, training run of ``env_steps``, raw chunk) until ``budget_s`` is spent
-    (at least one round)."""
+def bench_train(budget_s: float, env_steps: int = 4000, workers: int = 1) -> dict[str, dict]:
+    """Rounds of (raw chunk, training run of ``env_steps`` with ``workers`` collector processes, raw
+    chunk) until ``budget_s`` is spent (at least one round). The row is ``train`` for one worker,
+    ``train[workers=N]`` otherwise."""
     raw = RawStepper(TASK)
     raw()  # warm-up
     subject, baseline = Rates(), Rates()
@@ -40,7 +43,7 @@ def bench_train(budget_s: float, env_steps: int = 4000) -> dict[str, dict]:
     with tempfile.TemporaryDirectory(prefix="reskill-bench-") as tmp:
         for index in rounds(budget_s, min_rounds=1):
             before = raw()
-            summary = train_once(env_steps, Path(tmp) / f"run{index}")
+            summary = train_once(env_steps, Path(tmp) / f"run{index}", workers)
             after = raw()
             subject.add(summary["env_steps"], summary["wall_time_s"])
             baseline.add(2 * CHUNK_STEPS * summary["workers"], before + after)
@@ -58,5 +61,5 @@ def bench_train(budget_s: float, env_steps: int = 4000) -> dict[str, dict]:
         wall_time_s=last["wall_time_s"],
         outer_wall_s=last["outer_wall_s"],
     )
-    return {"train": row}
+    return {"train" if workers == 1 else f"train[workers={workers}]": row}
 

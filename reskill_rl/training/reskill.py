@@ -110,10 +110,16 @@ def make_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent,
         env = make_skill_env(config, skill_model, agent.residual, config.seed)
         return Collector(env, agent.policy, **common)
     factories = [
-        functools.partial(make_skill_env, config, skill_model, None, config.seed + 1000 * rank)
-        for rank in range(config.workers)
+        functools.partial(_worker_env, config, skill_model, config.seed + 1000 * rank) for rank in range(config.workers)
     ]
     return MultiSyncCollector(factories, agent.policy, **common)
+
+
+def _worker_env(config: ReSkillConfig, skill_model: SkillModel, seed: int) -> SkillEnv:
+    """A collector worker's env. One torch thread: two threads per process spin against the other
+    workers on a small machine (a 40x slowdown was measured on 2 cores)."""
+    torch.set_num_threads(1)
+    return make_skill_env(config, skill_model, None, seed)
 
 
 def make_loss(actor, value, cfg: PPOConfig, action_key: str, log_prob_key: str, steps_key=None):
@@ -133,8 +139,9 @@ def make_optimizer(actor, value, cfg: PPOConfig) -> torch.optim.Adam:
 
 
 def ppo_update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, batch: TensorDictBase, cfg: PPOConfig) -> dict[str, float]:
-    """``cfg.epochs`` passes of ``cfg.minibatches`` minibatches over ``batch`` (flat, advantages
-    already computed); returns the mean of each loss output."""
+    """Up to ``cfg.epochs`` passes of ``cfg.minibatches`` minibatches over ``batch`` (flat, advantages
+    already computed), stopping once ``kl_approx > 1.5 * cfg.target_kl``; returns the mean of each
+    loss output and ``epochs``, the passes made."""
     batch = batch.reshape(-1)
     size = max(1, math.ceil(batch.numel() / cfg.minibatches))
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(batch.numel()), sampler=SamplerWithoutReplacement(),
@@ -142,10 +149,15 @@ def ppo_update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, batch: Tenso
     buffer.extend(batch)
     params = [p for group in optimizer.param_groups for p in group["params"]]
     totals: dict[str, float] = {}
-    count = 0
-    for _ in range(cfg.epochs):
+    count = epochs = 0
+    stop = False
+    while epochs < cfg.epochs and not stop:
+        epochs += 1
         for minibatch in buffer:
             out = loss(minibatch)
+            if cfg.target_kl is not None and float(out["kl_approx"]) > 1.5 * cfg.target_kl:
+                stop = True  # this minibatch's step would move the policy too far
+                break
             total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
             optimizer.zero_grad()
             total.backward()
@@ -155,7 +167,7 @@ def ppo_update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, batch: Tenso
                 if value.numel() == 1:
                     totals[key] = totals.get(key, 0.0) + float(value.detach())
             count += 1
-    return {key: value / count for key, value in totals.items()}
+    return {**{key: value / max(count, 1) for key, value in totals.items()}, "epochs": float(epochs)}
 
 
 # -- evaluation -----------------------------------------------------------------------------------
@@ -248,7 +260,7 @@ def _prepare_run(out: Path, config: ReSkillConfig, resume: bool) -> None:
     if path.exists():
         if not resume:
             raise FileExistsError(f"{out} already holds a ReSkill run; pass --resume to continue it, or choose another --out")
-        on_disk = json.loads(path.read_text())
+        on_disk = ReSkillConfig.from_dict(json.loads(path.read_text()), source=str(path)).to_dict()  # fills new defaults
         mine = config.to_dict()
         differs = sorted(k for k in mine if k != "env_steps" and on_disk.get(k) != mine[k])
         if differs:

@@ -39,7 +39,9 @@ class PPOConfig:
         lr, critic_lr: Adam learning rates of the actor and the critic (SpinningUp: 3e-4, 1e-3).
         clip_epsilon, gamma, gae_lambda: PPO clip ratio; discount per env step (see
             ``ReSkillConfig.hl_discount``); GAE lambda.
-        epochs, minibatches: passes over each batch, and minibatches per pass.
+        epochs, minibatches: at most ``epochs`` passes over each batch, of ``minibatches`` each.
+        target_kl: stop the passes early once a minibatch's approximate KL to the collecting
+            policy exceeds ``1.5 * target_kl`` (SpinningUp's rule; ``None``: never).
         entropy_coeff, critic_coeff, max_grad_norm: loss weights and gradient clipping.
         hidden, activation: actor and critic MLPs (SpinningUp: (64, 64), tanh).
         init_log_std, std_range: the Gaussian's state-independent log-std and its clamp range.
@@ -52,6 +54,7 @@ class PPOConfig:
     gae_lambda: float = 0.97
     epochs: int = 10
     minibatches: int = 4
+    target_kl: float | None = None
     entropy_coeff: float = 0.0
     critic_coeff: float = 1.0
     max_grad_norm: float = 0.5

@@ -1,0 +1,26 @@
+"""The ReSkill agent's pieces: the skill env, the residual gate, policies and critics, the batches.
+
+The training loop that composes them is :mod:`reskill_rl.training.reskill`; see ``docs/agent.md``.
+"""
+
+from reskill_rl.agent.batches import finished_episodes, high_level_batch, low_level_batch, valid_steps
+from reskill_rl.agent.gate import ResidualGate
+from reskill_rl.agent.networks import GaussianHead, ResidualPolicy, StateMLP, critic, high_level_actor, residual_actor
+from reskill_rl.agent.policy import ReSkillPolicy
+from reskill_rl.agent.skill_env import SkillEnv
+
+__all__ = [
+    "GaussianHead",
+    "ReSkillPolicy",
+    "ResidualGate",
+    "ResidualPolicy",
+    "SkillEnv",
+    "StateMLP",
+    "critic",
+    "finished_episodes",
+    "high_level_actor",
+    "high_level_batch",
+    "low_level_batch",
+    "residual_actor",
+    "valid_steps",
+]
