@@ -7,8 +7,8 @@ import os
 import sys
 from typing import Sequence
 
-QUICKSTART_ENV_STEPS = 300_000
-"""The quickstart's budget: about 10 minutes of one core (see docs/agent.md)."""
+QUICKSTART_ENV_STEPS = 500_000
+"""The quickstart's budget: about 9 minutes on 2 cores (300k steps took 5.2 min, docs/agent.md)."""
 
 
 def _envs(args: argparse.Namespace) -> int:

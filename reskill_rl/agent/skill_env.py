@@ -32,9 +32,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType, exploration_type
 
 from reskill_rl import keys
 from reskill_rl.agent.networks import ResidualPolicy
@@ -56,7 +56,8 @@ class SkillEnv(EnvBase):
         residual: the low-level policy; ``None`` executes the decoded actions unchanged. When the
             env is registered with a collector whose policy has a ``residual`` attribute (see
             :class:`~reskill_rl.agent.policy.ReSkillPolicy`), that one is used, so a worker
-            always runs the weights the collector last synced.
+            always runs the weights the collector last synced. ``w`` is read from its
+            :class:`~reskill_rl.agent.gate.ResidualGate` once per skill.
         num_envs: sub-envs, stepped in turn in this process; decoder and residual run batched.
         seed: sub-env ``i`` is reset with ``seed + i`` the first time, then draws from its own RNG.
         record_frames: render sub-env 0 after every inner step into :attr:`frames` (uint8
