@@ -10,7 +10,6 @@ from torchrl.envs.utils import ExplorationType, check_env_specs, set_exploration
 from reskill_rl import keys
 from reskill_rl.agent.batches import high_level_batch, low_level_batch, valid_steps
 from reskill_rl.agent.gate import ResidualGate
-from reskill_rl.agent.networks import GaussianHead, ResidualPolicy
 from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.shipped import load_shipped_skills
 from reskill_rl.training.reskill import Agent, make_collector, read_checkpoint, train_reskill
@@ -25,8 +24,7 @@ def block_skills():
 
 
 def residual_policy(model, enabled=True, center=10_000.0):
-    head = GaussianHead(model.normalizer, model.z_dim + model.action_dim, model.action_dim)
-    return ResidualPolicy(head, ResidualGate(center=center, enabled=enabled))
+    return Agent(model, ReSkillConfig.for_task("slippery_push", residual=enabled, gate_center=center)).residual
 
 
 def test_gate_follows_the_logistic_formula():
@@ -92,6 +90,20 @@ def test_deterministic_mode_uses_the_means(block_skills):
         inner = env.rollout(2)["next", keys.INNER]
     loc, _ = residual(inner[keys.STATE], inner[keys.SKILL_Z], inner[keys.DECODED_ACTION])
     torch.testing.assert_close(inner[keys.RESIDUAL], loc)
+
+
+def test_the_fast_residual_sample_has_the_loss_actors_log_prob(block_skills):
+    from tensordict import TensorDict
+
+    from reskill_rl.agent.networks import residual_actor
+
+    residual = residual_policy(block_skills)
+    torch.manual_seed(0)
+    state, z, decoded = torch.randn(5, 22), torch.randn(5, 4), torch.rand(5, 4) * 2 - 1
+    delta, log_prob = residual.sample(state, z, decoded)
+    td = TensorDict({keys.STATE: state, keys.SKILL_Z: z, keys.DECODED_ACTION: decoded}, batch_size=[5])
+    dist = residual_actor(residual).get_dist(td)
+    torch.testing.assert_close(log_prob, dist.log_prob(delta))
 
 
 def test_skill_env_rejects_a_wrong_state_size_and_action_shape(block_skills):

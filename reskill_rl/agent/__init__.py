@@ -5,7 +5,7 @@ The training loop that composes them is :mod:`reskill_rl.training.reskill`; see 
 
 from reskill_rl.agent.batches import finished_episodes, high_level_batch, low_level_batch, valid_steps
 from reskill_rl.agent.gate import ResidualGate
-from reskill_rl.agent.networks import GaussianHead, ResidualPolicy, StateMLP, critic, high_level_actor, residual_actor
+from reskill_rl.agent.networks import GaussianHead, ResidualPolicy, StateMLP, high_level_actor, residual_actor
 from reskill_rl.agent.policy import ReSkillPolicy
 from reskill_rl.agent.skill_env import SkillEnv
 
@@ -16,7 +16,6 @@ __all__ = [
     "ResidualPolicy",
     "SkillEnv",
     "StateMLP",
-    "critic",
     "finished_episodes",
     "high_level_actor",
     "high_level_batch",

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import torch
 from tensordict.nn import TensorDictModule
 from torch import Tensor, nn
-from torchrl.modules import IndependentNormal, MLP, ProbabilisticActor, ValueOperator
+from torchrl.modules import MLP, IndependentNormal, ProbabilisticActor
 
 from reskill_rl import keys
 from reskill_rl.agent.gate import ResidualGate
@@ -65,27 +65,19 @@ class GaussianHead(nn.Module):
     """``(state, *extras) -> (loc, scale)``: a :class:`StateMLP` mean and a state-independent scale.
 
     Args:
+        mean: the mean network; build it with a small ``out_init_scale`` (e.g. 0.01) so a fresh
+            policy's mean is near 0.
         init_log_std: the starting ``log(scale)`` (the reference: -0.5, i.e. 0.61).
         std_range: the scale is clamped to it (the reference: (0.2, 1.0)).
     """
 
-    def __init__(
-        self,
-        normalizer: StateNormalizer,
-        extra_dim: int,
-        out_dim: int,
-        hidden: Sequence[int] = (64, 64),
-        activation: str = "tanh",
-        init_log_std: float = -0.5,
-        std_range: tuple[float, float] = (0.2, 1.0),
-        out_init_scale: float = 0.01,
-    ) -> None:
+    def __init__(self, mean: StateMLP, init_log_std: float = -0.5, std_range: tuple[float, float] = (0.2, 1.0)) -> None:
         super().__init__()
         low, high = std_range
         if not 0 < low <= high:
             raise ValueError(f"std_range must be 0 < low <= high, got {std_range}")
-        self.mean = StateMLP(normalizer, extra_dim, out_dim, hidden, activation, out_init_scale)
-        self.log_std = nn.Parameter(torch.full((out_dim,), float(init_log_std)))
+        self.mean = mean
+        self.log_std = nn.Parameter(torch.full((mean.net[-1].out_features,), float(init_log_std)))
         self.log_std_range = (math.log(low), math.log(high))
 
     def forward(self, state: Tensor, *extras: Tensor) -> tuple[Tensor, Tensor]:
@@ -98,8 +90,7 @@ class ResidualPolicy(nn.Module):
     """The low-level policy ``pi_LL(delta | s_t, z, a'_t)`` and the gate ``w`` that scales it.
 
     :meth:`sample` is the skill env's per-step fast path (plain tensors, no TensorDict);
-    :func:`residual_actor` wraps the same head for TorchRL's ``ClipPPOLoss``. Both give the
-    log-probability of ``IndependentNormal(loc, scale)``, summed over the action dims.
+    :func:`residual_actor` wraps the same head for TorchRL's ``ClipPPOLoss``.
     """
 
     def __init__(self, head: GaussianHead, gate: ResidualGate) -> None:
@@ -112,12 +103,15 @@ class ResidualPolicy(nn.Module):
     def sample(
         self, state: Tensor, z: Tensor, decoded_action: Tensor, deterministic: bool = False
     ) -> tuple[Tensor, Tensor]:
-        """``delta [..., A]`` (the mean when ``deterministic``) and its log-probability ``[...]``."""
+        """``delta [..., A]`` (the mean when ``deterministic``) and its log-probability ``[...]``,
+        that of the ``IndependentNormal`` of :func:`residual_actor` (tested equal).
+
+        Written out rather than built as a distribution: constructing ``IndependentNormal`` per
+        inner step took 48 us against 20 us for these lines (8 envs), which cost the skill env
+        2-4% of its rate (same-actions ratio 0.80 against 0.82 at 8 envs, 0.49 against 0.52 at 1).
+        """
         loc, scale = self.head(state, z, decoded_action)
-        if deterministic:
-            delta = loc
-        else:
-            delta = loc + scale * torch.randn_like(loc)
+        delta = loc if deterministic else loc + scale * torch.randn_like(loc)
         log_prob = -(((delta - loc) / scale).pow(2) / 2 + scale.log() + 0.5 * math.log(2 * math.pi)).sum(-1)
         return delta, log_prob
 
@@ -146,8 +140,3 @@ def residual_actor(residual: ResidualPolicy) -> ProbabilisticActor:
         return_log_prob=True,
         log_prob_key=keys.RESIDUAL_LOG_PROB,
     )
-
-
-def critic(net: StateMLP, in_keys: Sequence[str]) -> ValueOperator:
-    """``V(in_keys) -> state_value [..., 1]``."""
-    return ValueOperator(net, in_keys=list(in_keys))

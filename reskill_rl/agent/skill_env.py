@@ -167,7 +167,7 @@ class SkillEnv(EnvBase):
                 seed = int(self._seed) + i
             self._seeded[i] = True
             obs, _ = self.envs[i].reset(seed=seed)
-            self._state[i] = torch.from_numpy(_flat_state(obs))
+            self._state[i] = torch.from_numpy(flat_state(obs))
             self._episode_reward[i] = 0.0
             if i == 0 and self.record_frames:
                 self.frames.append(self.envs[0].render())
@@ -186,13 +186,12 @@ class SkillEnv(EnvBase):
         deterministic = exploration_type() in _DETERMINISTIC
         weight = residual.gate.weight() if residual is not None else 0.0
 
-        state = self._state.clone()
+        state = self._state
         z = self.skill_model.prior.inverse(g.float(), state)
         decoded = self.skill_model.decoder(z, state)
-        # per inner step: plain tensors and numpy arrays appended to lists, stacked once per skill
-        steps: dict[str, list] = {key: [] for key in (keys.STATE, keys.NEXT_STATE, keys.DECODED_ACTION,
-                                                      keys.NEXT_DECODED_ACTION, keys.ACTION, keys.RESIDUAL,
-                                                      keys.RESIDUAL_LOG_PROB)}
+        # per inner step: plain tensors and numpy arrays appended to lists, stacked once per skill.
+        # states[t] / decoded[t] are s_t / a'_t; step t's next state is states[t + 1].
+        states, decodeds, actions, deltas, log_probs = [state], [decoded], [], [], []
         rewards, flags, valids = [], [], []
         next_state_np = state.numpy().copy()
         alive = np.ones(n, dtype=bool)
@@ -200,8 +199,8 @@ class SkillEnv(EnvBase):
             if residual is not None:
                 delta, log_prob = residual.sample(state, z, decoded, deterministic)
                 action = (decoded + weight * delta).clamp(-1.0, 1.0)
-                steps[keys.RESIDUAL].append(delta)
-                steps[keys.RESIDUAL_LOG_PROB].append(log_prob)
+                deltas.append(delta)
+                log_probs.append(log_prob)
             else:
                 action = decoded
             action_np = action.numpy()
@@ -209,30 +208,35 @@ class SkillEnv(EnvBase):
             flags_np = np.zeros((n, 3), dtype=bool)  # terminated, truncated, success
             for i in np.flatnonzero(alive):
                 obs, reward, terminated, truncated, info = self.envs[i].step(action_np[i])
-                next_state_np[i] = _flat_state(obs)
+                next_state_np[i] = flat_state(obs)
                 reward_np[i] = reward
                 flags_np[i] = terminated, truncated, bool(info.get(keys.SUCCESS, False))
                 if i == 0 and self.record_frames:
                     self.frames.append(self.envs[0].render())
-            next_state = torch.from_numpy(next_state_np.copy())
-            next_decoded = self.skill_model.decoder(z, next_state)
-            for key, value in ((keys.STATE, state), (keys.NEXT_STATE, next_state), (keys.DECODED_ACTION, decoded),
-                               (keys.NEXT_DECODED_ACTION, next_decoded), (keys.ACTION, action)):
-                steps[key].append(value)
+            state = torch.from_numpy(next_state_np.copy())
+            decoded = self.skill_model.decoder(z, state)
+            states.append(state)
+            decodeds.append(decoded)
+            actions.append(action)
             rewards.append(reward_np)
             flags.append(flags_np)
             valids.append(alive.copy())
             self.env_steps += int(alive.sum())
             alive &= ~(flags_np[:, 0] | flags_np[:, 1])
-            state, decoded = next_state, next_decoded
             if not alive.any():
                 break
         taken = len(valids)
         inner = self._inner_template.clone()
         rec = {key: inner.get(key) for key in inner.keys()}
-        for key, values in steps.items():
-            if values:
-                rec[key][:, :taken] = torch.stack(values, dim=1)
+        state_stack, decoded_stack = torch.stack(states, dim=1), torch.stack(decodeds, dim=1)
+        rec[keys.STATE][:, :taken] = state_stack[:, :-1]
+        rec[keys.NEXT_STATE][:, :taken] = state_stack[:, 1:]
+        rec[keys.DECODED_ACTION][:, :taken] = decoded_stack[:, :-1]
+        rec[keys.NEXT_DECODED_ACTION][:, :taken] = decoded_stack[:, 1:]
+        rec[keys.ACTION][:, :taken] = torch.stack(actions, dim=1)
+        if residual is not None:
+            rec[keys.RESIDUAL][:, :taken] = torch.stack(deltas, dim=1)
+            rec[keys.RESIDUAL_LOG_PROB][:, :taken] = torch.stack(log_probs, dim=1)
         rec[keys.SKILL_Z][:] = z.unsqueeze(1)
         rec[keys.RESIDUAL_WEIGHT].fill_(weight)
         rec["reward"][:, :taken, 0] = torch.from_numpy(np.stack(rewards, axis=1))
@@ -273,6 +277,6 @@ class SkillEnv(EnvBase):
         super().close(raise_if_closed=raise_if_closed)
 
 
-def _flat_state(obs: dict[str, np.ndarray]) -> np.ndarray:
+def flat_state(obs: dict[str, np.ndarray]) -> np.ndarray:
     """``observation`` followed by ``desired_goal``, float32 ``[S]`` (the layout of ``make_env``)."""
     return np.concatenate([obs[keys.OBSERVATION], obs[keys.DESIRED_GOAL]]).astype(np.float32)

@@ -13,6 +13,7 @@ import numpy as np
 from tensordict import TensorDictBase
 
 from reskill_rl import keys
+from reskill_rl.agent.skill_env import flat_state
 from reskill_rl.bench.envs import TASK, RawStepper
 from reskill_rl.bench.timing import Rates, paired_ratio, result_row, rounds, timed
 
@@ -26,15 +27,15 @@ SEED = 0
 
 
 def make_skill_env(num_envs: int, seed: int = SEED):
-    """A ``SkillEnv`` on ``TASK`` with the shipped block skills and a fresh residual policy."""
-    from reskill_rl.agent.gate import ResidualGate
-    from reskill_rl.agent.networks import GaussianHead, ResidualPolicy
+    """A ``SkillEnv`` on ``TASK`` with the shipped block skills and a fresh residual policy, built
+    as the ``slippery_push`` recipe builds it."""
     from reskill_rl.agent.skill_env import SkillEnv
     from reskill_rl.shipped import load_shipped_skills
+    from reskill_rl.training.reskill import Agent
+    from reskill_rl.training.reskill_config import ReSkillConfig
 
     model, _ = load_shipped_skills("block")
-    head = GaussianHead(model.normalizer, model.z_dim + model.action_dim, model.action_dim)
-    residual = ResidualPolicy(head, ResidualGate())
+    residual = Agent(model, ReSkillConfig.for_task("slippery_push")).residual
     return SkillEnv(TASK, model, residual, num_envs=num_envs, seed=seed)
 
 
@@ -74,7 +75,7 @@ class SkillReplay:
                 obs, *_ = env.step(action)
             if done[k] and k < len(actions) - 1:
                 obs, _ = env.reset()
-        return np.concatenate([obs[keys.OBSERVATION], obs[keys.DESIRED_GOAL]]).astype(np.float32)
+        return flat_state(obs)
 
 
 def bench_skill_env(budget_s: float, min_rounds: int = 3, num_envs: tuple[int, ...] = NUM_ENVS) -> dict[str, dict]:

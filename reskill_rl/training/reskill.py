@@ -21,20 +21,19 @@ from __future__ import annotations
 import copy
 import functools
 import json
-import logging
 import math
 import os
 import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torch import nn
 from torchrl.collectors import Collector, MultiSyncCollector
-from torchrl.data import LazyTensorStorage, SamplerWithoutReplacement, TensorDictReplayBuffer
+from torchrl.data import SamplerWithoutReplacement, TensorDictReplayBuffer, TensorStorage
 from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.modules import ValueOperator
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 from tqdm.auto import tqdm
@@ -47,7 +46,6 @@ from reskill_rl.agent.networks import (
     GaussianHead,
     ResidualPolicy,
     StateMLP,
-    critic,
     high_level_actor,
     residual_actor,
 )
@@ -84,14 +82,16 @@ class Agent(nn.Module):
         hl, ll = config.hl, config.ll
 
         def head(cfg: PPOConfig, extra: int, out: int) -> GaussianHead:
-            return GaussianHead(norm, extra, out, cfg.hidden, cfg.activation, cfg.init_log_std, tuple(cfg.std_range))
+            mean = StateMLP(norm, extra, out, cfg.hidden, cfg.activation, out_init_scale=0.01)
+            return GaussianHead(mean, cfg.init_log_std, tuple(cfg.std_range))
 
         self.hl_actor = high_level_actor(head(hl, 0, z_dim))
-        self.hl_critic = critic(StateMLP(norm, 0, 1, hl.hidden, hl.activation), [keys.STATE])
+        self.hl_critic = ValueOperator(StateMLP(norm, 0, 1, hl.hidden, hl.activation), in_keys=[keys.STATE])
         gate = ResidualGate(config.gate_center, config.gate_rate, enabled=config.residual)
         self.residual = ResidualPolicy(head(ll, z_dim + a_dim, a_dim), gate)
         self.ll_actor = residual_actor(self.residual)
-        self.ll_critic = critic(StateMLP(norm, z_dim + a_dim, 1, ll.hidden, ll.activation), RESIDUAL_IN_KEYS)
+        self.ll_critic = ValueOperator(StateMLP(norm, z_dim + a_dim, 1, ll.hidden, ll.activation),
+                                       in_keys=RESIDUAL_IN_KEYS)
         self.policy = ReSkillPolicy(self.hl_actor, self.residual)
 
 
@@ -144,9 +144,7 @@ def ppo_update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, batch: Tenso
     loss output and ``epochs``, the passes made."""
     batch = batch.reshape(-1)
     size = max(1, math.ceil(batch.numel() / cfg.minibatches))
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(batch.numel()), sampler=SamplerWithoutReplacement(),
-                                    batch_size=size)
-    buffer.extend(batch)
+    buffer = TensorDictReplayBuffer(storage=TensorStorage(batch), sampler=SamplerWithoutReplacement(), batch_size=size)
     params = [p for group in optimizer.param_groups for p in group["params"]]
     totals: dict[str, float] = {}
     count = epochs = 0
@@ -209,14 +207,14 @@ def _optimizers(agent: Agent, config: ReSkillConfig) -> dict[str, torch.optim.Op
 
 
 def save_checkpoint(path: Path, agent: Agent, optimizers, config: ReSkillConfig, progress: dict[str, Any]) -> None:
-    """``{config, agent, optimizers, progress, torch/numpy RNG}``, written atomically."""
+    """``{config, agent, optimizers, progress, torch RNG}``, written atomically (every random draw of
+    training is torch's; the envs draw from their own seeded gymnasium RNGs)."""
     payload = {
         "config": config.to_dict(),
         "agent": agent.state_dict(),
         "optimizers": {name: opt.state_dict() for name, opt in optimizers.items()},
         "progress": progress,
         "torch_rng_state": torch.get_rng_state(),
-        "numpy_rng_state": _numpy_state(),
     }
     tmp = path.with_name(path.name + ".tmp")
     torch.save(payload, tmp)
@@ -246,15 +244,6 @@ def load_agent(run_dir: str | Path) -> tuple[Agent, SkillModel, ReSkillConfig, d
     return agent, skill_model, config, payload["progress"]
 
 
-def _numpy_state() -> dict[str, Any]:
-    name, keys_, pos, has_gauss, cached = np.random.get_state()
-    return {"name": name, "keys": torch.from_numpy(keys_.astype(np.int64)), "pos": pos, "has_gauss": has_gauss, "cached": cached}
-
-
-def _set_numpy_state(state: dict[str, Any]) -> None:
-    np.random.set_state((state["name"], state["keys"].numpy().astype(np.uint32), state["pos"], state["has_gauss"], state["cached"]))
-
-
 def _prepare_run(out: Path, config: ReSkillConfig, resume: bool) -> None:
     path = out / CONFIG
     if path.exists():
@@ -277,14 +266,12 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
     """Train ReSkill per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
 
     ``resume`` continues from ``out/checkpoint.pt``: same weights, optimisers, env-step count,
-    torch and numpy RNG states and evaluation history, up to the (possibly larger) ``env_steps``
+    torch RNG state and evaluation history, up to the (possibly larger) ``env_steps``
     of ``config``. The envs start fresh episodes, seeded from the seed and the step count.
     """
     out = Path(out)
     _prepare_run(out, config, resume)
-    logging.getLogger("torchrl").setLevel(logging.WARNING)  # one storage-init line per PPO update otherwise
     torch.manual_seed(config.seed)
-    np.random.seed(config.seed)
     skill_model, _ = load_skill_model(skills_path(config))
     agent = Agent(skill_model, config)
     optimizers = _optimizers(agent, config)
@@ -297,7 +284,6 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
             opt.load_state_dict(payload["optimizers"][name])
         progress = payload["progress"]
         torch.set_rng_state(payload["torch_rng_state"])
-        _set_numpy_state(payload["numpy_rng_state"])
     run_config = config
     if resume and progress["env_steps"]:
         # fresh episodes after a resume, seeded from the step count so a resume is reproducible
@@ -359,7 +345,7 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
             ended = finished_episodes(data)
             weight = agent.residual.gate.weight()
             scalars.update({"train/residual_weight": weight, "train/skill_reward": float(data.get(("next", "reward")).mean()),
-                            "hl/std": float(hl_data.get("scale").mean()) if "scale" in hl_data.keys() else float("nan")})
+                            "hl/std": float(hl_data.get("scale").mean())})
             if ended["success"].numel():
                 scalars.update({"train/success_rate": float(ended["success"].float().mean()),
                                 "train/episode_return": float(ended["episode_return"].mean())})
