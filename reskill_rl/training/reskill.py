@@ -23,6 +23,7 @@ import functools
 import json
 import math
 import os
+import subprocess
 import time
 from pathlib import Path
 from typing import Any
@@ -260,6 +261,19 @@ def _prepare_run(out: Path, config: ReSkillConfig, resume: bool) -> None:
     path.write_text(json.dumps(config.to_dict(), indent=2, sort_keys=True))
 
 
+def source_commit() -> str | None:
+    """The git commit of the package's checkout (``+dirty`` with uncommitted changes), or ``None``
+    for an install outside git: a run's summary names the code it started from."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "reskill_rl"], cwd=root, capture_output=True,
+                               text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return commit + ("+dirty" if dirty else "")
+
+
 # -- the loop -------------------------------------------------------------------------------------
 def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
                   progress_bar: bool = True) -> dict[str, Any]:
@@ -276,7 +290,7 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
     agent = Agent(skill_model, config)
     optimizers = _optimizers(agent, config)
     progress: dict[str, Any] = {"env_steps": 0, "updates": 0, "wall_time_s": 0.0, "evaluations": [], "next_eval": 0,
-                                "next_checkpoint": config.checkpoint_every}
+                                "next_checkpoint": config.checkpoint_every, "commit": source_commit()}
     if resume:
         payload = read_checkpoint(out / CHECKPOINT)
         agent.load_state_dict(payload["agent"])
@@ -371,6 +385,7 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
     rates = [row["success_rate"] for row in progress["evaluations"]]
     summary = {"task": config.task, "env_steps": progress["env_steps"], "final_success_rate": rates[-1],
                "best_success_rate": max(rates), "wall_time_s": round(progress["wall_time_s"], 2),
-               "updates": progress["updates"], "workers": config.workers, "seed": config.seed}
+               "updates": progress["updates"], "workers": config.workers, "seed": config.seed,
+               "skills": config.skills, "commit": progress.get("commit")}
     (out / SUMMARY).write_text(json.dumps(summary, indent=2))
     return summary
