@@ -64,17 +64,34 @@ def _add_noise_args(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--no-noise", action="store_true", help="clean controllers")
 
 
+def _pick_place_settings(args: argparse.Namespace) -> dict:
+    """``--pick-place-style`` and ``--max-lift`` as the pick-and-place controller's settings."""
+    from reskill_rl.controllers import PickPlaceController
+
+    settings = {}
+    if args.pick_place_style == "reference":
+        settings = {"max_lift": PickPlaceController.REFERENCE_MAX_LIFT, "release_above_goal": True}
+    if args.max_lift is not None:
+        settings["max_lift"] = args.max_lift
+    return settings
+
+
 def _collect(args: argparse.Namespace) -> int:
     from reskill_rl.data.collect import CollectConfig, collect
 
+    controllers = tuple(name.strip() for name in args.controllers.split(",") if name.strip())
+    pick_place = _pick_place_settings(args)
+    if pick_place and "pick_place" not in controllers:
+        raise ValueError("--max-lift and --pick-place-style set the pick_place controller, which --controllers does not name")
     config = CollectConfig(
         env_id=args.env,
-        controllers=tuple(name.strip() for name in args.controllers.split(",") if name.strip()),
+        controllers=controllers,
         episodes=args.episodes,
         seed=args.seed,
         shard_size=args.shard_size,
         min_length=args.skill_horizon + 1,
         noise=_noise_from_args(args),
+        controller_settings={"pick_place": pick_place} if pick_place else {},
     )
     manifest = collect(config, args.out, workers=args.workers, resume=args.resume)
     counts = manifest["counts"]
@@ -244,6 +261,11 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--shard-size", type=int, default=200, help="episodes per shard, the unit of --resume")
     collect.add_argument("--skill-horizon", type=int, default=10, help="trajectories longer than this are kept")
     collect.add_argument("--resume", action="store_true", help="finish a dataset a killed run left incomplete")
+    collect.add_argument("--pick-place-style", choices=("paper", "reference"), default="paper",
+                         help="paper: lift the block at most --max-lift (3 cm) and lower it onto the goal; reference: "
+                              "carry it 10 cm above the goal and drop it there, as the reference code does")
+    collect.add_argument("--max-lift", type=float, default=None,
+                         help="pick-and-place lift of the block's centre (m; default 0.03, or 0.10 with --pick-place-style reference)")
     _add_noise_args(collect)
     collect.set_defaults(run=_collect)
 
@@ -268,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     train = commands.add_parser("train", help="train ReSkill on a downstream task")
     train.add_argument("--task", choices=sorted(TASK_IDS), help="the downstream task")
     train.add_argument("--out", help="run folder (config, checkpoints, metrics.csv, summary.json)")
-    train.add_argument("--skills", default=None, help="skill checkpoint (default: the shipped one of the task's family)")
+    train.add_argument("--skills", default=None, help="a shipped skill model (block, block_ref, hook) or a skills.pt path (default: the task family's shipped model: block or hook)")
     train.add_argument("--env-steps", type=int, default=None, help="training budget in env steps (default: the recipe's)")
     train.add_argument("--seed", type=int, default=None)
     train.add_argument("--workers", type=int, default=None, help="collector processes (default 1)")

@@ -26,19 +26,43 @@ def family_of(env_id: str) -> str:
     raise ValueError(f"no shipped skill family serves {env_id!r}; families: {FAMILIES}")
 
 
-def shipped_skills_path(family: str) -> Path:
-    """Path of the shipped checkpoint of ``family``; ``FileNotFoundError`` if none is shipped."""
-    if family not in FAMILIES:
-        raise ValueError(f"unknown skill family {family!r}; known: {sorted(FAMILIES)}")
-    path = SKILLS_DIR / f"{family}.pt"
+SHIPPED: dict[str, str] = {"block": "block", "block_ref": "block", "hook": "hook"}
+"""Shipped model name -> the family it serves. ``block`` is the paper's setting (pick-and-place
+lifts at most 3 cm); ``block_ref`` learned from the reference code's pick-and-place, which carries
+the block 10 cm above the goal and drops it there. A family's default model has its name."""
+
+
+def shipped_skills_path(name: str) -> Path:
+    """Path of the shipped model ``name`` (a key of :data:`SHIPPED`); ``FileNotFoundError`` if its
+    file is missing."""
+    if name not in SHIPPED:
+        raise ValueError(f"unknown shipped skill model {name!r}; shipped: {sorted(SHIPPED)}")
+    path = SKILLS_DIR / f"{name}.pt"
     if not path.is_file():
         raise FileNotFoundError(
-            f"no shipped {family} skill model at {path}; train one with `reskill train-skills` "
+            f"no shipped {name} skill model at {path}; train one with `reskill train-skills` "
             f"(see {SKILLS_DIR / 'README.md'}) and pass its skills.pt instead"
         )
     return path
 
 
-def load_shipped_skills(family: str) -> tuple[SkillModel, dict]:
-    """The shipped skill model of ``family`` (eval mode) and its checkpoint extras."""
-    return load_skill_model(shipped_skills_path(family))
+def resolve_skills(skills: str | None, env_id: str) -> Path:
+    """The checkpoint that ``skills`` names for ``env_id``: ``None`` is the default model of the
+    env's family, a key of :data:`SHIPPED` a shipped model (it must serve the env's family),
+    anything else a path to a ``skills.pt``."""
+    family = family_of(env_id)
+    if skills is None:
+        return shipped_skills_path(family)
+    if skills in SHIPPED:
+        if SHIPPED[skills] != family:
+            raise ValueError(f"the shipped {skills} skills serve the {SHIPPED[skills]} tasks, not {env_id} ({family})")
+        return shipped_skills_path(skills)
+    path = Path(skills)
+    if not path.is_file():
+        raise FileNotFoundError(f"no skill checkpoint at {path}: give a path to a skills.pt or a shipped name ({sorted(SHIPPED)})")
+    return path
+
+
+def load_shipped_skills(name: str) -> tuple[SkillModel, dict]:
+    """The shipped skill model ``name`` (eval mode) and its checkpoint extras."""
+    return load_skill_model(shipped_skills_path(name))

@@ -56,6 +56,24 @@ def test_skill_env_specs_and_the_summed_reward(block_skills):
     torch.testing.assert_close(inner[keys.NEXT_STATE][:, :, :-1], inner[keys.STATE][:, :, 1:])
 
 
+@pytest.mark.parametrize("beta", [0.0, 0.9, 1.0])
+def test_residual_noise_is_correlated_over_a_skill_as_configured(block_skills, beta):
+    torch.manual_seed(0)
+    config = ReSkillConfig.for_task("slippery_push", residual_noise_correlation=beta)
+    residual = Agent(block_skills, config).residual
+    env = SkillEnv(PUSH, block_skills, residual, num_envs=8, seed=0)
+    inner = env.rollout(6, break_when_any_done=False)["next", keys.INNER]
+    with torch.no_grad():
+        loc, scale = residual(inner[keys.STATE], inner[keys.SKILL_Z], inner[keys.DECODED_ACTION])
+    noise = (inner[keys.RESIDUAL] - loc) / scale  # [8, 6, H, A]: the standard-normal draws
+    lag1 = (noise[:, :, 1:] * noise[:, :, :-1]).mean()
+    across_skills = (noise[:, 1:, 0] * noise[:, :-1, -1]).mean()  # a skill's first draw is fresh
+    assert lag1 == pytest.approx(beta, abs=0.12) and across_skills == pytest.approx(0.0, abs=0.15)
+    assert noise.std() == pytest.approx(1.0, abs=0.1)  # the marginal stays the policy's Gaussian
+    with pytest.raises(ValueError, match="residual_noise_correlation"):
+        ReSkillConfig.for_task("slippery_push", residual_noise_correlation=1.5)
+
+
 def test_a_skill_stops_when_the_episode_ends(block_skills):
     env = SkillEnv(PUSH, block_skills, residual_policy(block_skills), num_envs=2, seed=1, horizon=15)
     rollout = env.rollout(4, break_when_any_done=False)

@@ -37,6 +37,20 @@ def test_pick_and_place_never_lifts_the_block_more_than_3_cm():
     assert 0.425 + 0.005 < highest <= 0.425 + 0.03 + 0.005  # it does lift, but no more than 3 cm
 
 
+def test_the_reference_style_pick_and_place_carries_the_block_high_and_drops_it_over_the_goal():
+    env = gym.make("reskill/FetchBlockSkills-v0")
+    controller = make_controller("pick_place", max_lift=0.10, release_above_goal=True)
+    dropped = 0
+    for e in range(8):
+        episode = seeded_episode(env, controller, episode_rng(1, e), None, stop_on_success=True)
+        block, goal, fingers = episode.states[:, 10:13], episode.states[:, 19:22], episode.states[:, 3:5].sum(1)
+        lift = block[:, 2] - 0.425
+        opens = np.flatnonzero((episode.actions[:, 3] > 0) & (fingers < 0.052) & (lift > 0.06))  # opening, block held high
+        over_goal = len(opens) and np.linalg.norm(block[opens[0], :2] - goal[opens[0], :2]) < 0.035
+        dropped += bool(lift.max() >= 0.08 and over_goal and episode.success)
+    assert dropped >= 6  # most clean episodes: lifted >= 8 cm, released over the goal from there, landed on it
+
+
 def test_push_controller_fails_on_the_slippery_table_where_it_succeeds_on_the_collection_table():
     def final_success(env_id):
         env = gym.make(env_id)

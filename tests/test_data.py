@@ -97,6 +97,9 @@ def test_a_finished_dataset_is_never_rewritten_silently(two_worker_dataset, tmp_
     before = (out / MANIFEST).read_text()
     with pytest.raises(ValueError, match="another config.*seed"):
         collect(small_config(seed=99), out, workers=1, resume=True, progress=False)
+    reference_lift = {"pick_place": {"max_lift": 0.1, "release_above_goal": True}}
+    with pytest.raises(ValueError, match="another config.*controller_settings.*0.1"):
+        collect(small_config(controller_settings=reference_lift), out, workers=1, resume=True, progress=False)
     with pytest.raises(FileExistsError, match="already holds a dataset"):
         collect(small_config(), out, workers=1, progress=False)
     assert (out / MANIFEST).read_text() == before
@@ -135,6 +138,14 @@ def test_collect_config_is_validated():
         CollectConfig(env_id=BLOCK, controllers=("magic",), episodes=10)
     with pytest.raises(ValueError, match="episodes"):
         CollectConfig(env_id=BLOCK, controllers=("push",), episodes=0)
+    with pytest.raises(ValueError, match="does not use"):
+        CollectConfig(env_id=BLOCK, controllers=("push",), episodes=10, controller_settings={"pick_place": {"max_lift": 0.1}})
+    with pytest.raises(ValueError, match="max_lift"):
+        CollectConfig(env_id=BLOCK, controllers=("pick_place",), episodes=10, controller_settings={"pick_place": {"max_lift": 2.0}})
+    with pytest.raises(ValueError, match="does not take"):
+        CollectConfig(env_id=BLOCK, controllers=("pick_place",), episodes=10, controller_settings={"pick_place": {"height": 0.1}})
+    # the manifest records every setting of the controllers used, defaults included
+    assert small_config().controller_settings == {"pick_place": {"max_lift": 0.03, "release_above_goal": False, "release_radius": 0.032}}
 
 
 def test_collect_command(tmp_path, capsys):
@@ -147,6 +158,12 @@ def test_collect_command(tmp_path, capsys):
     assert SkillDataset(out, val_fraction=0.25).state_dim == 43
     assert main(args) == 2  # a second run into the same folder says so instead of rewriting it
     assert "--resume" in capsys.readouterr().err
+    block = ["collect", "--env", BLOCK, "--controllers", "push,pick_place", "--episodes", "2", "--workers", "1"]
+    assert main([*block, "--out", str(tmp_path / "ref"), "--pick-place-style", "reference", "--max-lift", "0.12"]) == 0
+    settings = json.loads((tmp_path / "ref" / MANIFEST).read_text())["config"]["controller_settings"]["pick_place"]
+    assert settings["max_lift"] == 0.12 and settings["release_above_goal"] is True
+    assert main(["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "2", "--out", str(tmp_path / "x"), "--max-lift", "0.1"]) == 2
+    assert "pick_place" in capsys.readouterr().err
 
 
 def test_replaying_the_stored_actions_from_the_reset_seed_repeats_the_trajectory(two_worker_dataset):

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from reskill_rl.envs import make_env
-from reskill_rl.shipped import family_of, load_shipped_skills, shipped_skills_path
+from reskill_rl.shipped import SKILLS_DIR, family_of, load_shipped_skills, resolve_skills, shipped_skills_path
 
 
 def test_the_block_skill_model_is_shipped_and_serves_the_block_tasks():
@@ -34,5 +34,17 @@ def test_families_and_missing_models_are_named():
     assert family_of("reskill/ComplexHook-v0") == "hook"
     with pytest.raises(ValueError, match="no shipped skill family"):
         family_of("FetchPush-v4")
-    with pytest.raises(ValueError, match="unknown skill family"):
+    with pytest.raises(ValueError, match="unknown shipped skill model"):
         shipped_skills_path("arm")
+
+
+def test_skill_models_are_chosen_by_shipped_name_or_path(tmp_path):
+    assert resolve_skills(None, "reskill/TableCleanup-v0") == SKILLS_DIR / "block.pt"
+    assert resolve_skills("hook", "reskill/ComplexHook-v0") == SKILLS_DIR / "hook.pt"
+    own = tmp_path / "skills.pt"
+    own.write_bytes(b"")
+    assert resolve_skills(str(own), "reskill/SlipperyPush-v0") == own
+    with pytest.raises(ValueError, match="serve the block tasks"):
+        resolve_skills("block_ref", "reskill/ComplexHook-v0")
+    with pytest.raises(FileNotFoundError, match="shipped name"):
+        resolve_skills(str(tmp_path / "missing.pt"), "reskill/SlipperyPush-v0")

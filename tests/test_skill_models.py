@@ -181,6 +181,22 @@ def test_normaliser_fits_stats_and_floors_constant_dims():
         norm.fit(torch.randn(10, 43))
 
 
+def test_a_dimension_constant_in_the_data_is_ignored_downstream_and_old_checkpoints_learn_which():
+    states = torch.randn(500, S) + 5.0
+    states[:, -1] = 0.425  # every demonstration's goal lies on the table
+    norm = StateNormalizer(S).fit(states)
+    assert norm.constant.tolist() == [False] * (S - 1) + [True]
+    shifted = states[:3].clone()
+    shifted[:, -1] = 0.441  # Table Cleanup's goal rests on the tray's base: 16 floored stds away
+    torch.testing.assert_close(norm(shifted), norm(states[:3]))
+    # a state_dict saved before the ``constant`` buffer existed: the floored dims are recovered
+    old = {k: v for k, v in norm.state_dict().items() if k != "constant"}
+    loaded = StateNormalizer(S)
+    loaded.load_state_dict(old)
+    assert loaded.constant.tolist() == norm.constant.tolist()
+    torch.testing.assert_close(loaded(shifted), norm(shifted))
+
+
 def test_a_few_hundred_steps_lower_reconstruction_and_prior_nll():
     torch.manual_seed(0)
     data, held_out = windows(4096, seed=0), windows(512, seed=1)

@@ -91,27 +91,54 @@ class ResidualPolicy(nn.Module):
 
     :meth:`sample` is the skill env's per-step fast path (plain tensors, no TensorDict);
     :func:`residual_actor` wraps the same head for TorchRL's ``ClipPPOLoss``.
+
+    Args:
+        noise_correlation: ``beta`` in ``[0, 1]``, the correlation of the exploration noise between
+            consecutive inner steps of a skill (:meth:`next_noise`). 0, the paper's, draws it
+            afresh every step; 1 holds one draw for the whole skill.
     """
 
-    def __init__(self, head: GaussianHead, gate: ResidualGate) -> None:
+    def __init__(self, head: GaussianHead, gate: ResidualGate, noise_correlation: float = 0.0) -> None:
         super().__init__()
-        self.head, self.gate = head, gate
+        if not 0.0 <= noise_correlation <= 1.0:
+            raise ValueError(f"noise_correlation must be in [0, 1], got {noise_correlation!r}")
+        self.head, self.gate, self.noise_correlation = head, gate, float(noise_correlation)
 
     def forward(self, state: Tensor, z: Tensor, decoded_action: Tensor) -> tuple[Tensor, Tensor]:
         return self.head(state, z, decoded_action)
 
+    def next_noise(self, previous: Tensor | None, like: Tensor) -> Tensor:
+        """The standard-normal noise ``eps_t`` of an inner step, shaped ``like`` ``[..., A]``.
+
+        An AR(1) process over a skill's steps: ``eps_0 ~ N(0, I)`` (``previous`` is ``None``),
+        ``eps_t = beta * eps_{t-1} + sqrt(1 - beta^2) * xi_t``. Each ``eps_t`` is N(0, I), so the
+        per-step Gaussian of :meth:`sample` stays the residual's marginal distribution, the
+        log-probability PPO uses (as gSDE does with its held exploration matrix). Correlated
+        noise adds up over a skill, where independent draws average out under the closed-loop
+        decoder's correction.
+        """
+        fresh = torch.randn_like(like)
+        beta = self.noise_correlation
+        if previous is None or beta == 0.0:
+            return fresh
+        return beta * previous + math.sqrt(1.0 - beta * beta) * fresh
+
     def sample(
-        self, state: Tensor, z: Tensor, decoded_action: Tensor, deterministic: bool = False
+        self, state: Tensor, z: Tensor, decoded_action: Tensor, deterministic: bool = False, noise: Tensor | None = None
     ) -> tuple[Tensor, Tensor]:
-        """``delta [..., A]`` (the mean when ``deterministic``) and its log-probability ``[...]``,
-        that of the ``IndependentNormal`` of :func:`residual_actor` (tested equal).
+        """``delta = loc + scale * noise [..., A]`` (the mean when ``deterministic``; ``noise`` a fresh
+        N(0, I) draw unless given, see :meth:`next_noise`) and its log-probability ``[...]``, that
+        of the ``IndependentNormal`` of :func:`residual_actor` (tested equal).
 
         Written out rather than built as a distribution: constructing ``IndependentNormal`` per
         inner step took 48 us against 20 us for these lines (8 envs), which cost the skill env
         2-4% of its rate (same-actions ratio 0.80 against 0.82 at 8 envs, 0.49 against 0.52 at 1).
         """
         loc, scale = self.head(state, z, decoded_action)
-        delta = loc if deterministic else loc + scale * torch.randn_like(loc)
+        if deterministic:
+            delta = loc
+        else:
+            delta = loc + scale * (torch.randn_like(loc) if noise is None else noise)
         log_prob = -(((delta - loc) / scale).pow(2) / 2 + scale.log() + 0.5 * math.log(2 * math.pi)).sum(-1)
         return delta, log_prob
 

@@ -10,7 +10,8 @@ ordinary batched env: collectors, ``rollout`` and ``check_env_specs`` work uncha
 One outer step, per sub-env (appendix A.0.2, B; Eq. 4):
 
 1. ``z = prior.inverse(g, s_0)`` at the skill's first state;
-2. for ``t < H``: ``a'_t = decoder(z, s_t)``; ``delta_t ~ pi_LL(s_t, z, a'_t)``;
+2. for ``t < H``: ``a'_t = decoder(z, s_t)``; ``delta_t ~ pi_LL(s_t, z, a'_t)`` (its noise
+   correlated over the skill's steps if the residual says so, ``ResidualPolicy.next_noise``);
    execute ``clip(a'_t + w * delta_t, -1, 1)``; stop early when the episode ends;
 3. return the summed reward, the last state, done flags, ``skill_len`` and the inner steps.
 
@@ -195,9 +196,11 @@ class SkillEnv(EnvBase):
         rewards, flags, valids = [], [], []
         next_state_np = state.numpy().copy()
         alive = np.ones(n, dtype=bool)
+        noise = None
         for _ in range(h_max):
             if residual is not None:
-                delta, log_prob = residual.sample(state, z, decoded, deterministic)
+                noise = None if deterministic else residual.next_noise(noise, decoded)
+                delta, log_prob = residual.sample(state, z, decoded, deterministic, noise)
                 action = (decoded + weight * delta).clamp(-1.0, 1.0)
                 deltas.append(delta)
                 log_probs.append(log_prob)

@@ -18,11 +18,15 @@ CONTROLLERS: dict[str, type[Controller]] = {
 }
 
 
-def make_controller(name: str) -> Controller:
-    """The controller called ``name``; ``ValueError`` listing the known names otherwise."""
+def make_controller(name: str, **settings) -> Controller:
+    """The controller called ``name``, made with ``settings`` (e.g. ``max_lift=0.1`` for
+    ``"pick_place"``); ``ValueError`` listing the known names, or naming a setting it has not."""
     if name not in CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
-    return CONTROLLERS[name]()
+    try:
+        return CONTROLLERS[name](**settings)
+    except TypeError as error:
+        raise ValueError(f"controller {name!r} does not take the settings {sorted(settings)}: {error}") from None
 
 
 __all__ = [

@@ -32,6 +32,11 @@ class Controller:
         """Action ``[4]`` for the flat state ``[S]``."""
         raise NotImplementedError
 
+    def settings(self) -> dict:
+        """The constructor arguments this controller was made with (recorded in a dataset's
+        manifest); empty for controllers without any."""
+        return {}
+
     def __call__(self, state: np.ndarray) -> np.ndarray:
         state = np.asarray(state)
         if state.shape != (self.layout.state_dim,):

@@ -3,7 +3,9 @@
 Both read the block layout: gripper position and finger opening, block position, goal. They are
 good on the empty collection table and, by design, suboptimal downstream: the push controller
 assumes the collection table's friction, and pick-and-place never lifts the block more than
-3 cm above the table, so it cannot clear the tray's rim or reach the top of the blue block.
+3 cm above the table (the paper's setting), so it cannot clear the tray's rim or reach the top
+of the blue block. Its reference-code setting (``max_lift=0.10, release_above_goal=True``)
+clears both.
 """
 
 from __future__ import annotations
@@ -64,20 +66,43 @@ class PickPlaceController(Controller):
     """Algorithm 3 (pick and place), never lifting the block more than ``max_lift`` (3 cm).
 
     1. block within ``threshold`` of the goal: open the gripper and keep still;
-    2. block grasped: carry it to the goal at most ``max_lift`` above the table, then lower it;
+    2. block grasped: carry it to the goal at most ``max_lift`` above the table, then lower it
+       (or, with ``release_above_goal``, open the gripper once the block is within
+       ``release_radius`` of the point ``max_lift`` above the goal and let it drop);
     3. block between the fingers: close the gripper;
     4. gripper above the block: move down, gripper open;
     5. otherwise move above the block, gripper open.
+
+    Args:
+        max_lift: how high (m) the carried block's centre rises above the lower of its start and
+            the goal. The paper: 0.03 (appendix E.1.2). The reference code carries it about 0.10
+            above the goal (``shared/reference/original-reskill.md`` section 3).
+        release_above_goal: drop the block from ``max_lift`` above the goal, as the reference's
+            controller does, instead of lowering it onto the goal.
+        release_radius: distance (m) from the drop point within which the gripper opens (the
+            reference's 1e-3 squared: 3.2 cm).
     """
 
     name = "pick_place"
     layout = BLOCK_LAYOUT
     threshold = 0.02
-    max_lift = 0.03
     hover = 0.06
     closed_travel = 2 * BLOCK_HALF + 0.002
     """Sum of the two finger joints' travel (m) below which the fingers are closed on the block
     (each finger travels 0.05 m when open and stops at about 0.024 m on a 5 cm block)."""
+    PAPER_MAX_LIFT = 0.03
+    REFERENCE_MAX_LIFT = 0.10
+
+    def __init__(self, max_lift: float = PAPER_MAX_LIFT, release_above_goal: bool = False,
+                 release_radius: float = 0.032) -> None:
+        if not 0.0 < max_lift <= 0.3:
+            raise ValueError(f"pick_place max_lift must be in (0, 0.3] m, got {max_lift!r}")
+        if not 0.0 < release_radius <= 0.1:
+            raise ValueError(f"pick_place release_radius must be in (0, 0.1] m, got {release_radius!r}")
+        self.max_lift, self.release_above_goal, self.release_radius = float(max_lift), bool(release_above_goal), float(release_radius)
+
+    def settings(self) -> dict:
+        return {"max_lift": self.max_lift, "release_above_goal": self.release_above_goal, "release_radius": self.release_radius}
 
     def act(self, state: np.ndarray) -> np.ndarray:
         grip, block, goal = self.part(state, "grip_pos"), self.part(state, "object_pos"), self.part(state, "goal")
@@ -85,14 +110,16 @@ class PickPlaceController(Controller):
         to_goal = goal - block
         if np.linalg.norm(to_goal) < self.threshold:
             return np.array([0.0, 0.0, 0.0, OPEN])
+        if self.release_above_goal and np.linalg.norm(goal + np.array([0.0, 0.0, self.max_lift]) - block) < self.release_radius:
+            return np.array([0.0, 0.0, 0.0, OPEN])  # over the goal at the carry height: drop it
         offset = block - grip
         between = np.linalg.norm(offset[:2]) < 0.012 and abs(offset[2]) < 0.012
         if between and travel < self.closed_travel:
-            # Grasped: carry at the lift height, then lower onto the goal.
-            carry_z = min(goal[2], block[2]) + self.max_lift
+            # Grasped: carry at the lift height, then lower onto the goal (or over it, to drop).
+            carry_z = (goal[2] if self.release_above_goal else min(goal[2], block[2])) + self.max_lift
             if np.linalg.norm(to_goal[:2]) > 0.01 and block[2] < carry_z - 0.01:
                 return self.move_to(grip, np.array([grip[0], grip[1], carry_z]), CLOSE)
-            if np.linalg.norm(to_goal[:2]) > 0.01:
+            if np.linalg.norm(to_goal[:2]) > 0.01 or self.release_above_goal:
                 return self.move_to(grip, grip + np.array([*to_goal[:2], carry_z - block[2]]), CLOSE)
             return self.move_to(grip, grip + to_goal, CLOSE)
         if between:

@@ -21,6 +21,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -55,6 +56,10 @@ class CollectConfig:
         min_length: trajectories shorter than this are dropped; the paper keeps those longer
             than the skill horizon H = 10, so 11.
         noise: Perlin noise on the position actions, or ``None`` for clean controllers.
+        controller_settings: per controller name, its constructor arguments, e.g.
+            ``{"pick_place": {"max_lift": 0.1, "release_above_goal": True}}`` for the reference
+            code's pick-and-place. Completed with every default on construction, so the manifest
+            records the full setting of each controller used.
     """
 
     env_id: str
@@ -64,6 +69,7 @@ class CollectConfig:
     shard_size: int = 200
     min_length: int = 11
     noise: PerlinNoiseConfig | None = field(default_factory=PerlinNoiseConfig)
+    controller_settings: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self):
         if self.env_id not in TASKS:
@@ -79,6 +85,11 @@ class CollectConfig:
                     f"controller {name!r} reads the {CONTROLLERS[name].layout.name} state layout, "
                     f"but {self.env_id} has the {layout.name} layout"
                 )
+        unused = sorted(set(self.controller_settings) - set(self.controllers))
+        if unused:
+            raise ValueError(f"settings given for controllers {unused} that this dataset does not use ({list(self.controllers)})")
+        settings = {name: make_controller(name, **self.controller_settings.get(name, {})).settings() for name in self.controllers}
+        object.__setattr__(self, "controller_settings", {name: value for name, value in settings.items() if value})
         for name, value, low in (("episodes", self.episodes, 1), ("shard_size", self.shard_size, 1), ("min_length", self.min_length, 1)):
             if not isinstance(value, int) or value < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
@@ -142,11 +153,12 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
 def _prepare(config: CollectConfig, out: Path, resume: bool) -> None:
     if (out / MANIFEST).exists():
         manifest = read_manifest(out)
-        differs = sorted(k for k in set(manifest["config"]) | set(config.to_dict()) if manifest["config"].get(k) != config.to_dict().get(k))
+        on_disk, asked = CollectConfig.from_dict(manifest["config"]).to_dict(), config.to_dict()  # fills settings added since
+        differs = sorted(k for k in set(on_disk) | set(asked) if on_disk.get(k) != asked.get(k))
         if differs:
             raise ValueError(
                 f"{out} holds a dataset made with another config (differs in {differs}: "
-                f"on disk {[manifest['config'].get(k) for k in differs]}, asked {[config.to_dict().get(k) for k in differs]}); "
+                f"on disk {[on_disk.get(k) for k in differs]}, asked {[asked.get(k) for k in differs]}); "
                 "choose another --out"
             )
         if not resume:
@@ -211,7 +223,7 @@ def collect_shard(config_dict: dict, out: str, index: int) -> dict:
     if config.env_id not in _ENVS:
         _ENVS[config.env_id] = gym.make(config.env_id)
     env = _ENVS[config.env_id]
-    controllers = [make_controller(name) for name in config.controllers]
+    controllers = [make_controller(name, **config.controller_settings.get(name, {})) for name in config.controllers]
     counts = {name: {"attempted": 0, "kept": 0, "successes": 0} for name in config.controllers}
     kept: list[tuple[int, int, Episode]] = []
     started, env_steps = time.perf_counter(), 0

@@ -12,10 +12,15 @@ import torch
 from torch import Tensor, nn
 
 DEFAULT_MIN_SCALE = 1e-3
-"""Floor on a fitted per-dimension std, in the state's own units (m, m/step, rad).
+"""Fitted per-dimension std (in the state's own units: m, m/step, rad) below which a dimension
+counts as constant in the data.
 
-A dimension that is (nearly) constant in the data, e.g. the goal height of pushing-only data,
-would otherwise be divided by ~0 and turn any downstream deviation into a huge input."""
+A constant dimension, e.g. the goal height of demonstrations whose goals all lie on the table,
+carries nothing a model could learn from: the weights that read it never received a gradient.
+Dividing by its ~0 std would turn any downstream change into a huge input (Table Cleanup's goal
+rests on the tray's base, 1.6 cm above the table: 16 floored stds, enough to stop every skill).
+So :meth:`StateNormalizer.fit` marks such dimensions ``constant`` and the normaliser maps them
+to 0, the value they always had in training."""
 
 
 class StateNormalizer(nn.Module):
@@ -26,9 +31,10 @@ class StateNormalizer(nn.Module):
         loc: optional mean ``[S]``; default zeros.
         scale: optional std ``[S]`` (must be positive); default ones.
 
-    Buffers: ``loc`` float32 ``[S]``, ``scale`` float32 ``[S]``, ``fitted`` bool ``[]`` (set by
-    :meth:`fit` and :meth:`from_stats`; a skill model trained with ``fitted == False`` saw raw
-    states).
+    Buffers: ``loc`` float32 ``[S]``, ``scale`` float32 ``[S]``, ``constant`` bool ``[S]`` (dimensions
+    that did not vary in the fitted data; normalised to 0 whatever their value), ``fitted`` bool
+    ``[]`` (set by :meth:`fit` and :meth:`from_stats`; a skill model trained with
+    ``fitted == False`` saw raw states).
 
     Example:
         >>> norm = StateNormalizer(3).fit(torch.tensor([[0.0, 1.0, 5.0], [2.0, 3.0, 5.0]]))
@@ -41,7 +47,9 @@ class StateNormalizer(nn.Module):
         self.state_dim = int(state_dim)
         self.register_buffer("loc", torch.zeros(self.state_dim))
         self.register_buffer("scale", torch.ones(self.state_dim))
+        self.register_buffer("constant", torch.zeros(self.state_dim, dtype=torch.bool))
         self.register_buffer("fitted", torch.tensor(False))
+        self.register_buffer("_gain", torch.ones(self.state_dim), persistent=False)  # 1 / scale, 0 where constant
         if loc is not None or scale is not None:
             self.set_stats(
                 torch.zeros(self.state_dim) if loc is None else loc,
@@ -55,8 +63,9 @@ class StateNormalizer(nn.Module):
         return cls(loc.shape[-1], loc=loc, scale=scale)
 
     @torch.no_grad()
-    def set_stats(self, loc: Tensor, scale: Tensor) -> StateNormalizer:
-        """Set mean and std (``[S]`` each; ``scale > 0``) in place; returns ``self``."""
+    def set_stats(self, loc: Tensor, scale: Tensor, constant: Tensor | None = None) -> StateNormalizer:
+        """Set mean and std (``[S]`` each; ``scale > 0``) and the constant dimensions (bool ``[S]``,
+        default none) in place; returns ``self``."""
         loc = torch.as_tensor(loc, dtype=self.loc.dtype, device=self.loc.device)
         scale = torch.as_tensor(scale, dtype=self.scale.dtype, device=self.scale.device)
         if loc.shape != (self.state_dim,) or scale.shape != (self.state_dim,):
@@ -68,28 +77,42 @@ class StateNormalizer(nn.Module):
             raise ValueError("normaliser statistics must be finite, with scale > 0")
         self.loc.copy_(loc)
         self.scale.copy_(scale)
+        self.constant.copy_(torch.zeros_like(self.constant) if constant is None else torch.as_tensor(constant))
         self.fitted.fill_(True)
+        self._refresh_gain()
         return self
+
+    def _refresh_gain(self) -> None:
+        with torch.no_grad():
+            self._gain.copy_(torch.where(self.constant, torch.zeros_like(self.scale), self.scale.reciprocal()))
+
+    def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs):
+        # Checkpoints from before the ``constant`` buffer: fit() had floored exactly those
+        # dimensions' std at DEFAULT_MIN_SCALE (as BatchNorm fills in num_batches_tracked).
+        scale_key, constant_key = prefix + "scale", prefix + "constant"
+        if constant_key not in state_dict and scale_key in state_dict:
+            state_dict[constant_key] = state_dict[scale_key] <= DEFAULT_MIN_SCALE * (1 + 1e-4)
+        super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs)
+        self._refresh_gain()
 
     @torch.no_grad()
     def fit(self, states: Tensor, min_scale: float = DEFAULT_MIN_SCALE) -> StateNormalizer:
         """Set ``loc``/``scale`` to the mean and std of ``states`` ``[..., S]``; returns ``self``.
 
-        Statistics are accumulated in float64. Each std is floored at ``min_scale``
-        (:data:`DEFAULT_MIN_SCALE`).
+        Statistics are accumulated in float64. A dimension whose std is below ``min_scale``
+        (:data:`DEFAULT_MIN_SCALE`) is marked constant, and its scale set to ``min_scale``.
         """
         if states.shape[-1] != self.state_dim:
             raise ValueError(f"fit got states of size {states.shape[-1]}, the normaliser expects {self.state_dim}")
         flat = states.reshape(-1, self.state_dim).to(torch.float64)
         if flat.shape[0] < 2:
             raise ValueError("fit needs at least two states")
-        loc = flat.mean(0)
-        scale = flat.std(0).clamp_min(min_scale)
-        return self.set_stats(loc, scale)
+        loc, std = flat.mean(0), flat.std(0)
+        return self.set_stats(loc, std.clamp_min(min_scale), constant=std < min_scale)
 
     def forward(self, states: Tensor) -> Tensor:
-        """Normalised states, same shape as ``states`` ``[..., S]``."""
-        return (states - self.loc) / self.scale
+        """Normalised states, same shape as ``states`` ``[..., S]``; 0 in the constant dimensions."""
+        return (states - self.loc) * self._gain
 
     def extra_repr(self) -> str:
-        return f"state_dim={self.state_dim}, fitted={bool(self.fitted)}"
+        return f"state_dim={self.state_dim}, fitted={bool(self.fitted)}, constant={self.constant.nonzero().flatten().tolist()}"

@@ -53,7 +53,7 @@ from reskill_rl.agent.networks import (
 from reskill_rl.agent.policy import ReSkillPolicy
 from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.modules import SkillModel, load_skill_model
-from reskill_rl.shipped import family_of, shipped_skills_path
+from reskill_rl.shipped import resolve_skills
 from reskill_rl.training.reskill_config import PPOConfig, ReSkillConfig
 from reskill_rl.training.run_logger import RunLogger
 
@@ -64,8 +64,9 @@ EVAL_SEED_OFFSET = 1_000_003
 
 # -- building blocks ------------------------------------------------------------------------------
 def skills_path(config: ReSkillConfig) -> Path:
-    """The configured skill checkpoint, or the shipped one of the task's family."""
-    return Path(config.skills) if config.skills else shipped_skills_path(family_of(config.env_id))
+    """The configured skill checkpoint (a shipped name or a path), or the default shipped model
+    of the task's family."""
+    return resolve_skills(config.skills, config.env_id)
 
 
 class Agent(nn.Module):
@@ -89,7 +90,7 @@ class Agent(nn.Module):
         self.hl_actor = high_level_actor(head(hl, 0, z_dim))
         self.hl_critic = ValueOperator(StateMLP(norm, 0, 1, hl.hidden, hl.activation), in_keys=[keys.STATE])
         gate = ResidualGate(config.gate_center, config.gate_rate, enabled=config.residual)
-        self.residual = ResidualPolicy(head(ll, z_dim + a_dim, a_dim), gate)
+        self.residual = ResidualPolicy(head(ll, z_dim + a_dim, a_dim), gate, config.residual_noise_correlation)
         self.ll_actor = residual_actor(self.residual)
         self.ll_critic = ValueOperator(StateMLP(norm, z_dim + a_dim, 1, ll.hidden, ll.activation),
                                        in_keys=RESIDUAL_IN_KEYS)

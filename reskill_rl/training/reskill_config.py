@@ -76,12 +76,16 @@ class ReSkillConfig:
 
     Attributes:
         task: a key of :data:`TASK_IDS`. env: task overrides (``horizon``, ``friction``, ...).
-        skills: a skill checkpoint; ``None`` uses the shipped model of the task's family.
+        skills: a shipped skill model's name (``block``, ``block_ref``, ``hook``) or a checkpoint
+            path; ``None`` uses the default shipped model of the task's family.
         env_steps: training budget in env (inner) steps. seed: seeds torch and the envs.
         num_envs: sub-envs of the skill env (stepped in one process, decoded in one batch).
         workers: collector processes; 1 collects in the training process.
         skills_per_batch: skills per collection batch over all envs (x H env steps).
         residual: ``False`` is the "ReSkill, no residual" ablation (gate at 0, no residual PPO).
+        residual_noise_correlation: correlation ``beta`` of the residual's exploration noise
+            between consecutive steps of a skill (``ResidualPolicy.next_noise``): 0 (the paper's)
+            draws it afresh each step, 1 holds one draw per skill.
         gate_center, gate_rate: ``C`` and ``k`` of Eq. 4.
         hl_discount: ``"env_step"`` discounts a skill by ``gamma ** skill_len`` (TorchRL's
             ``steps_to_next_obs``), ``"skill"`` by ``gamma`` (the reference).
@@ -101,6 +105,7 @@ class ReSkillConfig:
     workers: int = 1
     skills_per_batch: int = 400
     residual: bool = True
+    residual_noise_correlation: float = 0.0
     gate_center: float = 10_000.0
     gate_rate: float = 3e-4
     hl_discount: str = "env_step"
@@ -117,6 +122,8 @@ class ReSkillConfig:
             self.ll = _from_dict(PPOConfig, self.ll, "ll")
         if self.task not in TASK_IDS:
             raise ValueError(f"unknown task {self.task!r}; tasks: {', '.join(TASK_IDS)}")
+        if not 0.0 <= self.residual_noise_correlation <= 1.0:
+            raise ValueError(f"residual_noise_correlation must be in [0, 1], got {self.residual_noise_correlation!r}")
         if self.hl_discount not in ("env_step", "skill"):
             raise ValueError(f"hl_discount must be 'env_step' or 'skill', got {self.hl_discount!r}")
         positive = ("env_steps", "num_envs", "workers", "skills_per_batch", "eval_every", "eval_episodes", "checkpoint_every")

@@ -1,0 +1,46 @@
+"""Results of the learning runs under one folder: one PNG with a panel per task and a markdown table.
+
+    python benchmarks/plot_results.py --root benchmarks/results --png docs/images/results.png \\
+        --scripted benchmarks/results/scripted.json [--measure-scripted]
+
+Run folders are ``<root>/<task>/<setting>/seed<N>/`` as ``reskill train`` writes them. The
+scripted controllers' success rates (the dotted reference lines) come from ``--scripted`` if that
+file exists; ``--measure-scripted`` measures them first, for the tasks present (runs the
+simulator, ``--episodes`` per controller and task), and writes the file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from reskill_rl.analysis.results import find_runs, format_table, measure_scripted, plot_results, run_table
+
+
+def scripted_rates(root: Path, path: Path, measure: bool, episodes: int) -> dict | None:
+    """Task -> controller -> success rate: measured and written to ``path``, or read from it, or ``None``."""
+    if measure:
+        rates = measure_scripted(list(find_runs(root)), episodes=episodes)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(rates, indent=2) + "\n")
+        return rates
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--root", default="benchmarks/results")
+    parser.add_argument("--png", default="docs/images/results.png")
+    parser.add_argument("--scripted", default="benchmarks/results/scripted.json")
+    parser.add_argument("--measure-scripted", action="store_true")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes per controller and task when measuring")
+    args = parser.parse_args()
+    root = Path(args.root)
+    scripted = scripted_rates(root, Path(args.scripted), args.measure_scripted, args.episodes)
+    print(f"figure: {plot_results(root, args.png, scripted)}\n")
+    print(format_table(run_table(root)))
+
+
+if __name__ == "__main__":
+    main()
