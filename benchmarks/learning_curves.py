@@ -1,11 +1,18 @@
-"""Learning curves over seeds: ``reskill train`` per (task, seed), then one PNG of success rates.
+"""Learning runs over seeds into ``benchmarks/results/<task>/<setting>/seed<N>/``, resumable.
 
-    python benchmarks/learning_curves.py --tasks slippery_push,table_cleanup --seeds 0,1,2 \\
-        --env-steps 300000 --parallel 2 --out runs/curves --png docs/images/learning_curves.png
+    python benchmarks/learning_curves.py table_cleanup/block:0,1,2 pyramid_stack/block_ref:0,1,2 \\
+        --env-steps 1000000 --parallel 2
+    python benchmarks/plot_results.py          # the curves and the table, from the same folders
 
-Runs are separate ``reskill train`` processes (``--parallel`` at a time, one torch thread each). A
-run folder whose ``summary.json`` already has the budget is kept, and one with a checkpoint is
-resumed, so a killed sweep continues where it stopped and a finished one can be extended. The PNG has one panel per task (mean over seeds, band from the worst to the best seed).
+A setting is ``SKILLS[+OVERLAY...]``: a shipped skill model's name (``block``, ``block_ref``,
+``hook``) passed as ``--skills``, then yaml overlays of ``reskill_rl/recipes/`` (e.g.
+``block+correlated_residual`` adds ``--config reskill_rl/recipes/correlated_residual.yaml``), so a
+run differs from its task's recipe in exactly the setting it is filed under.
+
+Every run is a separate ``reskill train`` process (``--parallel`` at a time, one torch thread
+each). A run whose ``summary.json`` already has the budget is skipped and one with a checkpoint
+is resumed with the new budget, so a killed sweep continues where it stopped and a finished one
+can be extended (``--env-steps 2000000``). Each run's log is ``<run folder>.log``.
 """
 
 from __future__ import annotations
@@ -18,63 +25,63 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from reskill_rl.training.reskill_config import RECIPES_DIR, TASK_IDS
 
-def run(task: str, seed: int, env_steps: int, out: Path) -> dict:
-    folder = out / f"{task}_seed{seed}"
+
+def setting_arguments(setting: str) -> list[str]:
+    """``reskill train`` arguments of a setting name ``SKILLS[+OVERLAY...]``."""
+    skills, *overlays = setting.split("+")
+    arguments = ["--skills", skills]
+    for name in overlays:
+        path = RECIPES_DIR / f"{name}.yaml"
+        if not path.is_file():
+            raise SystemExit(f"setting {setting!r}: no overlay {path}")
+        arguments += ["--config", str(path)]
+    return arguments
+
+
+def run(task: str, setting: str, seed: int, env_steps: int, root: Path) -> dict:
+    """Train (or resume, or skip) one run; returns its summary."""
+    folder = root / task / setting / f"seed{seed}"
     summary = folder / "summary.json"
     if not summary.is_file() or json.loads(summary.read_text())["env_steps"] < env_steps:
-        env = dict(os.environ, OMP_NUM_THREADS="1")
-        command = [sys.executable, "-m", "reskill_rl.cli", "train", "--task", task, "--seed", str(seed),
-                   "--env-steps", str(env_steps)]
-        command += ["--resume", str(folder)] if (folder / "checkpoint.pt").is_file() else ["--out", str(folder)]
-        with open(out / f"{task}_seed{seed}.log", "w") as log:
-            subprocess.run(command, check=True, stdout=log, stderr=subprocess.STDOUT, env=env)
-    return json.loads((folder / "summary.json").read_text())
+        if (folder / "checkpoint.pt").is_file():
+            command = ["--resume", str(folder)]
+        else:
+            command = ["--task", task, "--seed", str(seed), "--out", str(folder), *setting_arguments(setting)]
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        with open(f"{folder}.log", "a") as log:
+            subprocess.run([sys.executable, "-m", "reskill_rl.cli", "train", *command, "--env-steps", str(env_steps)],
+                           check=True, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ, OMP_NUM_THREADS="1"))
+    return json.loads(summary.read_text())
+
+
+def parse_job(spec: str) -> list[tuple[str, str, int]]:
+    """``task/setting:0,1,2`` -> ``[(task, setting, 0), ...]``."""
+    try:
+        path, seeds = spec.split(":")
+        task, setting = path.split("/")
+    except ValueError:
+        raise SystemExit(f"a run is TASK/SETTING:SEEDS, e.g. table_cleanup/block:0,1,2; got {spec!r}") from None
+    if task not in TASK_IDS:
+        raise SystemExit(f"unknown task {task!r}; tasks: {', '.join(TASK_IDS)}")
+    setting_arguments(setting)
+    return [(task, setting, int(seed)) for seed in seeds.split(",")]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--tasks", default="slippery_push,table_cleanup")
-    parser.add_argument("--seeds", default="0,1,2")
-    parser.add_argument("--env-steps", type=int, default=300_000)
+    parser.add_argument("runs", nargs="+", help="TASK/SETTING:SEEDS, e.g. table_cleanup/block:0,1,2")
+    parser.add_argument("--env-steps", type=int, default=1_000_000)
     parser.add_argument("--parallel", type=int, default=2)
-    parser.add_argument("--out", default="runs/curves")
-    parser.add_argument("--png", default="docs/images/learning_curves.png")
+    parser.add_argument("--root", type=Path, default=Path("benchmarks/results"))
     args = parser.parse_args()
-    tasks, seeds = args.tasks.split(","), [int(s) for s in args.seeds.split(",")]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    jobs = [(task, seed) for task in tasks for seed in seeds]
+    jobs = [job for spec in args.runs for job in parse_job(spec)]
     with ThreadPoolExecutor(args.parallel) as pool:
-        summaries = list(pool.map(lambda job: run(*job, args.env_steps, out), jobs))
-    for (task, seed), summary in zip(jobs, summaries):
-        print(f"{task} seed {seed}: final success {summary['final_success_rate']:.2f}, best {summary['best_success_rate']:.2f}, "
-              f"{summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min")
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from reskill_rl.analysis.learning_curves import plot_learning_curves
-
-    for task in tasks:
-        plot_learning_curves({"ReSkill": [out / f"{task}_seed{s}" for s in seeds]}, out / f"{task}.png",
-                             title=task.replace("_", " "), target=0.9)
-    _combine([out / f"{task}.png" for task in tasks], Path(args.png))
-    print(f"curves: {args.png}")
-
-
-def _combine(pngs: list[Path], target: Path) -> None:
-    """Side by side, one image."""
-    from PIL import Image
-
-    images = [Image.open(p) for p in pngs]
-    canvas = Image.new("RGB", (sum(i.width for i in images), max(i.height for i in images)), "white")
-    x = 0
-    for image in images:
-        canvas.paste(image, (x, 0))
-        x += image.width
-    target.parent.mkdir(parents=True, exist_ok=True)
-    canvas.save(target)
+        summaries = list(pool.map(lambda job: run(*job, args.env_steps, args.root), jobs))
+    for (task, setting, seed), summary in zip(jobs, summaries):
+        print(f"{task}/{setting} seed {seed}: final success {summary['final_success_rate']:.2f}, best "
+              f"{summary['best_success_rate']:.2f}, {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min")
 
 
 if __name__ == "__main__":

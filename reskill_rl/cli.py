@@ -70,7 +70,7 @@ def _pick_place_settings(args: argparse.Namespace) -> dict:
 
     settings = {}
     if args.pick_place_style == "reference":
-        settings = {"max_lift": PickPlaceController.REFERENCE_MAX_LIFT, "release_above_goal": True}
+        settings = dict(PickPlaceController.REFERENCE_SETTINGS)
     if args.max_lift is not None:
         settings["max_lift"] = args.max_lift
     return settings

@@ -174,6 +174,36 @@ def test_table_cleanup_has_a_static_tray_that_catches_a_dropped_block():
     assert reward == 1.0 and info["is_success"]
 
 
+@pytest.mark.parametrize("env_id", ["reskill/TableCleanup-v0", "reskill/PyramidStack-v0"])
+def test_the_reference_reward_rewards_the_placed_block_held_or_not_and_success_stays_the_same(env_id):
+    from reskill_rl.envs.tasks import lift_away_bonus
+
+    env = gym.make(env_id, reward_style="reference")
+    env.reset(seed=1)
+    u = env.unwrapped
+    _place_near_goal(env_id, env)
+    _, reward, _, _, info = env.step(np.zeros(4))
+    assert reward == 0.0 and not info["is_success"]
+    _place_at_goal(env_id, env)
+    for _ in range(3):
+        _, reward, _, _, info = env.step(np.zeros(4))
+    assert info["is_success"]
+    if env_id == "reskill/TableCleanup-v0":  # resting in the tray: the lift-away bonus of the gripper's height
+        assert reward == pytest.approx(lift_away_bonus(u.site_pos(u._grip_site)[2])) and reward > 0
+        assert lift_away_bonus(0.5) == 1.0 and lift_away_bonus(0.4) == pytest.approx(np.exp(-1.0))
+        u.set_free_joint("object0:joint", [u.goal[0] + 0.11, u.goal[1], u.goal[2]])  # in the tray, off the rewarded square
+        mujoco.mj_forward(u.model, u.data)
+        assert u._reward(True) == 0.0
+    else:  # on the blue block, touching it, centred
+        assert reward == 1.0
+        blue = u.site_pos(u._blue_site)  # at the resting height but 6 cm off centre, held in the air: 0.75
+        u.set_free_joint("object0:joint", [blue[0] + 0.06, blue[1], blue[2] + u.BLUE_HALF + 0.025])
+        mujoco.mj_forward(u.model, u.data)
+        assert u._reward(False) == 0.75
+    with pytest.raises(ValueError, match="'sparse', 'reference'"):
+        gym.make(env_id, reward_style="dense")
+
+
 def test_table_cleanup_blocks_start_outside_the_tray():
     env = gym.make("reskill/TableCleanup-v0")
     for seed in range(20):

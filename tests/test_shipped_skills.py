@@ -41,6 +41,9 @@ def test_families_and_missing_models_are_named():
 def test_skill_models_are_chosen_by_shipped_name_or_path(tmp_path):
     assert resolve_skills(None, "reskill/TableCleanup-v0") == SKILLS_DIR / "block.pt"
     assert resolve_skills("hook", "reskill/ComplexHook-v0") == SKILLS_DIR / "hook.pt"
+    assert resolve_skills("block_ref", "reskill/PyramidStack-v0") == SKILLS_DIR / "block_ref.pt"
+    model, extra = load_shipped_skills("block_ref")
+    assert model.state_dim == 22 and extra["val"]["loss_reconstruction"] < 0.02
     own = tmp_path / "skills.pt"
     own.write_bytes(b"")
     assert resolve_skills(str(own), "reskill/SlipperyPush-v0") == own

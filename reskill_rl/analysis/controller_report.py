@@ -14,14 +14,20 @@ from multiprocessing import get_context
 
 import numpy as np
 
+from reskill_rl.controllers.block import PickPlaceController
 from reskill_rl.controllers.noise import PerlinNoiseConfig
 
+_BLOCK_ENVS = ("reskill/FetchBlockSkills-v0", "reskill/SlipperyPush-v0", "reskill/TableCleanup-v0", "reskill/PyramidStack-v0")
 REPORT_PAIRS: dict[str, tuple[str, ...]] = {
-    "push": ("reskill/FetchBlockSkills-v0", "reskill/SlipperyPush-v0", "reskill/TableCleanup-v0", "reskill/PyramidStack-v0"),
-    "pick_place": ("reskill/FetchBlockSkills-v0", "reskill/SlipperyPush-v0", "reskill/TableCleanup-v0", "reskill/PyramidStack-v0"),
+    "push": _BLOCK_ENVS,
+    "pick_place": _BLOCK_ENVS,
+    "pick_place_reference": _BLOCK_ENVS,
     "hook": ("reskill/FetchHookSkills-v0", "reskill/ComplexHook-v0"),
 }
-"""Controller -> its collection env first, then the downstream tasks it is meant for."""
+"""Controller label -> its collection env first, then the downstream tasks it is meant for."""
+
+VARIANTS: dict[str, tuple[str, dict]] = {"pick_place_reference": ("pick_place", PickPlaceController.REFERENCE_SETTINGS)}
+"""Labels that are a controller with settings: label -> (controller name, its settings)."""
 
 
 @dataclass(frozen=True)
@@ -34,7 +40,8 @@ class ReportRow:
 
 
 def success_rate(controller: str, env_id: str, episodes: int, seed: int, noise: PerlinNoiseConfig | None) -> float:
-    """Share of ``episodes`` seeded episodes whose last step is a success."""
+    """Share of ``episodes`` seeded episodes whose last step is a success; ``controller`` is a
+    label of :data:`REPORT_PAIRS`."""
     import gymnasium as gym
 
     import reskill_rl  # noqa: F401  (registers the ids in a fresh worker)
@@ -42,7 +49,8 @@ def success_rate(controller: str, env_id: str, episodes: int, seed: int, noise: 
     from reskill_rl.data.episodes import episode_rng, seeded_episode
 
     env = gym.make(env_id)
-    policy = make_controller(controller)
+    name, settings = VARIANTS.get(controller, (controller, {}))
+    policy = make_controller(name, **settings)
     wins = [seeded_episode(env, policy, episode_rng(seed, e), noise, stop_on_success=False).success for e in range(episodes)]
     env.close()
     return float(np.mean(wins))
@@ -67,8 +75,8 @@ def controller_report(
 
 def format_report(rows: list[ReportRow]) -> str:
     """The report as a fixed-width table."""
-    lines = [f"{'controller':12s} {'env':30s} {'clean':>7s} {'noisy':>7s}", "-" * 59]
+    lines = [f"{'controller':20s} {'env':30s} {'clean':>7s} {'noisy':>7s}", "-" * 67]
     for row in rows:
-        lines.append(f"{row.controller:12s} {row.env_id:30s} {row.success_clean:7.0%} {row.success_noisy:7.0%}")
+        lines.append(f"{row.controller:20s} {row.env_id:30s} {row.success_clean:7.0%} {row.success_noisy:7.0%}")
     lines.append(f"({rows[0].episodes} seeded episodes per cell; success = task solved at the episode's last step)")
     return "\n".join(lines)

@@ -132,9 +132,13 @@ class FetchTaskEnv(MujocoFetchEnv):
 
     def touches_fingers(self, geoms: set[int]) -> bool:
         """Whether any geom in ``geoms`` is in contact with a gripper finger."""
+        return self.touching(geoms, self._finger_geoms)
+
+    def touching(self, geoms: set[int], others: set[int]) -> bool:
+        """Whether any geom in ``geoms`` is in contact with any geom in ``others``."""
         contacts = self.data.contact
         for g1, g2 in zip(contacts.geom1, contacts.geom2):
-            if (g1 in geoms and g2 in self._finger_geoms) or (g2 in geoms and g1 in self._finger_geoms):
+            if (g1 in geoms and g2 in others) or (g2 in geoms and g1 in others):
                 return True
         return False
 
@@ -235,4 +239,8 @@ class FetchTaskEnv(MujocoFetchEnv):
 
     def step(self, action):
         obs, _, terminated, truncated, info = super().step(action)
-        return obs, float(info["is_success"]), terminated, truncated, info
+        return obs, self._reward(bool(info["is_success"])), terminated, truncated, info
+
+    def _reward(self, success: bool) -> float:
+        """The step's reward: 1 where the success test holds (tasks may offer another as an option)."""
+        return float(success)

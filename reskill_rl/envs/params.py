@@ -37,7 +37,25 @@ class Param:
         return int(value) if self.integer else float(value)
 
 
-def resolve(params: Mapping[str, Param], overrides: Mapping[str, Any], owner: str) -> dict[str, Any]:
+@dataclass(frozen=True)
+class Choice:
+    """An override that takes one of a few named values (same interface as :class:`Param`)."""
+
+    default: str
+    options: tuple[str, ...]
+    doc: str = ""
+
+    def range_text(self) -> str:
+        return "one of " + ", ".join(repr(option) for option in self.options)
+
+    def validate(self, name: str, value: Any) -> str:
+        """Return ``value``, or raise ``ValueError`` naming the options."""
+        if value not in self.options:
+            raise ValueError(f"{name}={value!r} is not valid: expected {self.range_text()}")
+        return value
+
+
+def resolve(params: Mapping[str, Param | Choice], overrides: Mapping[str, Any], owner: str) -> dict[str, Any]:
     """Defaults of ``params`` updated by ``overrides``, each validated.
 
     Raises:

@@ -16,7 +16,7 @@ from gymnasium_robotics.envs.fetch.fetch_env import DEFAULT_CAMERA_CONFIG
 from reskill_rl.envs import procedural
 from reskill_rl.envs.fetch_base import FetchTaskEnv
 from reskill_rl.envs.layout import HOOK_LAYOUT
-from reskill_rl.envs.params import Param
+from reskill_rl.envs.params import Choice, Param
 from reskill_rl.envs.scene import (
     BLOCK_HALF,
     TABLE_TOP_Z,
@@ -34,6 +34,18 @@ BLOCK_REST_Z = TABLE_TOP_Z + BLOCK_HALF
 
 def success_radius(default: float, doc: str = "success radius (m), 3-D") -> Param:
     return Param(default, 0.0, 0.5, low_open=True, doc=doc)
+
+
+REWARD_STYLE = Choice(
+    "sparse", ("sparse", "reference"),
+    doc="sparse: 1 exactly where the success test holds (the paper); reference: the reference code's shaped reward",
+)
+
+
+def lift_away_bonus(grip_z: float) -> float:
+    """The reference's Table Cleanup reward once the block is in: ``clip(exp(10 grip_z - 5), 0, 1)``
+    (``grip_z`` in m, world frame; 0.37 with the gripper at the table's height, 1 from 0.5 m up)."""
+    return float(np.clip(np.exp(10.0 * grip_z - 5.0), 0.0, 1.0))
 
 
 class BlockEnv(FetchTaskEnv):
@@ -127,11 +139,20 @@ class TableCleanupEnv(BlockEnv):
 
     Success: the block's centre lies over the base plate (|dx|, |dy| < 12 cm from the goal), below
     the rim, and no finger touches the block (it was placed, not held).
+
+    Reward: ``reward_style="sparse"`` (default, the paper's) is 1 exactly on success steps.
+    ``"reference"`` is the reference code's (``shared/reference/original-reskill.md`` section 2):
+    where the block rests on the tray's base, within 10 cm of its centre in x and y, held or not,
+    the reward is :func:`lift_away_bonus` of the gripper's height, else 0. The success test, and
+    so the evaluation, are the same under both.
     """
 
     horizon = 50
     summary = "a rigid tray (rim 5 cm high) on the table; the goal is inside it"
+    params = {**FetchTaskEnv.params, "reward_style": REWARD_STYLE}
     tray = Tray()
+    REFERENCE_REWARD_HALF = 0.10
+    """Half-size (m) of the square around the tray's centre where the reference rewards the block."""
 
     def _build_spec(self) -> mujoco.MjSpec:
         spec = block_scene()
@@ -141,6 +162,16 @@ class TableCleanupEnv(BlockEnv):
     def _use_model(self, model: mujoco.MjModel) -> None:
         super()._use_model(model)
         self._block_geoms = self.geom_ids("object0")
+        self._tray_base = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "tray_base")}
+
+    def _reward(self, success: bool) -> float:
+        if self.reward_style == "sparse":
+            return float(success)
+        block = self.site_pos(self._object_site)
+        near = np.all(np.abs(block[:2] - np.array(self.tray.centre)) < self.REFERENCE_REWARD_HALF)
+        if near and self.touching(self._block_geoms, self._tray_base):
+            return lift_away_bonus(self.site_pos(self._grip_site)[2])
+        return 0.0
 
     def _keep_block_away(self) -> list[tuple[np.ndarray, float]]:
         # The footprint's circumscribed circle plus the block's diagonal keeps the block off the rim.
@@ -176,12 +207,21 @@ class PyramidStackEnv(BlockEnv):
     Success: the red block's centre is within ``distance_threshold`` (default 3 cm, in xy) of the
     blue block's, its height is within 1 cm of resting on the blue top face, and no finger
     touches it (it is balanced, not held).
+
+    Reward: ``reward_style="sparse"`` (default, the paper's) is 1 exactly on success steps.
+    ``"reference"`` is the reference code's: 0.75 where the red block is within 8 cm (xy) of the
+    blue one at the height of resting on it (within 3 mm), held or not; 1 where it also touches
+    the blue block and is within 4 cm; else 0. The success test is the same under both.
     """
 
     horizon = 50
     summary = "a second, 7 cm blue block to stack on; goal slot = blue block position"
     object_range = 0.10
-    params = {**FetchTaskEnv.params, "distance_threshold": success_radius(0.03, "success radius (m), in xy")}
+    params = {
+        **FetchTaskEnv.params,
+        "distance_threshold": success_radius(0.03, "success radius (m), in xy"),
+        "reward_style": REWARD_STYLE,
+    }
     BLUE_HALF = 0.035
     BLUE_MASS = 10.0
     extra_joints = {"object1:joint": [1.25, 0.85, 0.435, 1.0, 0.0, 0.0, 0.0]}
@@ -197,6 +237,17 @@ class PyramidStackEnv(BlockEnv):
         super()._use_model(model)
         self._blue_site = self._site_id("object1")
         self._red_geoms = self.geom_ids("object0")
+        self._blue_geoms = self.geom_ids("object1")
+
+    def _reward(self, success: bool) -> float:
+        if self.reward_style == "sparse":
+            return float(success)
+        red, blue = self.site_pos(self._object_site), self.site_pos(self._blue_site)
+        distance = np.linalg.norm(red[:2] - blue[:2])
+        on_top = abs(red[2] - (blue[2] + self.BLUE_HALF + BLOCK_HALF)) < 0.003
+        if on_top and distance < 0.04 and self.touching(self._red_geoms, self._blue_geoms):
+            return 1.0
+        return 0.75 if on_top and distance < 0.08 else 0.0
 
     def _draw_goal(self) -> np.ndarray:
         start = self.initial_gripper_xpos[:2]
