@@ -34,6 +34,9 @@ def root(tmp_path: Path) -> Path:
     hook = tmp_path / "complex_hook" / "hook"
     write_run(hook / "seed0", 400_000, lambda s: 1.0 if s >= 300_000 else 0.0)
     write_run(hook / "seed1", 400_000, lambda s: 0.0)
+    train_log = hook / "seed0" / "logs" / "reskill_complex_hook" / "scalars" / "train"
+    train_log.mkdir(parents=True)
+    (train_log / "episode_return.csv").write_text("4000,0.0\n8000,0.0125\n12000,0.0\n")
     return tmp_path
 
 
@@ -59,16 +62,18 @@ def test_run_table(root: Path):
     assert near_2m["success_at"][2_000_000] == 0.2  # 1.98M is within one evaluation of 2M
     assert rows["complex_hook", "hook", 0]["success_at"] == {1_000_000: None, 2_000_000: None}
     assert ramp["last_mean"] == pytest.approx(0.98) and ramp["best"] == 1.0
+    assert rows["complex_hook", "hook", 0]["first_rewarded"] == 8000 and ramp["first_rewarded"] is None
 
 
 def test_format_table(root: Path):
     table = format_table(run_table(root))
     lines = table.splitlines()
-    assert lines[0] == "| task | setting | seed | env steps | first >= 0.9 | success at 1M | success at 2M | last 5 mean | best |"
-    assert "| slippery_push | block | 0 | 2M | 1.8M | 0.50 | 1.00 | 0.98 | 1.00 |" in lines
-    assert "| slippery_push | block | 10 | 1M | - | 0.50 | - | 0.50 | 0.50 |" in lines
-    assert "| slippery_push | block_ref | 0 | 1.98M | - | 0.20 | 0.20 | 0.20 | 0.20 |" in lines
-    assert "| complex_hook | hook | 0 | 400k | 300k | - | - | 1.00 | 1.00 |" in lines
+    assert lines[0] == ("| task | setting | seed | env steps | first >= 0.9 | success at 1M | success at 2M | last 5 mean | best "
+                        "| first rewarded train episode |")
+    assert "| slippery_push | block | 0 | 2M | 1.8M | 0.50 | 1.00 | 0.98 | 1.00 | none |" in lines
+    assert "| slippery_push | block | 10 | 1M | - | 0.50 | - | 0.50 | 0.50 | none |" in lines
+    assert "| slippery_push | block_ref | 0 | 1.98M | - | 0.20 | 0.20 | 0.20 | 0.20 | none |" in lines
+    assert "| complex_hook | hook | 0 | 400k | 300k | - | - | 1.00 | 1.00 | 8k |" in lines
     assert len(lines) == 2 + 6
 
 

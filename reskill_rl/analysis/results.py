@@ -78,7 +78,9 @@ def run_table(root: str | Path, target: float = 0.9, marks: Sequence[int] = (1_0
     ``>= target`` (``None`` if none); ``success_at``, mark (env steps) -> success rate of the
     last evaluation at or before the mark, ``None`` where the run stopped more than
     :data:`EVAL_EVERY` steps short of it; ``last_mean``, the mean success rate of the last
-    :data:`LAST_EVALS` evaluations; ``best``, the highest success rate.
+    :data:`LAST_EVALS` evaluations; ``best``, the highest success rate; ``first_rewarded``, the
+    env step of the first batch with a rewarded training episode (``None`` if none was, or the
+    run kept no training log).
     """
     return [
         {"task": task, "setting": setting, "seed": _seed(run_dir), **_run_row(run_dir, target, marks)}
@@ -99,7 +101,20 @@ def _run_row(run_dir: Path, target: float, marks: Sequence[int]) -> dict:
         "success_at": {mark: _success_at(steps, success, mark) for mark in marks},
         "last_mean": float(success[-LAST_EVALS:].mean()),
         "best": float(success.max()),
+        "first_rewarded": first_rewarded_episode(run_dir),
     }
+
+
+def first_rewarded_episode(run_dir: Path) -> int | None:
+    """Env steps at the first collection batch whose finished training episodes had a positive
+    mean return, from the CSV logger's ``train/episode_return`` (``step,value`` rows); ``None`` if
+    there was none or the run has no such log."""
+    for path in sorted(Path(run_dir).glob("logs/*/scalars/train/episode_return.csv")):
+        for line in path.read_text().splitlines():
+            step, value = line.split(",")
+            if float(value) > 0:
+                return int(float(step))
+    return None
 
 
 def _success_at(steps: np.ndarray, success: np.ndarray, mark: int) -> float | None:
@@ -115,12 +130,13 @@ def format_table(rows: Sequence[dict]) -> str:
         return "(no runs)"
     marks = list(rows[0]["success_at"])
     header = ["task", "setting", "seed", "env steps", f"first >= {rows[0]['target']:g}"]
-    header += [f"success at {format_steps(mark)}" for mark in marks] + ["last 5 mean", "best"]
+    header += [f"success at {format_steps(mark)}" for mark in marks] + ["last 5 mean", "best", "first rewarded train episode"]
     lines = [_markdown_row(header), _markdown_row(["---"] * len(header))]
     for row in rows:
         cells = [row["task"], row["setting"], str(row["seed"]), format_steps(row["env_steps"])]
         cells.append("-" if row["first_at_target"] is None else format_steps(row["first_at_target"]))
         cells += [_rate(row["success_at"][mark]) for mark in marks] + [_rate(row["last_mean"]), _rate(row["best"])]
+        cells.append("none" if row["first_rewarded"] is None else format_steps(row["first_rewarded"]))
         lines.append(_markdown_row(cells))
     return "\n".join(lines)
 
