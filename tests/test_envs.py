@@ -193,13 +193,13 @@ def test_the_reference_reward_rewards_the_placed_block_held_or_not_and_success_s
         assert lift_away_bonus(0.5) == 1.0 and lift_away_bonus(0.4) == pytest.approx(np.exp(-1.0))
         u.set_free_joint("object0:joint", [u.goal[0] + 0.11, u.goal[1], u.goal[2]])  # in the tray, off the rewarded square
         mujoco.mj_forward(u.model, u.data)
-        assert u._reward(True) == 0.0
+        assert u._reference_reward() == 0.0
     else:  # on the blue block, touching it, centred
         assert reward == 1.0
         blue = u.site_pos(u._blue_site)  # at the resting height but 6 cm off centre, held in the air: 0.75
         u.set_free_joint("object0:joint", [blue[0] + 0.06, blue[1], blue[2] + u.BLUE_HALF + 0.025])
         mujoco.mj_forward(u.model, u.data)
-        assert u._reward(False) == 0.75
+        assert u._reference_reward() == 0.75
     with pytest.raises(ValueError, match="'sparse', 'reference'"):
         gym.make(env_id, reward_style="dense")
 

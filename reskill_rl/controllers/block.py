@@ -17,6 +17,10 @@ from reskill_rl.envs.layout import BLOCK_LAYOUT
 from reskill_rl.envs.scene import BLOCK_HALF
 
 
+PAPER_MAX_LIFT = 0.03
+"""Appendix E.1.2: the pick-and-place controller never lifts the block more than 3 cm (m)."""
+
+
 class PushController(Controller):
     """Algorithm 2 (reactive push): go behind the block, then push it towards the goal.
 
@@ -90,11 +94,10 @@ class PickPlaceController(Controller):
     closed_travel = 2 * BLOCK_HALF + 0.002
     """Sum of the two finger joints' travel (m) below which the fingers are closed on the block
     (each finger travels 0.05 m when open and stops at about 0.024 m on a 5 cm block)."""
-    PAPER_MAX_LIFT = 0.03
     REFERENCE_SETTINGS = {"max_lift": 0.10, "release_above_goal": True}
     """The reference code's pick-and-place: carry the block 10 cm above the goal and drop it."""
 
-    def __init__(self, max_lift: float = 0.03, release_above_goal: bool = False,
+    def __init__(self, max_lift: float = PAPER_MAX_LIFT, release_above_goal: bool = False,
                  release_radius: float = 0.032) -> None:
         if not 0.0 < max_lift <= 0.3:
             raise ValueError(f"pick_place max_lift must be in (0, 0.3] m, got {max_lift!r}")

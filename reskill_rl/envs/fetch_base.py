@@ -239,8 +239,10 @@ class FetchTaskEnv(MujocoFetchEnv):
 
     def step(self, action):
         obs, _, terminated, truncated, info = super().step(action)
-        return obs, self._reward(bool(info["is_success"])), terminated, truncated, info
+        sparse = self.config.get("reward_style", "sparse") == "sparse"
+        reward = float(info["is_success"]) if sparse else self._reference_reward()
+        return obs, reward, terminated, truncated, info
 
-    def _reward(self, success: bool) -> float:
-        """The step's reward: 1 where the success test holds (tasks may offer another as an option)."""
-        return float(success)
+    def _reference_reward(self) -> float:
+        """The reference code's shaped reward of this step, for tasks with a ``reward_style``."""
+        raise NotImplementedError

@@ -164,9 +164,7 @@ class TableCleanupEnv(BlockEnv):
         self._block_geoms = self.geom_ids("object0")
         self._tray_base = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "tray_base")}
 
-    def _reward(self, success: bool) -> float:
-        if self.reward_style == "sparse":
-            return float(success)
+    def _reference_reward(self) -> float:
         block = self.site_pos(self._object_site)
         near = np.all(np.abs(block[:2] - np.array(self.tray.centre)) < self.REFERENCE_REWARD_HALF)
         if near and self.touching(self._block_geoms, self._tray_base):
@@ -239,9 +237,7 @@ class PyramidStackEnv(BlockEnv):
         self._red_geoms = self.geom_ids("object0")
         self._blue_geoms = self.geom_ids("object1")
 
-    def _reward(self, success: bool) -> float:
-        if self.reward_style == "sparse":
-            return float(success)
+    def _reference_reward(self) -> float:
         red, blue = self.site_pos(self._object_site), self.site_pos(self._blue_site)
         distance = np.linalg.norm(red[:2] - blue[:2])
         on_top = abs(red[2] - (blue[2] + self.BLUE_HALF + BLOCK_HALF)) < 0.003
