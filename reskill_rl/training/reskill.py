@@ -263,12 +263,13 @@ def _prepare_run(out: Path, config: ReSkillConfig, resume: bool) -> None:
 
 
 def source_commit() -> str | None:
-    """The git commit of the package's checkout (``+dirty`` with uncommitted changes), or ``None``
-    for an install outside git: a run's summary names the code it started from."""
+    """The git commit of the package's checkout (``+dirty`` when tracked files of the package have
+    uncommitted changes), or ``None`` for an install outside git: a run's summary names the code
+    it started from. (The resolved config is in the run's ``config.json``.)"""
     root = Path(__file__).resolve().parents[2]
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "reskill_rl"], cwd=root, capture_output=True,
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "reskill_rl"], cwd=root, capture_output=True,
                                text=True, check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return None
