@@ -114,7 +114,7 @@ def _controllers(args: argparse.Namespace) -> int:
 def _train_skills(args: argparse.Namespace) -> int:
     import yaml
 
-    from reskill_rl.training.skills import MODEL, SkillTrainingConfig, train_skills
+    from reskill_rl.training.skills import MODEL_FILES, SkillTrainingConfig, train_skills
 
     values = {}
     if args.config:
@@ -124,9 +124,15 @@ def _train_skills(args: argparse.Namespace) -> int:
             raise ValueError(f"cannot read the config {args.config}: {error}") from error
     if args.steps is not None:
         values["steps"] = args.steps
+    if args.kind is not None:
+        values["kind"] = args.kind.replace("-", "_")
     config = SkillTrainingConfig.from_dict(values, source=args.config or "defaults")
     metrics = train_skills(config, args.data, args.out, resume=args.resume, logger=args.logger)
-    print(f"wrote {args.out}/{MODEL}: validation reconstruction MSE {metrics['loss_reconstruction']:.5f}, prior NLL {metrics['prior_nll']:.3f}")
+    written = f"{args.out}/{MODEL_FILES[config.kind]}"
+    if config.kind == "behaviour_prior":
+        print(f"wrote {written}: validation NLL {metrics['prior_nll']:.3f} nats per action")
+        return 0
+    print(f"wrote {written}: validation reconstruction MSE {metrics['loss_reconstruction']:.5f}, prior NLL {metrics['prior_nll']:.3f}")
     print(f"pictures: {args.out}/reconstruction.png, {args.out}/prior_skills.png")
     return 0
 
@@ -223,6 +229,31 @@ def _quickstart(args: argparse.Namespace) -> int:
     return 0
 
 
+def _explore(args: argparse.Namespace) -> int:
+    import torch
+
+    from reskill_rl.analysis.exploration import FIGURE, TABLE_CSV, TABLE_MD, StudyConfig, format_table, run_study
+
+    torch.set_num_threads(1)  # batch-1 networks between simulator steps
+    config = StudyConfig(
+        env_id=args.env,
+        steps=args.steps,
+        strategies=tuple(name.strip() for name in args.strategies.split(",") if name.strip()),
+        seed=args.seed,
+        skills=args.skills,
+        behaviour_prior=args.behaviour_prior,
+        interaction=args.interaction,
+        objects=tuple(name.strip() for name in args.objects.split(",") if name.strip()),
+        move_threshold=args.move_threshold,
+        figure_starts=args.figure_starts,
+        figure_rollouts=args.figure_rollouts,
+    )
+    rows = run_study(config, args.out)
+    print(format_table(rows, config.interaction))
+    print(f"wrote {args.out}/{TABLE_CSV}, {args.out}/{TABLE_MD}, {args.out}/{FIGURE}")
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
@@ -276,11 +307,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_noise_args(report)
     report.set_defaults(run=_controllers)
 
-    skills = commands.add_parser("train-skills", help="train the skill VAE and its real NVP prior on a dataset")
+    skills = commands.add_parser("train-skills", help="train the skill VAE and its real NVP prior (or --kind behaviour-prior: the single-step behaviour prior) on a dataset")
     skills.add_argument("--data", required=True, help="a dataset folder made by reskill collect")
     skills.add_argument("--out", required=True, help="run folder (checkpoints, logs, pictures)")
     skills.add_argument("--steps", type=int, default=None, help="optimiser steps (overrides the config)")
     skills.add_argument("--config", default=None, help="yaml of SkillTrainingConfig fields, e.g. recipes/skills_block.yaml")
+    skills.add_argument("--kind", choices=("skills", "behaviour-prior"), default=None,
+                        help="skills: the skill VAE and its prior (default); behaviour-prior: the single-step real NVP "
+                             "over actions (PARROT), the exploration study's baseline (overrides the config)")
     skills.add_argument("--resume", action="store_true", help="continue a run from its last checkpoint")
     skills.add_argument("--logger", choices=("csv", "wandb"), default="csv", help="wandb runs offline")
     skills.set_defaults(run=_train_skills)
@@ -313,6 +347,24 @@ def build_parser() -> argparse.ArgumentParser:
     quick.add_argument("--seed", type=int, default=0)
     quick.add_argument("--out", default=None, help="run folder (default runs/quickstart/<time>)")
     quick.set_defaults(run=_quickstart)
+
+    explore = commands.add_parser("explore", help="share of exploration steps that manipulate the object, per strategy (Table 1, Figure 7)")
+    explore.add_argument("--env", default="reskill/FetchBlockSkills-v0", help="a reskill env id (default: the block collection env)")
+    explore.add_argument("--steps", type=int, default=20_000, help="env steps per strategy (the paper's 20k)")
+    explore.add_argument("--strategies", default="skill_prior,skill_space,behaviour_prior,gaussian",
+                         help="comma-separated subset of skill_prior,skill_space,behaviour_prior,gaussian")
+    explore.add_argument("--out", required=True, help="folder for exploration.csv, exploration.md and exploration.png")
+    explore.add_argument("--seed", type=int, default=0, help="episode i starts from reset(seed + i) for every strategy")
+    explore.add_argument("--skills", default=None, help="skill model: a shipped name or a skills.pt (default: the env family's)")
+    explore.add_argument("--behaviour-prior", default=None, help="a shipped behaviour prior (behaviour_block) or a behaviour_prior.pt")
+    explore.add_argument("--interaction", choices=("any", "contact", "moved"), default="any",
+                         help="what counts: contact (gripper touches an object), moved (an object moves > --move-threshold "
+                              "in the step) or any (either; default)")
+    explore.add_argument("--objects", default="object0", help="comma-separated body names of the relevant objects")
+    explore.add_argument("--move-threshold", type=float, default=1e-3, help="displacement in one step that counts as moving (m)")
+    explore.add_argument("--figure-starts", type=int, default=3, help="start states in the trajectory figure")
+    explore.add_argument("--figure-rollouts", type=int, default=6, help="episodes per start state in the figure")
+    explore.set_defaults(run=_explore)
 
     bench = commands.add_parser("bench", help="speed of every stage against the simulator's own, measured in one sitting")
     bench.add_argument("--quick", action="store_true", help="about a minute (CI, checking a change); the full run takes 5-10")

@@ -1,4 +1,5 @@
-"""Skill models shipped with the package, so downstream RL can start without collecting or training.
+"""Skill models shipped with the package, so downstream RL can start without collecting or training,
+and the behaviour priors the exploration study (``reskill explore``) compares them with.
 
 Each was made by the project's own commands (``reskill_rl/assets/skills/README.md`` lists them
 exactly) and is a state_dict checkpoint read with ``weights_only=True``.
@@ -8,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from reskill_rl.modules import SkillModel, load_skill_model
+from reskill_rl.modules import BehaviourPrior, SkillModel, load_behaviour_prior, load_skill_model
 
 SKILLS_DIR = Path(__file__).parent / "assets" / "skills"
 FAMILIES = {
@@ -32,18 +33,33 @@ lifts at most 3 cm); ``block_ref`` learned from the reference code's pick-and-pl
 the block 10 cm above the goal and drops it there. A family's default model has its name."""
 
 
-def shipped_skills_path(name: str) -> Path:
-    """Path of the shipped model ``name`` (a key of :data:`SHIPPED`); ``FileNotFoundError`` if its
-    file is missing."""
-    if name not in SHIPPED:
-        raise ValueError(f"unknown shipped skill model {name!r}; shipped: {sorted(SHIPPED)}")
+BEHAVIOUR_PRIORS: dict[str, str] = {"behaviour_block": "block"}
+"""Shipped behaviour prior name -> the family it serves (single-step flows over actions,
+:class:`~reskill_rl.modules.BehaviourPrior`; ``behaviour_block`` saw 10,000 of ``block.pt``'s
+40,000 trajectories). A family's default is ``behaviour_<family>``."""
+
+
+def _shipped_path(name: str, registry: dict[str, str], what: str, command: str, file: str) -> Path:
+    if name not in registry:
+        raise ValueError(f"unknown shipped {what} {name!r}; shipped: {sorted(registry)}")
     path = SKILLS_DIR / f"{name}.pt"
     if not path.is_file():
         raise FileNotFoundError(
-            f"no shipped {name} skill model at {path}; train one with `reskill train-skills` "
-            f"(see {SKILLS_DIR / 'README.md'}) and pass its skills.pt instead"
+            f"no shipped {name} {what} at {path}; train one with `{command}` "
+            f"(see {SKILLS_DIR / 'README.md'}) and pass its {file} instead"
         )
     return path
+
+
+def shipped_skills_path(name: str) -> Path:
+    """Path of the shipped model ``name`` (a key of :data:`SHIPPED`); ``FileNotFoundError`` if its
+    file is missing."""
+    return _shipped_path(name, SHIPPED, "skill model", "reskill train-skills", "skills.pt")
+
+
+def shipped_behaviour_prior_path(name: str) -> Path:
+    """Path of the shipped behaviour prior ``name`` (a key of :data:`BEHAVIOUR_PRIORS`)."""
+    return _shipped_path(name, BEHAVIOUR_PRIORS, "behaviour prior", "reskill train-skills --kind behaviour-prior", "behaviour_prior.pt")
 
 
 def resolve_skills(skills: str | None, env_id: str) -> Path:
@@ -63,6 +79,32 @@ def resolve_skills(skills: str | None, env_id: str) -> Path:
     return path
 
 
+def resolve_behaviour_prior(prior: str | None, env_id: str) -> Path:
+    """The behaviour-prior checkpoint that ``prior`` names for ``env_id``, as :func:`resolve_skills`
+    does for skills: ``None`` is the family's shipped default, a key of :data:`BEHAVIOUR_PRIORS` a
+    shipped prior of the env's family, anything else a path to a ``behaviour_prior.pt``."""
+    family = family_of(env_id)
+    if prior is None:
+        default = f"behaviour_{family}"
+        if default not in BEHAVIOUR_PRIORS:
+            raise ValueError(f"no behaviour prior is shipped for the {family} tasks ({env_id}); train one with "
+                             "`reskill train-skills --kind behaviour-prior` and pass its behaviour_prior.pt")
+        return shipped_behaviour_prior_path(default)
+    if prior in BEHAVIOUR_PRIORS:
+        if BEHAVIOUR_PRIORS[prior] != family:
+            raise ValueError(f"the shipped {prior} behaviour prior serves the {BEHAVIOUR_PRIORS[prior]} tasks, not {env_id} ({family})")
+        return shipped_behaviour_prior_path(prior)
+    path = Path(prior)
+    if not path.is_file():
+        raise FileNotFoundError(f"no behaviour-prior checkpoint at {path}: give a path to a behaviour_prior.pt or a shipped name ({sorted(BEHAVIOUR_PRIORS)})")
+    return path
+
+
 def load_shipped_skills(name: str) -> tuple[SkillModel, dict]:
     """The shipped skill model ``name`` (eval mode) and its checkpoint extras."""
     return load_skill_model(shipped_skills_path(name))
+
+
+def load_shipped_behaviour_prior(name: str) -> tuple[BehaviourPrior, dict]:
+    """The shipped behaviour prior ``name`` (eval mode) and its checkpoint extras."""
+    return load_behaviour_prior(shipped_behaviour_prior_path(name))

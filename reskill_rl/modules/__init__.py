@@ -1,9 +1,11 @@
-"""TensorDict modules: the skill VAE (encoder, decoder), the real NVP skill prior, state normalisation.
+"""TensorDict modules: the skill VAE (encoder, decoder), the real NVP skill prior, the single-step
+behaviour prior, state normalisation.
 
 Skill-window keys (batch ``[B]``): :data:`STATES` ``[H, S]`` and :data:`ACTIONS` ``[H, A]`` in;
 :data:`Z_LOC`, :data:`Z_SCALE`, :data:`Z` ``[Z]`` and :data:`DECODED_ACTIONS` ``[H, A]`` out.
 """
 
+from reskill_rl.modules.behaviour_prior import BehaviourPrior, load_behaviour_prior, save_behaviour_prior
 from reskill_rl.modules.flows import ConditionalRealNVP, PriorInverse
 from reskill_rl.modules.normalization import StateNormalizer
 from reskill_rl.modules.skill_model import (
@@ -35,6 +37,7 @@ __all__ = [
     "Z",
     "Z_LOC",
     "Z_SCALE",
+    "BehaviourPrior",
     "ConditionalRealNVP",
     "PriorInverse",
     "SkillCheckpointError",
@@ -45,6 +48,8 @@ __all__ = [
     "check_state_size",
     "decoder_module",
     "encoder_module",
+    "load_behaviour_prior",
     "load_skill_model",
+    "save_behaviour_prior",
     "save_skill_model",
 ]

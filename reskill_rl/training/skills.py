@@ -1,4 +1,5 @@
-"""Training the skill model (VAE + real NVP prior) on a demonstration dataset.
+"""Training the skill model (VAE + real NVP prior), or the single-step behaviour prior, on a
+demonstration dataset.
 
 The loop reads like TorchRL's sota scripts: build data, model, loss, optimiser and logger from a
 config, then ``for step: sample -> loss -> backward -> step``, validating, logging and
@@ -10,6 +11,11 @@ step and RNG state, for ``resume``), ``skills.pt`` (the final model: state_dict 
 normalisation statistics, :func:`reskill_rl.modules.load_skill_model` reads it),
 ``metrics.csv`` and TorchRL's logger folder, and the pictures of :mod:`reskill_rl.analysis.skill_plots`.
 Every file loads with ``weights_only=True``.
+
+``kind="behaviour_prior"`` runs the same loop on single steps (windows of one) with a
+:class:`~reskill_rl.modules.BehaviourPrior` and its NLL; the model file is then
+``behaviour_prior.pt`` (:func:`reskill_rl.modules.load_behaviour_prior` reads it) and there are no
+pictures.
 """
 
 from __future__ import annotations
@@ -25,12 +31,23 @@ import torch
 from tqdm.auto import tqdm
 
 from reskill_rl.data.dataset import SkillDataset
-from reskill_rl.modules import SkillModel, check_state_size, load_skill_model, save_skill_model
+from reskill_rl.modules import (
+    BehaviourPrior,
+    SkillModel,
+    check_state_size,
+    load_skill_model,
+    save_behaviour_prior,
+    save_skill_model,
+)
+from reskill_rl.objectives.behaviour_prior_loss import BehaviourPriorLoss
 from reskill_rl.objectives.skill_loss import DEFAULT_BETA, SkillPriorLoss
 from reskill_rl.training.run_logger import RunLogger
 
 CHECKPOINT, MODEL, CONFIG, METRICS = "checkpoint.pt", "skills.pt", "config.json", "metrics.csv"
-LOSS_KEYS = ("loss_reconstruction", "loss_kl", "loss_prior")
+BEHAVIOUR_MODEL = "behaviour_prior.pt"
+KINDS = {"skills": SkillModel, "behaviour_prior": BehaviourPrior}
+"""What a run trains -> the model class (its checkpoint's ``config`` rebuilds it)."""
+MODEL_FILES = {"skills": MODEL, "behaviour_prior": BEHAVIOUR_MODEL}
 
 
 @dataclass
@@ -38,6 +55,8 @@ class SkillTrainingConfig:
     """Everything a skill-training run depends on (the paper's values by default).
 
     Attributes:
+        kind: ``"skills"`` (the skill VAE and its prior) or ``"behaviour_prior"`` (the single-step
+            flow over actions; ``horizon`` and ``beta`` do not apply to it).
         steps: optimiser steps (one batch each).
         batch_size, lr: 128 and 1e-4 (appendix A.0.1), one Adam over the VAE and the prior
             (their losses share no parameter, so this equals two optimisers at the same rate).
@@ -48,9 +67,11 @@ class SkillTrainingConfig:
         log_every: log training scalars every so many steps.
         checkpoint_every: write ``checkpoint.pt`` every so many steps (and at the end).
         seed: seeds the model's initialisation and the batch sampling.
-        model: keyword arguments of :class:`~reskill_rl.modules.SkillModel` (besides ``state_dim``).
+        model: keyword arguments of :class:`~reskill_rl.modules.SkillModel` or
+            :class:`~reskill_rl.modules.BehaviourPrior` (besides ``state_dim`` and ``action_dim``).
     """
 
+    kind: str = "skills"
     steps: int = 20_000
     batch_size: int = 128
     lr: float = 1e-4
@@ -69,6 +90,8 @@ class SkillTrainingConfig:
         bad = [name for name in positive if not isinstance(getattr(self, name), int) or getattr(self, name) < 1]
         if bad or not self.lr > 0 or self.beta < 0:
             raise ValueError(f"bad skill-training config {bad or ['lr/beta']}: integers >= 1, lr > 0, beta >= 0; got {asdict(self)}")
+        if self.kind not in KINDS:
+            raise ValueError(f"unknown training kind {self.kind!r}; choose one of {sorted(KINDS)}")
 
     @classmethod
     def from_dict(cls, values: dict[str, Any], source: str = "config") -> "SkillTrainingConfig":
@@ -88,8 +111,8 @@ def train_skills(
     progress: bool = True,
     plots: bool = True,
 ) -> dict[str, float]:
-    """Train a skill model on the dataset at ``data_dir`` into ``out_dir``; returns the final
-    validation metrics.
+    """Train a skill model (or, with ``config.kind == "behaviour_prior"``, a behaviour prior) on
+    the dataset at ``data_dir`` into ``out_dir``; returns the final validation metrics.
 
     Raises:
         FileExistsError: ``out_dir`` holds a run and ``resume`` is False.
@@ -99,24 +122,29 @@ def train_skills(
     out = Path(out_dir)
     _prepare_run(out, config, data_dir, resume)
     torch.manual_seed(config.seed)
-    train, val = SkillDataset.splits(data_dir, config.horizon, config.val_fraction)
-    model = SkillModel(train.state_dim, action_dim=train.action_dim, horizon=config.horizon, **config.model)
+    single_step = config.kind == "behaviour_prior"
+    train, val = SkillDataset.splits(data_dir, 1 if single_step else config.horizon, config.val_fraction)
+    if single_step:
+        model = BehaviourPrior(train.state_dim, action_dim=train.action_dim, **config.model)
+        loss_fn = BehaviourPriorLoss(model)
+    else:
+        model = SkillModel(train.state_dim, action_dim=train.action_dim, horizon=config.horizon, **config.model)
+        loss_fn = SkillPriorLoss(model, beta=config.beta)
     model.normalizer.fit(train.states())
-    loss_fn = SkillPriorLoss(model, beta=config.beta)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
     sampler = torch.Generator().manual_seed(config.seed)
     start_step = 0
     if resume and (out / CHECKPOINT).exists():
-        start_step = _load_checkpoint(out / CHECKPOINT, model, optimizer, sampler, train.state_dim, data_dir)
+        start_step = _load_checkpoint(out / CHECKPOINT, KINDS[config.kind], model, optimizer, sampler, train.state_dim, data_dir)
     val_batch = val.sample(config.val_windows, torch.Generator().manual_seed(config.seed + 1))
-    log = RunLogger(out, logger, exp_name="skills", metrics_name=METRICS)
-    bar = tqdm(range(start_step, config.steps), initial=start_step, total=config.steps, desc="train skills", disable=not progress)
+    log = RunLogger(out, logger, exp_name=config.kind, metrics_name=METRICS)
+    bar = tqdm(range(start_step, config.steps), initial=start_step, total=config.steps, desc=f"train {config.kind}", disable=not progress)
     metrics: dict[str, float] = {}
     started = time.perf_counter()
     for step in bar:
         model.train()
         losses = loss_fn(train.sample(config.batch_size, sampler))
-        total = sum(losses[key] for key in LOSS_KEYS)
+        total = sum(value for key, value in losses.items() if key.startswith("loss_"))
         optimizer.zero_grad()
         total.backward()
         optimizer.step()
@@ -126,7 +154,8 @@ def train_skills(
             scalars["train/windows_per_s"] = config.log_every * config.batch_size / max(time.perf_counter() - started, 1e-9)
             started = time.perf_counter()
             log.scalars(scalars, done)
-            bar.set_postfix(rec=f"{scalars['train/loss_reconstruction']:.4f}", nll=f"{scalars['train/prior_nll']:.2f}")
+            postfix = {"rec": f"{scalars['train/loss_reconstruction']:.4f}"} if "train/loss_reconstruction" in scalars else {}
+            bar.set_postfix(postfix, nll=f"{scalars['train/prior_nll']:.2f}")
         if done % config.val_every == 0 or done == config.steps:
             metrics = validate(loss_fn, val_batch)
             log.scalars({f"val/{key}": value for key, value in metrics.items()}, done)
@@ -134,7 +163,11 @@ def train_skills(
         if done % config.checkpoint_every == 0 or done == config.steps:
             _save_checkpoint(out / CHECKPOINT, model, optimizer, sampler, done)
     log.close()
-    save_skill_model(out / MODEL, model, {"steps": config.steps, "dataset": str(data_dir), "val": metrics})
+    extra = {"steps": config.steps, "dataset": str(data_dir), "val": metrics}
+    if single_step:
+        save_behaviour_prior(out / BEHAVIOUR_MODEL, model, extra)
+        return metrics
+    save_skill_model(out / MODEL, model, extra)
     if plots:
         from reskill_rl.analysis.skill_plots import plot_prior_skills, plot_reconstructions
 
@@ -145,20 +178,19 @@ def train_skills(
 
 
 @torch.no_grad()
-def validate(loss_fn: SkillPriorLoss, batch, seed: int = 0) -> dict[str, float]:
+def validate(loss_fn: SkillPriorLoss | BehaviourPriorLoss, batch, seed: int = 0) -> dict[str, float]:
     """Loss entries on a fixed validation batch, the model in eval mode (BatchNorm running stats).
 
     The posterior sample is drawn under a fixed seed in a forked RNG, so validations compare
     like with like and do not move the training run's random stream (a resumed run then
     repeats an uninterrupted one exactly).
     """
-    model = loss_fn.skill_model
-    was_training = model.training
-    model.eval()
+    was_training = loss_fn.training
+    loss_fn.eval()  # the model is a sub-module of its loss
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         losses = loss_fn(batch)
-    model.train(was_training)
+    loss_fn.train(was_training)
     return {key: float(value) for key, value in losses.items()}
 
 
@@ -169,6 +201,7 @@ def _prepare_run(out: Path, config: SkillTrainingConfig, data_dir, resume: bool)
         if not resume:
             raise FileExistsError(f"{out} already holds a skill-training run; pass --resume to continue it, or choose another --out")
         on_disk = json.loads(config_path.read_text())
+        on_disk["config"].setdefault("kind", "skills")  # runs from before the behaviour prior
         if on_disk["config"] != record["config"]:
             differs = sorted(k for k in record["config"] if on_disk["config"].get(k) != record["config"][k])
             raise ValueError(f"{out} was trained with another config (differs in {differs}); resume with the same one")
@@ -191,12 +224,12 @@ def _save_checkpoint(path: Path, model, optimizer, sampler: torch.Generator, ste
     os.replace(tmp, path)
 
 
-def _load_checkpoint(path: Path, model, optimizer, sampler: torch.Generator, state_dim: int, data_dir) -> int:
+def _load_checkpoint(path: Path, model_class: type, model, optimizer, sampler: torch.Generator, state_dim: int, data_dir) -> int:
     try:
         payload = torch.load(path, weights_only=True)
     except Exception as error:
         raise ValueError(f"cannot read the training checkpoint {path}: {type(error).__name__}: {error}") from error
-    check_state_size(SkillModel(**payload["config"]), state_dim, f"the dataset at {data_dir}")
+    check_state_size(model_class(**payload["config"]), state_dim, f"the dataset at {data_dir}")
     model.load_state_dict(payload["model"])
     optimizer.load_state_dict(payload["optimizer"])
     sampler.set_state(payload["sampler_state"])
