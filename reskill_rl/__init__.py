@@ -3,7 +3,21 @@
 Importing the package registers the gymnasium ids ``reskill/...`` (see :mod:`reskill_rl.envs`).
 """
 
-from reskill_rl.envs.registration import register_envs
+
+def _silence_adroit_notice() -> None:
+    """gymnasium-robotics 1.4.2 prints a notice about its Adroit hand envs' rewards to stderr on
+    import (through ``farama_notifications``, not ``warnings``, so no warning filter reaches it).
+    No reskill env uses those envs; drop that one entry before gymnasium-robotics is imported."""
+    try:
+        from farama_notifications import notifications
+    except ImportError:
+        return
+    notifications.pop("gymnasium_robotics", None)
+
+
+_silence_adroit_notice()
+
+from reskill_rl.envs.registration import register_envs  # noqa: E402
 
 register_envs()
 

@@ -355,3 +355,11 @@ def test_envs_command_lists_every_task(capsys):
     for env_id, (obs_dim, state_dim, horizon) in EXPECTED.items():
         line = next(line for line in out.splitlines() if line.startswith(env_id))
         assert line.split()[1:4] == [str(state_dim), f"{obs_dim}+3", str(horizon)]
+
+
+def test_importing_the_package_prints_no_third_party_notice():
+    import subprocess
+    import sys
+
+    result = subprocess.run([sys.executable, "-c", "import reskill_rl.envs.tasks"], capture_output=True, text=True, check=True)
+    assert "Adroit" not in result.stderr and result.stdout == ""
