@@ -14,7 +14,7 @@ def write_run(run_dir: Path, last_step: int, success) -> None:
     """``metrics.csv`` with an evaluation every 20k env steps up to ``last_step``; ``success(step)``."""
     run_dir.mkdir(parents=True)
     lines = ["env_steps,success_rate,episode_return,residual_weight,wall_time_s"]
-    lines += [f"{s},{success(s):.2f},0.0,0.5,{s / 1000}" for s in range(0, last_step + 1, EVERY)]
+    lines += [f"{s},{success(s)},0.0,0.5,{s / 1000}" for s in range(0, last_step + 1, EVERY)]
     (run_dir / "metrics.csv").write_text("\n".join(lines) + "\n")
 
 
@@ -33,7 +33,7 @@ def root(tmp_path: Path) -> Path:
     (push / "block_ref" / "seed3" / "metrics.csv").write_text("env_steps,success_rate\n")
     hook = tmp_path / "complex_hook" / "hook"
     write_run(hook / "seed0", 400_000, lambda s: 1.0 if s >= 300_000 else 0.0)
-    write_run(hook / "seed1", 400_000, lambda s: 0.0)
+    write_run(hook / "seed1", 400_000, lambda s: 0.8999999761581421 if s == 200_000 else 0.0)  # float32's 0.9
     train_log = hook / "seed0" / "logs" / "reskill_complex_hook" / "scalars" / "train"
     train_log.mkdir(parents=True)
     (train_log / "episode_return.csv").write_text("4000,0.0\n8000,0.0125\n12000,0.0\n")
@@ -57,6 +57,7 @@ def test_run_table(root: Path):
     assert ramp["first_at_target"] == 1_800_000
     assert rows["slippery_push", "block", 2]["first_at_target"] is None
     assert rows["complex_hook", "hook", 0]["first_at_target"] == 300_000
+    assert rows["complex_hook", "hook", 1]["first_at_target"] == 200_000
     assert ramp["success_at"] == {1_000_000: 0.5, 2_000_000: 1.0}
     assert short["env_steps"] == 1_000_000 and short["success_at"] == {1_000_000: 0.5, 2_000_000: None}
     assert near_2m["success_at"][2_000_000] == 0.2  # 1.98M is within one evaluation of 2M

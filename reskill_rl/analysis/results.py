@@ -93,7 +93,7 @@ def run_table(root: str | Path, target: float = 0.9, marks: Sequence[int] = (1_0
 def _run_row(run_dir: Path, target: float, marks: Sequence[int]) -> dict:
     metrics = read_metrics(run_dir)
     steps, success = metrics["env_steps"], metrics["success_rate"]
-    hits = np.flatnonzero(success >= target)
+    hits = np.flatnonzero(success >= target - 1e-6)  # rates are stored from float32: 0.9 reads 0.89999998
     return {
         "env_steps": int(steps[-1]),
         "target": target,
