@@ -187,7 +187,7 @@ def plot_results(
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: format_steps(x)))
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper left", fontsize="small")
+        ax.legend(loc="best", fontsize="small")
     axes[0][0].set_ylabel("success rate (deterministic policy)")
     fig.tight_layout()
     out = Path(out_png)
