@@ -66,37 +66,36 @@ def resolve_skills(skills: str | None, env_id: str) -> Path:
     """The checkpoint that ``skills`` names for ``env_id``: ``None`` is the default model of the
     env's family, a key of :data:`SHIPPED` a shipped model (it must serve the env's family),
     anything else a path to a ``skills.pt``."""
-    family = family_of(env_id)
-    if skills is None:
-        return shipped_skills_path(family)
-    if skills in SHIPPED:
-        if SHIPPED[skills] != family:
-            raise ValueError(f"the shipped {skills} skills serve the {SHIPPED[skills]} tasks, not {env_id} ({family})")
-        return shipped_skills_path(skills)
-    path = Path(skills)
-    if not path.is_file():
-        raise FileNotFoundError(f"no skill checkpoint at {path}: give a path to a skills.pt or a shipped name ({sorted(SHIPPED)})")
-    return path
+    return _resolve(skills, env_id, SHIPPED, shipped_skills_path, "skill model", "skills.pt")
 
 
 def resolve_behaviour_prior(prior: str | None, env_id: str) -> Path:
     """The behaviour-prior checkpoint that ``prior`` names for ``env_id``, as :func:`resolve_skills`
-    does for skills: ``None`` is the family's shipped default, a key of :data:`BEHAVIOUR_PRIORS` a
-    shipped prior of the env's family, anything else a path to a ``behaviour_prior.pt``."""
-    family = family_of(env_id)
+    does for skills: ``None`` is the family's shipped default (``behaviour_<family>``), a key of
+    :data:`BEHAVIOUR_PRIORS` a shipped prior of the env's family, anything else a path to a
+    ``behaviour_prior.pt``."""
     if prior is None:
-        default = f"behaviour_{family}"
-        if default not in BEHAVIOUR_PRIORS:
+        family = family_of(env_id)
+        prior = f"behaviour_{family}"
+        if prior not in BEHAVIOUR_PRIORS:
             raise ValueError(f"no behaviour prior is shipped for the {family} tasks ({env_id}); train one with "
                              "`reskill train-skills --kind behaviour-prior` and pass its behaviour_prior.pt")
-        return shipped_behaviour_prior_path(default)
-    if prior in BEHAVIOUR_PRIORS:
-        if BEHAVIOUR_PRIORS[prior] != family:
-            raise ValueError(f"the shipped {prior} behaviour prior serves the {BEHAVIOUR_PRIORS[prior]} tasks, not {env_id} ({family})")
-        return shipped_behaviour_prior_path(prior)
-    path = Path(prior)
+    return _resolve(prior, env_id, BEHAVIOUR_PRIORS, shipped_behaviour_prior_path, "behaviour prior", "behaviour_prior.pt")
+
+
+def _resolve(name: str | None, env_id: str, registry: dict[str, str], shipped_path, what: str, file: str) -> Path:
+    """``None`` -> the family's default model (named as the family), a shipped name of
+    ``registry`` -> its file (it must serve the env's family), else ``name`` as a path that must exist."""
+    family = family_of(env_id)
+    if name is None:
+        return shipped_path(family)
+    if name in registry:
+        if registry[name] != family:
+            raise ValueError(f"the shipped {name} {what} serves the {registry[name]} tasks, not {env_id} ({family})")
+        return shipped_path(name)
+    path = Path(name)
     if not path.is_file():
-        raise FileNotFoundError(f"no behaviour-prior checkpoint at {path}: give a path to a behaviour_prior.pt or a shipped name ({sorted(BEHAVIOUR_PRIORS)})")
+        raise FileNotFoundError(f"no {what} checkpoint at {path}: give a path to a {file} or a shipped name ({sorted(registry)})")
     return path
 
 

@@ -47,7 +47,7 @@ def test_skill_models_are_chosen_by_shipped_name_or_path(tmp_path):
     own = tmp_path / "skills.pt"
     own.write_bytes(b"")
     assert resolve_skills(str(own), "reskill/SlipperyPush-v0") == own
-    with pytest.raises(ValueError, match="serve the block tasks"):
+    with pytest.raises(ValueError, match="serves the block tasks"):
         resolve_skills("block_ref", "reskill/ComplexHook-v0")
     with pytest.raises(FileNotFoundError, match="shipped name"):
         resolve_skills(str(tmp_path / "missing.pt"), "reskill/SlipperyPush-v0")

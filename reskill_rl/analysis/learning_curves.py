@@ -24,6 +24,14 @@ def read_metrics(run_dir: str | Path) -> dict[str, np.ndarray]:
     return {key: np.array([float(row[key]) for row in rows]) for key in rows[0]}
 
 
+def success_over_seeds(run_dirs: Sequence[str | Path]) -> tuple[np.ndarray, np.ndarray, list[dict[str, np.ndarray]]]:
+    """The runs' evaluations on the env steps all of them reached: ``steps [T]``,
+    ``success [runs, T]`` and each run's full metrics (:func:`read_metrics`)."""
+    metrics = [read_metrics(d) for d in run_dirs]
+    length = min(len(m["env_steps"]) for m in metrics)
+    return metrics[0]["env_steps"][:length], np.stack([m["success_rate"][:length] for m in metrics]), metrics
+
+
 def plot_learning_curves(
     runs: Mapping[str, Sequence[str | Path]], out: str | Path, title: str = "", target: float | None = None
 ) -> Path:
@@ -38,14 +46,11 @@ def plot_learning_curves(
     fig, ax = plt.subplots(figsize=(7, 4.2))
     weight_ax = ax.twinx()
     for label, dirs in runs.items():
-        metrics = [read_metrics(d) for d in dirs]
-        length = min(len(m["env_steps"]) for m in metrics)
-        steps = metrics[0]["env_steps"][:length]
-        success = np.stack([m["success_rate"][:length] for m in metrics])
+        steps, success, metrics = success_over_seeds(dirs)
         (line,) = ax.plot(steps, success.mean(0), label=f"{label} ({len(dirs)} seed{'s' if len(dirs) > 1 else ''})")
         if len(dirs) > 1:
             ax.fill_between(steps, success.min(0), success.max(0), color=line.get_color(), alpha=0.2)
-        weight_ax.plot(steps, metrics[0]["residual_weight"][:length], ":", color=line.get_color(), alpha=0.6)
+        weight_ax.plot(steps, metrics[0]["residual_weight"][: len(steps)], ":", color=line.get_color(), alpha=0.6)
     if target is not None:
         ax.axhline(target, color="grey", lw=0.8, ls="--")
     ax.set_xlabel("env steps")

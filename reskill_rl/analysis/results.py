@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reskill_rl.analysis.learning_curves import read_metrics
+from reskill_rl.analysis.learning_curves import read_metrics, success_over_seeds
 
 TASK_ORDER = ("slippery_push", "table_cleanup", "pyramid_stack", "complex_hook")
 """Panels and table rows come in this order; other tasks follow alphabetically."""
@@ -199,10 +199,7 @@ def plot_results(
 
 def _plot_setting(ax, setting: str, run_dirs: Sequence[Path]) -> None:
     """Mean success over seeds and the min-max band, truncated to the setting's shortest run."""
-    metrics = [read_metrics(d) for d in run_dirs]
-    length = min(len(m["env_steps"]) for m in metrics)
-    steps = metrics[0]["env_steps"][:length]
-    success = np.stack([m["success_rate"][:length] for m in metrics])
+    steps, success, _ = success_over_seeds(run_dirs)
     label = f"{setting} ({len(run_dirs)} seed{'s' if len(run_dirs) > 1 else ''})"
     (line,) = ax.plot(steps, success.mean(0), label=label)
     if len(run_dirs) > 1:
