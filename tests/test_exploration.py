@@ -10,12 +10,8 @@ import numpy as np
 import pytest
 import torch
 
+from reskill_rl.analysis.exploration_strategies import STRATEGIES, InteractionProbe, SkillStrategy, Strategy, StrategyFactory
 from reskill_rl.analysis.exploration import (
-    STRATEGIES,
-    InteractionProbe,
-    SkillStrategy,
-    Strategy,
-    StrategyFactory,
     explore,
 )
 from reskill_rl.controllers import make_controller
@@ -173,7 +169,7 @@ def test_the_explore_command_writes_its_table_and_figure(tmp_path, capsys):
 
 def test_the_cli_spells_the_study_defaults_as_the_module_does():
     # the parser names them without importing the study (matplotlib, torch) on every command
-    from reskill_rl.analysis.exploration import INTERACTIONS, MOVE_THRESHOLD, STRATEGIES
+    from reskill_rl.analysis.exploration_strategies import INTERACTIONS, MOVE_THRESHOLD, STRATEGIES
     from reskill_rl.cli import build_parser
 
     args = build_parser().parse_args(["explore", "--out", "x"])
