@@ -11,9 +11,7 @@ import pytest
 import torch
 
 from reskill_rl.analysis.exploration_strategies import STRATEGIES, InteractionProbe, SkillStrategy, Strategy, StrategyFactory
-from reskill_rl.analysis.exploration import (
-    explore,
-)
+from reskill_rl.analysis.exploration import explore
 from reskill_rl.controllers import make_controller
 from reskill_rl.data import CollectConfig, collect
 from reskill_rl.data.episodes import run_episode
