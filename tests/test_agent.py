@@ -192,10 +192,14 @@ def test_training_writes_its_files_and_resume_continues_the_step_count(tmp_path,
     assert {"env_steps", "success_rate", "episode_return", "residual_weight"} <= set(header)
     with pytest.raises(FileExistsError):
         train_reskill(tiny_config(), out, progress_bar=False)
+    # a killed run evaluated once more after its last checkpoint: that row must not appear twice
+    metrics = out / "metrics.csv"
+    metrics.write_text(metrics.read_text() + metrics.read_text().splitlines()[-1].replace("400", "600", 1) + "\n")
     resumed = train_reskill(tiny_config(env_steps=800), out, resume=True, progress_bar=False)
     assert resumed["env_steps"] == 800
     progress = read_checkpoint(out / "checkpoint.pt")["progress"]
     assert [row["env_steps"] for row in progress["evaluations"]] == [0, 200, 400, 600, 800]
+    assert [int(line.split(",")[0]) for line in metrics.read_text().splitlines()[1:]] == [0, 200, 400, 600, 800]
     assert json.loads((out / "summary.json").read_text())["env_steps"] == 800
     with pytest.raises(ValueError, match="differs in"):
         train_reskill(tiny_config(env_steps=1200, seed=5), out, resume=True, progress_bar=False)

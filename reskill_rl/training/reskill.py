@@ -311,6 +311,7 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
     eval_env = make_skill_env(config, skill_model, agent.residual, config.seed + EVAL_SEED_OFFSET,
                               num_envs=min(config.eval_episodes, config.num_envs))
     log = RunLogger(out, logger, exp_name=f"reskill_{config.task}")
+    log.trim("env_steps", progress["env_steps"])
     horizon = skill_model.horizon
     remaining_skills = max(0, math.ceil((config.env_steps - progress["env_steps"]) / horizon))
     remaining_skills = math.ceil(remaining_skills / config.skills_per_batch) * config.skills_per_batch

@@ -25,6 +25,22 @@ class RunLogger:
         for name, value in values.items():
             self.logger.log_scalar(name, value, step=step)
 
+    def trim(self, key: str, last: float) -> None:
+        """Drop the ``metrics_name`` rows whose ``key`` exceeds ``last``: after a resume from a checkpoint
+        at ``last``, the rows a killed run wrote past it would otherwise appear twice."""
+        if not self.path.exists():
+            return
+        with self.path.open(newline="") as handle:
+            reader = csv.DictReader(handle)
+            fields, rows = reader.fieldnames, [row for row in reader if float(row[key]) <= last]
+        if fields is None:  # an empty file: the first row writes the header
+            self.path.unlink()
+            return
+        with self.path.open("w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=fields)
+            writer.writeheader()
+            writer.writerows(rows)
+
     def row(self, values: dict[str, float]) -> None:
         new = not self.path.exists()
         with self.path.open("a", newline="") as handle:

@@ -138,6 +138,7 @@ def train_skills(
         start_step = _load_checkpoint(out / CHECKPOINT, KINDS[config.kind], model, optimizer, sampler, train.state_dim, data_dir)
     val_batch = val.sample(config.val_windows, torch.Generator().manual_seed(config.seed + 1))
     log = RunLogger(out, logger, exp_name=config.kind, metrics_name=METRICS)
+    log.trim("step", start_step)
     bar = tqdm(range(start_step, config.steps), initial=start_step, total=config.steps, desc=f"train {config.kind}", disable=not progress)
     metrics: dict[str, float] = {}
     started = time.perf_counter()
