@@ -11,7 +11,7 @@ from reskill_rl.data import CollectConfig, collect
 from reskill_rl.modules import load_skill_model
 from reskill_rl.training import SkillTrainingConfig, train_skills
 
-TINY = dict(steps=60, batch_size=32, val_every=30, val_windows=64, log_every=10, checkpoint_every=20)
+TINY = dict(steps=60, batch_size=32, val_every=30, val_windows=64, log_every=10, checkpoint_every=20, rollout_episodes=2)
 
 
 @pytest.fixture(scope="module")
@@ -30,6 +30,9 @@ def test_a_run_writes_a_loadable_model_metrics_and_logs(datasets, tmp_path):
     assert set(metrics) >= {"loss_reconstruction", "prior_nll"}
     rows = (tmp_path / "run" / "metrics.csv").read_text().splitlines()
     assert rows[0].startswith("step,") and [r.split(",")[0] for r in rows[1:]] == ["30", "60"]
+    # the closed-loop check runs at the end only (rollout_every 5000 > 60 steps)
+    column = rows[0].split(",").index("closed_loop_success")
+    assert [r.split(",")[column] for r in rows[1:]][0] == "nan" and 0.0 <= metrics["closed_loop_success"] <= 1.0
     assert (tmp_path / "run" / "logs").is_dir()
     assert (tmp_path / "run" / "reconstruction.png").stat().st_size > 10_000
     assert (tmp_path / "run" / "prior_skills.png").stat().st_size > 10_000
@@ -78,3 +81,22 @@ def test_train_skills_command(datasets, tmp_path, capsys):
     assert load_skill_model(out / "skills.pt")[0].state_dim == 43
     assert main(["train-skills", "--data", str(tmp_path / "missing"), "--out", str(tmp_path / "x")]) == 2
     assert "reskill collect" in capsys.readouterr().err
+
+
+def test_ignored_fields_are_zeroed_and_raw_states_stay_raw(datasets, tmp_path):
+    ignored = SkillTrainingConfig(**{**TINY, "rollout_episodes": 0, "ignore_fields": ["object_rot", "object_ang_vel"]})
+    train_skills(ignored, datasets / "hook", tmp_path / "ignored", progress=False, plots=False)
+    model, _ = load_skill_model(tmp_path / "ignored" / "skills.pt")
+    assert model.normalizer.constant[19:25].all()  # object_rot 19:22, object_ang_vel 22:25
+    assert model.normalizer(torch.ones(43) * 1e3)[19:25].abs().max() == 0
+    assert not model.normalizer.constant[25:40].all()
+    raw = SkillTrainingConfig(**{**TINY, "rollout_episodes": 0, "normalize_states": False})
+    train_skills(raw, datasets / "hook", tmp_path / "raw", progress=False, plots=False)
+    model, _ = load_skill_model(tmp_path / "raw" / "skills.pt")
+    states = torch.randn(5, 43)
+    assert not bool(model.normalizer.fitted) and torch.equal(model.normalizer(states), states)
+    with pytest.raises(ValueError, match="no field 'object_spin'"):
+        train_skills(SkillTrainingConfig(**{**TINY, "ignore_fields": ["object_spin"]}), datasets / "hook", tmp_path / "bad", progress=False)
+    assert not (tmp_path / "bad").exists()  # refused before anything was written
+    with pytest.raises(ValueError, match="needs normalize_states"):
+        SkillTrainingConfig(ignore_fields=["object_rot"], normalize_states=False)

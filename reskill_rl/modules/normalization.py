@@ -96,11 +96,14 @@ class StateNormalizer(nn.Module):
         self._refresh_gain()
 
     @torch.no_grad()
-    def fit(self, states: Tensor, min_scale: float = DEFAULT_MIN_SCALE) -> StateNormalizer:
+    def fit(self, states: Tensor, min_scale: float = DEFAULT_MIN_SCALE, ignore: Tensor | None = None) -> StateNormalizer:
         """Set ``loc``/``scale`` to the mean and std of ``states`` ``[..., S]``; returns ``self``.
 
         Statistics are accumulated in float64. A dimension whose std is below ``min_scale``
         (:data:`DEFAULT_MIN_SCALE`) is marked constant, and its scale set to ``min_scale``.
+        ``ignore`` (bool ``[S]``) marks more dimensions constant: ones that vary in the data only
+        by jitter the model should not read (the hook data's never-turning block, whose
+        orientation has a std of a few mrad, see ``recipes/skills_hook.yaml``).
         """
         if states.shape[-1] != self.state_dim:
             raise ValueError(f"fit got states of size {states.shape[-1]}, the normaliser expects {self.state_dim}")
@@ -108,7 +111,13 @@ class StateNormalizer(nn.Module):
         if flat.shape[0] < 2:
             raise ValueError("fit needs at least two states")
         loc, std = flat.mean(0), flat.std(0)
-        return self.set_stats(loc, std.clamp_min(min_scale), constant=std < min_scale)
+        constant = std < min_scale
+        if ignore is not None:
+            ignore = torch.as_tensor(ignore, dtype=torch.bool)
+            if ignore.shape != (self.state_dim,):
+                raise ValueError(f"ignore must be a bool mask of shape [{self.state_dim}], got {tuple(ignore.shape)}")
+            constant = constant | ignore
+        return self.set_stats(loc, std.clamp_min(min_scale), constant=constant)
 
     def forward(self, states: Tensor) -> Tensor:
         """Normalised states, same shape as ``states`` ``[..., S]``; 0 in the constant dimensions."""

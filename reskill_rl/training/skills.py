@@ -20,6 +20,7 @@ pictures.
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import time
@@ -30,7 +31,10 @@ from typing import Any
 import torch
 from tqdm.auto import tqdm
 
+from reskill_rl.agent.skill_check import prior_success
 from reskill_rl.data.dataset import SkillDataset
+from reskill_rl.data.format import read_manifest
+from reskill_rl.envs.registration import env_class
 from reskill_rl.modules import (
     BehaviourPrior,
     SkillModel,
@@ -67,6 +71,17 @@ class SkillTrainingConfig:
         log_every: log training scalars every so many steps.
         checkpoint_every: write ``checkpoint.pt`` every so many steps (and at the end).
         seed: seeds the model's initialisation and the batch sampling.
+        rollout_every, rollout_episodes: every ``rollout_every`` steps (and at the end) run
+            ``rollout_episodes`` closed-loop episodes of the dataset's env with the prior's mode
+            skills (:func:`reskill_rl.agent.skill_check.prior_success`) and record the success
+            rate as ``closed_loop_success`` (NaN in rows between); ``rollout_episodes = 0``
+            turns it off. Skill models only.
+        normalize_states: fit the model's :class:`~reskill_rl.modules.StateNormalizer` to the
+            training states (default); ``False`` feeds raw states, as the reference code does.
+        ignore_fields: state-layout fields (:mod:`reskill_rl.envs.layout`, e.g. ``object_rot``)
+            the model must not read: the normaliser maps them to 0, as it does dimensions that
+            did not vary at all. For fields that vary in the data only by jitter, where a
+            downstream task's values would lie hundreds of stds away.
         model: keyword arguments of :class:`~reskill_rl.modules.SkillModel` or
             :class:`~reskill_rl.modules.BehaviourPrior` (besides ``state_dim`` and ``action_dim``).
     """
@@ -83,13 +98,21 @@ class SkillTrainingConfig:
     log_every: int = 100
     checkpoint_every: int = 2000
     seed: int = 0
+    rollout_every: int = 5000
+    rollout_episodes: int = 32
+    normalize_states: bool = True
+    ignore_fields: list[str] = field(default_factory=list)
     model: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self):
-        positive = ("steps", "batch_size", "horizon", "val_every", "val_windows", "log_every", "checkpoint_every")
+        positive = ("steps", "batch_size", "horizon", "val_every", "val_windows", "log_every", "checkpoint_every", "rollout_every")
         bad = [name for name in positive if not isinstance(getattr(self, name), int) or getattr(self, name) < 1]
+        if not isinstance(self.rollout_episodes, int) or self.rollout_episodes < 0:
+            bad.append("rollout_episodes")
         if bad or not self.lr > 0 or self.beta < 0:
             raise ValueError(f"bad skill-training config {bad or ['lr/beta']}: integers >= 1, lr > 0, beta >= 0; got {asdict(self)}")
+        if self.ignore_fields and not self.normalize_states:
+            raise ValueError("ignore_fields needs normalize_states: the normaliser is what zeroes them")
         if self.kind not in KINDS:
             raise ValueError(f"unknown training kind {self.kind!r}; choose one of {sorted(KINDS)}")
 
@@ -120,6 +143,7 @@ def train_skills(
             the dataset's (the message names both sizes).
     """
     out = Path(out_dir)
+    ignore = field_mask(read_manifest(Path(data_dir))["config"]["env_id"], config.ignore_fields) if config.ignore_fields else None
     _prepare_run(out, config, data_dir, resume)
     torch.manual_seed(config.seed)
     single_step = config.kind == "behaviour_prior"
@@ -130,7 +154,8 @@ def train_skills(
     else:
         model = SkillModel(train.state_dim, action_dim=train.action_dim, horizon=config.horizon, **config.model)
         loss_fn = SkillPriorLoss(model, beta=config.beta)
-    model.normalizer.fit(train.states())
+    if config.normalize_states:
+        model.normalizer.fit(train.states(), ignore=ignore)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
     sampler = torch.Generator().manual_seed(config.seed)
     start_step = 0
@@ -141,6 +166,7 @@ def train_skills(
     log.trim("step", start_step)
     bar = tqdm(range(start_step, config.steps), initial=start_step, total=config.steps, desc=f"train {config.kind}", disable=not progress)
     metrics: dict[str, float] = {}
+    rollouts = config.rollout_episodes > 0 and not single_step
     started = time.perf_counter()
     for step in bar:
         model.train()
@@ -159,6 +185,10 @@ def train_skills(
             bar.set_postfix(postfix, nll=f"{scalars['train/prior_nll']:.2f}")
         if done % config.val_every == 0 or done == config.steps:
             metrics = validate(loss_fn, val_batch)
+            if rollouts:
+                metrics["closed_loop_success"] = float("nan")
+                if done % config.rollout_every == 0 or done == config.steps:
+                    metrics["closed_loop_success"] = closed_loop_success(model, train.manifest["config"]["env_id"], config)
             log.scalars({f"val/{key}": value for key, value in metrics.items()}, done)
             log.row({"step": done, **metrics})
         if done % config.checkpoint_every == 0 or done == config.steps:
@@ -179,6 +209,25 @@ def train_skills(
 
 
 @torch.no_grad()
+def field_mask(env_id: str, names: list[str]) -> torch.Tensor:
+    """Bool ``[S]``: True in the dimensions of the layout fields ``names`` of ``env_id``'s state."""
+    layout = env_class(env_id).layout
+    mask = torch.zeros(layout.state_dim, dtype=torch.bool)
+    for name in names:
+        try:
+            mask[layout.slice(name)] = True
+        except KeyError as error:
+            raise ValueError(f"ignore_fields: {error.args[0]}") from None
+    return mask
+
+
+def closed_loop_success(model: SkillModel, env_id: str, config: SkillTrainingConfig) -> float:
+    """Success rate of a frozen copy of ``model``'s prior-mode skills on ``env_id``, closed loop
+    (``config.rollout_episodes`` episodes seeded from ``config.seed``); ``model`` is untouched."""
+    frozen = copy.deepcopy(model)
+    return prior_success(frozen, env_id, episodes=config.rollout_episodes, seed=config.seed)["success_rate"]
+
+
 def validate(loss_fn: SkillPriorLoss | BehaviourPriorLoss, batch, seed: int = 0) -> dict[str, float]:
     """Loss entries on a fixed validation batch, the model in eval mode (BatchNorm running stats).
 
@@ -202,7 +251,8 @@ def _prepare_run(out: Path, config: SkillTrainingConfig, data_dir, resume: bool)
         if not resume:
             raise FileExistsError(f"{out} already holds a skill-training run; pass --resume to continue it, or choose another --out")
         on_disk = json.loads(config_path.read_text())
-        on_disk["config"].setdefault("kind", "skills")  # runs from before the behaviour prior
+        defaults = asdict(SkillTrainingConfig())  # runs from before a setting existed ran as its default
+        on_disk["config"] = {**{key: defaults[key] for key in record["config"]}, **on_disk["config"]}
         if on_disk["config"] != record["config"]:
             differs = sorted(k for k in record["config"] if on_disk["config"].get(k) != record["config"][k])
             raise ValueError(f"{out} was trained with another config (differs in {differs}); resume with the same one")
