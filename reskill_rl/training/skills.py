@@ -8,7 +8,8 @@ checkpointing on the way. It lives in the package, not only in ``recipes/``, bec
 
 A run folder holds ``config.json`` (the resolved config), ``checkpoint.pt`` (model, optimiser,
 step and RNG state, for ``resume``), ``skills.pt`` (the final model: state_dict + config +
-normalisation statistics, :func:`reskill_rl.modules.load_skill_model` reads it),
+normalisation statistics, :func:`reskill_rl.modules.load_skill_model` reads it), ``skills_best.pt``
+(the model at the best closed-loop check, see ``rollout_every``),
 ``metrics.csv`` and TorchRL's logger folder, and the pictures of :mod:`reskill_rl.analysis.skill_plots`.
 Every file loads with ``weights_only=True``.
 
@@ -48,6 +49,8 @@ from reskill_rl.objectives.skill_loss import DEFAULT_BETA, SkillPriorLoss
 from reskill_rl.training.run_logger import RunLogger
 
 CHECKPOINT, MODEL, CONFIG, METRICS = "checkpoint.pt", "skills.pt", "config.json", "metrics.csv"
+BEST_MODEL = "skills_best.pt"
+"""The model at the closed-loop check with the highest success so far (its ``extra`` names the step)."""
 BEHAVIOUR_MODEL = "behaviour_prior.pt"
 KINDS = {"skills": SkillModel, "behaviour_prior": BehaviourPrior}
 """What a run trains -> the model class (its checkpoint's ``config`` rebuilds it)."""
@@ -74,8 +77,8 @@ class SkillTrainingConfig:
         rollout_every, rollout_episodes: every ``rollout_every`` steps (and at the end) run
             ``rollout_episodes`` closed-loop episodes of the dataset's env with the prior's mode
             skills (:func:`reskill_rl.agent.skill_check.prior_success`) and record the success
-            rate as ``closed_loop_success`` (NaN in rows between); ``rollout_episodes = 0``
-            turns it off. Skill models only.
+            rate as ``closed_loop_success`` (NaN in rows between), keeping the model of the best
+            check as ``skills_best.pt``; ``rollout_episodes = 0`` turns it off. Skill models only.
         normalize_states: fit the model's :class:`~reskill_rl.modules.StateNormalizer` to the
             training states (default); ``False`` feeds raw states, as the reference code does.
         ignore_fields: state-layout fields (:mod:`reskill_rl.envs.layout`, e.g. ``object_rot``)
@@ -167,6 +170,7 @@ def train_skills(
     bar = tqdm(range(start_step, config.steps), initial=start_step, total=config.steps, desc=f"train {config.kind}", disable=not progress)
     metrics: dict[str, float] = {}
     rollouts = config.rollout_episodes > 0 and not single_step
+    best = _best_success(out / BEST_MODEL) if rollouts else -1.0
     started = time.perf_counter()
     for step in bar:
         model.train()
@@ -188,7 +192,11 @@ def train_skills(
             if rollouts:
                 metrics["closed_loop_success"] = float("nan")
                 if done % config.rollout_every == 0 or done == config.steps:
-                    metrics["closed_loop_success"] = closed_loop_success(model, train.manifest["config"]["env_id"], config)
+                    success = closed_loop_success(model, train.manifest["config"]["env_id"], config)
+                    metrics["closed_loop_success"] = success
+                    if success > best:
+                        best = success
+                        save_skill_model(out / BEST_MODEL, model, {"step": done, "closed_loop_success": success, "dataset": str(data_dir)})
             log.scalars({f"val/{key}": value for key, value in metrics.items()}, done)
             log.row({"step": done, **metrics})
         if done % config.checkpoint_every == 0 or done == config.steps:
@@ -208,7 +216,6 @@ def train_skills(
     return metrics
 
 
-@torch.no_grad()
 def field_mask(env_id: str, names: list[str]) -> torch.Tensor:
     """Bool ``[S]``: True in the dimensions of the layout fields ``names`` of ``env_id``'s state."""
     layout = env_class(env_id).layout
@@ -221,13 +228,22 @@ def field_mask(env_id: str, names: list[str]) -> torch.Tensor:
     return mask
 
 
+def _best_success(path: Path) -> float:
+    """The closed-loop success recorded in ``skills_best.pt`` (-1 without one), read without
+    building a model (that would draw initial weights from the run's random stream)."""
+    return float(torch.load(path, weights_only=True)["closed_loop_success"]) if path.exists() else -1.0
+
+
 def closed_loop_success(model: SkillModel, env_id: str, config: SkillTrainingConfig) -> float:
     """Success rate of a frozen copy of ``model``'s prior-mode skills on ``env_id``, closed loop
-    (``config.rollout_episodes`` episodes seeded from ``config.seed``); ``model`` is untouched."""
+    (``config.rollout_episodes`` episodes seeded from ``config.seed``); ``model`` and the
+    training run's random stream are untouched (TorchRL's rollout draws from it)."""
     frozen = copy.deepcopy(model)
-    return prior_success(frozen, env_id, episodes=config.rollout_episodes, seed=config.seed)["success_rate"]
+    with torch.random.fork_rng(devices=[]):
+        return prior_success(frozen, env_id, episodes=config.rollout_episodes, seed=config.seed)["success_rate"]
 
 
+@torch.no_grad()
 def validate(loss_fn: SkillPriorLoss | BehaviourPriorLoss, batch, seed: int = 0) -> dict[str, float]:
     """Loss entries on a fixed validation batch, the model in eval mode (BatchNorm running stats).
 
