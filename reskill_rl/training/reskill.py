@@ -20,11 +20,7 @@ from __future__ import annotations
 
 import copy
 import functools
-import json
 import math
-import os
-import subprocess
-import time
 from pathlib import Path
 from typing import Any
 
@@ -55,11 +51,10 @@ from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.modules import SkillModel, load_skill_model
 from reskill_rl.shipped import resolve_skills
 from reskill_rl.training.reskill_config import PPOConfig, ReSkillConfig
-from reskill_rl.training.run_logger import RunLogger
+from reskill_rl.training.runs import CHECKPOINT, CONFIG, EVAL_SEED_OFFSET, RunFolder, read_checkpoint
 
-CHECKPOINT, CONFIG, METRICS, SUMMARY = "checkpoint.pt", "config.json", "metrics.csv", "summary.json"
-EVAL_SEED_OFFSET = 1_000_003
-"""Evaluation episodes are seeded ``seed + EVAL_SEED_OFFSET + i``, apart from training's."""
+__all__ = ["CHECKPOINT", "CONFIG", "Agent", "evaluate", "load_agent", "make_collector", "make_skill_env", "read_checkpoint",
+           "record_episode", "train_reskill"]
 
 
 # -- building blocks ------------------------------------------------------------------------------
@@ -208,34 +203,6 @@ def _optimizers(agent: Agent, config: ReSkillConfig) -> dict[str, torch.optim.Op
             "ll": make_optimizer(agent.ll_actor, agent.ll_critic, config.ll)}
 
 
-def save_checkpoint(path: Path, agent: Agent, optimizers, config: ReSkillConfig, progress: dict[str, Any]) -> None:
-    """``{config, agent, optimizers, progress, torch RNG}``, written atomically (every random draw of
-    training is torch's; the envs draw from their own seeded gymnasium RNGs)."""
-    payload = {
-        "config": config.to_dict(),
-        "agent": agent.state_dict(),
-        "optimizers": {name: opt.state_dict() for name, opt in optimizers.items()},
-        "progress": progress,
-        "torch_rng_state": torch.get_rng_state(),
-    }
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
-
-
-def read_checkpoint(path: Path) -> dict[str, Any]:
-    """A checkpoint of :func:`save_checkpoint`; ``ValueError`` naming the file if it is unreadable."""
-    if not path.is_file():
-        raise FileNotFoundError(f"no ReSkill checkpoint at {path}")
-    try:
-        payload = torch.load(path, weights_only=True)
-    except Exception as error:  # truncated zip, foreign pickle: torch raises several types
-        raise ValueError(f"cannot read the ReSkill checkpoint {path}: {type(error).__name__}: {error}") from error
-    if not isinstance(payload, dict) or not {"config", "agent", "progress"} <= set(payload):
-        raise ValueError(f"{path} is not a ReSkill checkpoint (no config/agent/progress entries)")
-    return payload
-
-
 def load_agent(run_dir: str | Path) -> tuple[Agent, SkillModel, ReSkillConfig, dict[str, Any]]:
     """The agent of a run folder's last checkpoint: ``(agent, skill_model, config, progress)``."""
     payload = read_checkpoint(Path(run_dir) / CHECKPOINT)
@@ -244,36 +211,6 @@ def load_agent(run_dir: str | Path) -> tuple[Agent, SkillModel, ReSkillConfig, d
     agent = Agent(skill_model, config)
     agent.load_state_dict(payload["agent"])
     return agent, skill_model, config, payload["progress"]
-
-
-def _prepare_run(out: Path, config: ReSkillConfig, resume: bool) -> None:
-    path = out / CONFIG
-    if path.exists():
-        if not resume:
-            raise FileExistsError(f"{out} already holds a ReSkill run; pass --resume to continue it, or choose another --out")
-        on_disk = ReSkillConfig.from_dict(json.loads(path.read_text()), source=str(path)).to_dict()  # fills new defaults
-        mine = config.to_dict()
-        differs = sorted(k for k in mine if k != "env_steps" and on_disk.get(k) != mine[k])
-        if differs:
-            raise ValueError(f"{out} was trained with another config (differs in {differs}); resume with the same one")
-    elif resume:
-        raise FileNotFoundError(f"nothing to resume in {out}: no {CONFIG}")
-    out.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(config.to_dict(), indent=2, sort_keys=True))
-
-
-def source_commit() -> str | None:
-    """The git commit of the package's checkout (``+dirty`` when tracked files of the package have
-    uncommitted changes), or ``None`` for an install outside git: a run's summary names the code
-    it started from. (The resolved config is in the run's ``config.json``.)"""
-    root = Path(__file__).resolve().parents[2]
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "reskill_rl"], cwd=root, capture_output=True,
-                               text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
-    return commit + ("+dirty" if dirty else "")
 
 
 # -- the loop -------------------------------------------------------------------------------------
@@ -285,58 +222,39 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
     torch RNG state and evaluation history, up to the (possibly larger) ``env_steps``
     of ``config``. The envs start fresh episodes, seeded from the seed and the step count.
     """
-    out = Path(out)
-    _prepare_run(out, config, resume)
+    run = RunFolder(out, config, resume)
     torch.manual_seed(config.seed)
     skill_model, _ = load_skill_model(skills_path(config))
     agent = Agent(skill_model, config)
     optimizers = _optimizers(agent, config)
-    progress: dict[str, Any] = {"env_steps": 0, "updates": 0, "wall_time_s": 0.0, "evaluations": [], "next_eval": 0,
-                                "next_checkpoint": config.checkpoint_every, "commit": source_commit()}
     if resume:
-        payload = read_checkpoint(out / CHECKPOINT)
-        agent.load_state_dict(payload["agent"])
-        for name, opt in optimizers.items():
-            opt.load_state_dict(payload["optimizers"][name])
-        progress = payload["progress"]
-        torch.set_rng_state(payload["torch_rng_state"])
-    run_config = config
-    if resume and progress["env_steps"]:
-        # fresh episodes after a resume, seeded from the step count so a resume is reproducible
-        run_config = ReSkillConfig.from_dict({**config.to_dict(), "seed": config.seed + progress["env_steps"]})
+        run.restore(agent, optimizers)
+    progress = run.progress
+    run_config = ReSkillConfig.from_dict({**config.to_dict(), "seed": run.episode_seed}) if run.episode_seed != config.seed else config
 
     hl_loss, hl_gae = make_loss(agent.hl_actor, agent.hl_critic, config.hl, keys.HL_ACTION, keys.HL_ACTION_LOG_PROB,
                                 ("next", keys.SKILL_LEN) if config.hl_discount == "env_step" else None)
     ll_loss, ll_gae = make_loss(agent.ll_actor, agent.ll_critic, config.ll, keys.RESIDUAL, keys.RESIDUAL_LOG_PROB)
     eval_env = make_skill_env(config, skill_model, agent.residual, config.seed + EVAL_SEED_OFFSET,
                               num_envs=min(config.eval_episodes, config.num_envs))
-    log = RunLogger(out, logger, exp_name=f"reskill_{config.task}")
-    log.trim("env_steps", progress["env_steps"])
+    log = run.open_log(logger, exp_name=f"reskill_{config.task}")
     horizon = skill_model.horizon
     remaining_skills = max(0, math.ceil((config.env_steps - progress["env_steps"]) / horizon))
     remaining_skills = math.ceil(remaining_skills / config.skills_per_batch) * config.skills_per_batch
 
-    def maybe_evaluate(force: bool = False) -> None:
-        if not force and progress["env_steps"] < progress["next_eval"]:
-            return
+    def run_evaluation() -> dict[str, float]:
         agent.residual.gate.set_env_steps(progress["env_steps"])
-        result = evaluate(eval_env, agent.policy, config.eval_episodes, config.seed + EVAL_SEED_OFFSET)
-        row = {"env_steps": progress["env_steps"], **result, "residual_weight": agent.residual.gate.weight(),
-               "wall_time_s": round(progress["wall_time_s"], 2)}
-        progress["evaluations"].append(row)
-        progress["next_eval"] = progress["env_steps"] + config.eval_every
-        log.row(row)
-        log.scalars({f"eval/{k}": v for k, v in result.items()}, step=progress["env_steps"])
+        return evaluate(eval_env, agent.policy, config.eval_episodes, config.seed + EVAL_SEED_OFFSET)
 
-    def checkpoint() -> None:
-        save_checkpoint(out / CHECKPOINT, agent, optimizers, config, progress)
+    def residual_weight() -> dict[str, float]:
+        return {"residual_weight": agent.residual.gate.weight()}
 
     if not resume:
-        maybe_evaluate(force=True)  # the untrained policy: the prior's skills, residual nearly off
+        run.evaluate_if_due(run_evaluation, residual_weight, force=True)  # the untrained policy: the prior's skills, residual nearly off
     bar = tqdm(total=config.env_steps, initial=progress["env_steps"], unit="step", desc=f"reskill {config.task}",
                disable=not progress_bar, dynamic_ncols=True)
     collector = make_collector(run_config, skill_model, agent, remaining_skills) if remaining_skills else None
-    started = time.perf_counter() - progress["wall_time_s"]
+    run.start_clock()
     try:
         for data in collector or ():
             data = data.reshape(-1, data.shape[-1])  # [workers * num_envs, T]: one row per env
@@ -356,8 +274,7 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
                 scalars.update({f"ll/{k}": v for k, v in ppo_update(ll_loss, optimizers["ll"], ll_rows, config.ll).items()})
             agent.residual.gate.set_env_steps(progress["env_steps"])
             collector.update_policy_weights_()
-            progress["updates"] += 1
-            progress["wall_time_s"] = time.perf_counter() - started
+            run.tick()
 
             ended = finished_episodes(data)
             weight = agent.residual.gate.weight()
@@ -367,28 +284,17 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
                 scalars.update({"train/success_rate": float(ended["success"].float().mean()),
                                 "train/episode_return": float(ended["episode_return"].mean())})
             log.scalars(scalars, step=progress["env_steps"])
-            maybe_evaluate()
+            run.evaluate_if_due(run_evaluation, residual_weight)
             last = progress["evaluations"][-1]
             bar.update(steps)
             bar.set_postfix(success=f"{last['success_rate']:.2f}", w=f"{weight:.2f}",
                             train_success=f"{scalars.get('train/success_rate', float('nan')):.2f}")
-            if progress["env_steps"] >= progress["next_checkpoint"]:
-                checkpoint()
-                progress["next_checkpoint"] = progress["env_steps"] + config.checkpoint_every
+            run.checkpoint_if_due(agent, optimizers)
+        bar.close()
+        return run.finish(agent, optimizers, run_evaluation, residual_weight,
+                          workers=config.workers, seed=config.seed, skills=config.skills)
     finally:
         bar.close()
         if collector is not None:
             collector.shutdown()
         eval_env.close()
-    if progress["evaluations"][-1]["env_steps"] != progress["env_steps"]:
-        maybe_evaluate(force=True)
-    progress["wall_time_s"] = time.perf_counter() - started
-    checkpoint()
-    log.close()
-    rates = [row["success_rate"] for row in progress["evaluations"]]
-    summary = {"task": config.task, "env_steps": progress["env_steps"], "final_success_rate": rates[-1],
-               "best_success_rate": max(rates), "wall_time_s": round(progress["wall_time_s"], 2),
-               "updates": progress["updates"], "workers": config.workers, "seed": config.seed,
-               "skills": config.skills, "commit": progress.get("commit")}
-    (out / SUMMARY).write_text(json.dumps(summary, indent=2))
-    return summary
