@@ -138,7 +138,8 @@ def _train_skills(args: argparse.Namespace) -> int:
 
 
 def _reskill_config(args: argparse.Namespace):
-    from reskill_rl.training.reskill_config import ReSkillConfig
+    """The config of `reskill train --algo ALGO --task TASK` (any recipe, despite the name)."""
+    from reskill_rl import recipes
 
     overrides = {}
     for name in ("env_steps", "seed", "skills", "workers"):
@@ -147,33 +148,25 @@ def _reskill_config(args: argparse.Namespace):
             overrides[name] = value
     if getattr(args, "no_residual", False):
         overrides["residual"] = False
-    return ReSkillConfig.for_task(args.task, overlays=tuple(args.config or ()), **overrides)
+    reskill_only = sorted({"skills", "workers", "residual"} & set(overrides))
+    if reskill_only and recipes.ALGOS[args.algo][0] != "reskill":
+        raise ValueError(f"--algo {args.algo} has no {', '.join(reskill_only)} setting (ReSkill's)")
+    return recipes.config_for(args.algo, args.task, overlays=tuple(args.config or ()), **overrides)
 
 
 def _train(args: argparse.Namespace) -> int:
     import torch
 
-    from reskill_rl.training.reskill import train_reskill
-    from reskill_rl.training.reskill_config import ReSkillConfig
+    from reskill_rl import recipes
 
     if args.resume:
-        from reskill_rl.training.reskill import CONFIG
-
-        config_path = os.path.join(args.resume, CONFIG)
-        if not os.path.isfile(config_path):
-            raise FileNotFoundError(f"nothing to resume in {args.resume}: no {CONFIG}")
-        import json
-
-        values = json.load(open(config_path))
-        if args.env_steps is not None:
-            values["env_steps"] = args.env_steps
-        config, out = ReSkillConfig.from_dict(values, source=config_path), args.resume
+        config, out = recipes.config_from_run(args.resume, args.env_steps), args.resume
     else:
         if args.task is None or args.out is None:
             raise ValueError("give --task and --out (or --resume DIR)")
         config, out = _reskill_config(args), args.out
     torch.set_num_threads(1)  # small MLPs: one thread is faster, and two spin against the env workers
-    summary = train_reskill(config, out, resume=bool(args.resume), logger=args.logger)
+    summary = recipes.train(config, out, resume=bool(args.resume), logger=args.logger)
     print(f"{config.task}: success {summary['final_success_rate']:.2f} (best {summary['best_success_rate']:.2f}) "
           f"after {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min")
     print(f"run folder: {out} (metrics.csv, summary.json, checkpoint.pt)")
@@ -321,7 +314,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     from reskill_rl.training.reskill_config import TASK_IDS
 
-    train = commands.add_parser("train", help="train ReSkill on a downstream task")
+    from reskill_rl.recipes import ALGOS
+
+    train = commands.add_parser("train", help="train ReSkill (or a baseline, --algo) on a downstream task")
+    train.add_argument("--algo", choices=list(ALGOS), default="reskill",
+                       help="the recipe (reskill_rl/recipes/, listed in recipes/README.md; default reskill)")
     train.add_argument("--task", choices=sorted(TASK_IDS), help="the downstream task")
     train.add_argument("--out", help="run folder (config, checkpoints, metrics.csv, summary.json)")
     train.add_argument("--skills", default=None, help="a shipped skill model (block, block_ref, hook) or a skills.pt path (default: the task family's shipped model: block or hook)")

@@ -143,27 +143,26 @@ class ResidualPolicy(nn.Module):
         return delta, log_prob
 
 
+def gaussian_actor(module: nn.Module, in_keys: Sequence[str], action_key: str, log_prob_key: str) -> ProbabilisticActor:
+    """``in_keys -> action_key ~ IndependentNormal(loc, scale)`` with ``log_prob_key``, where
+    ``module(*in_keys)`` returns ``(loc, scale)`` (a :class:`GaussianHead` or a :class:`ResidualPolicy`)."""
+    return ProbabilisticActor(
+        TensorDictModule(module, in_keys=list(in_keys), out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"],
+        out_keys=[action_key],
+        distribution_class=IndependentNormal,
+        return_log_prob=True,
+        log_prob_key=log_prob_key,
+    )
+
+
 def high_level_actor(head: GaussianHead) -> ProbabilisticActor:
     """``state -> g ~ IndependentNormal(loc, scale)`` with ``g_log_prob``: the collector's policy and
     the high-level ``ClipPPOLoss`` actor."""
-    return ProbabilisticActor(
-        TensorDictModule(head, in_keys=[keys.STATE], out_keys=["loc", "scale"]),
-        in_keys=["loc", "scale"],
-        out_keys=[keys.HL_ACTION],
-        distribution_class=IndependentNormal,
-        return_log_prob=True,
-        log_prob_key=keys.HL_ACTION_LOG_PROB,
-    )
+    return gaussian_actor(head, [keys.STATE], keys.HL_ACTION, keys.HL_ACTION_LOG_PROB)
 
 
 def residual_actor(residual: ResidualPolicy) -> ProbabilisticActor:
     """``(state, z, decoded_action) -> residual`` with ``residual_log_prob``, for the residual
     ``ClipPPOLoss`` on flattened inner steps."""
-    return ProbabilisticActor(
-        TensorDictModule(residual, in_keys=RESIDUAL_IN_KEYS, out_keys=["loc", "scale"]),
-        in_keys=["loc", "scale"],
-        out_keys=[keys.RESIDUAL],
-        distribution_class=IndependentNormal,
-        return_log_prob=True,
-        log_prob_key=keys.RESIDUAL_LOG_PROB,
-    )
+    return gaussian_actor(residual, RESIDUAL_IN_KEYS, keys.RESIDUAL, keys.RESIDUAL_LOG_PROB)

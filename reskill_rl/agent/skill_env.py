@@ -9,7 +9,7 @@ ordinary batched env: collectors, ``rollout`` and ``check_env_specs`` work uncha
 
 One outer step, per sub-env (appendix A.0.2, B; Eq. 4):
 
-1. ``z = prior.inverse(g, s_0)`` at the skill's first state;
+1. ``z = prior.inverse(g, s_0)`` at the skill's first state (``z = g`` without the prior);
 2. for ``t < H``: ``a'_t = decoder(z, s_t)``; ``delta_t ~ pi_LL(s_t, z, a'_t)`` (its noise
    correlated over the skill's steps if the residual says so, ``ResidualPolicy.next_noise``);
    execute ``clip(a'_t + w * delta_t, -1, 1)``; stop early when the episode ends;
@@ -60,6 +60,8 @@ class SkillEnv(EnvBase):
             always runs the weights the collector last synced. ``w`` is read from its
             :class:`~reskill_rl.agent.gate.ResidualGate` once per skill.
         num_envs: sub-envs, stepped in turn in this process; decoder and residual run batched.
+        use_prior: ``False`` takes the action ``g`` as the skill latent ``z`` itself, without the
+            flow (the "ReSkill, no prior" ablation: the high level explores the latent space).
         seed: sub-env ``i`` is reset with ``seed + i`` the first time, then draws from its own RNG.
         record_frames: render sub-env 0 after every inner step into :attr:`frames` (uint8
             ``[frame_size, frame_size, 3]``).
@@ -73,6 +75,7 @@ class SkillEnv(EnvBase):
         residual: ResidualPolicy | None = None,
         *,
         num_envs: int = 1,
+        use_prior: bool = True,
         seed: int | None = None,
         record_frames: bool = False,
         frame_size: int = 480,
@@ -92,6 +95,7 @@ class SkillEnv(EnvBase):
         self.horizon = int(skill_model.horizon)
         self.state_dim, self.z_dim, self.action_dim = task.layout.state_dim, skill_model.z_dim, skill_model.action_dim
         self._own_residual = residual
+        self.use_prior = bool(use_prior)
         self.record_frames = record_frames
         self.frames: list[np.ndarray] = []
         render = dict(render_mode="rgb_array", width=frame_size, height=frame_size) if record_frames else {}
@@ -188,7 +192,7 @@ class SkillEnv(EnvBase):
         weight = residual.gate.weight() if residual is not None else 0.0
 
         state = self._state
-        z = self.skill_model.prior.inverse(g.float(), state)
+        z = self.skill_model.prior.inverse(g.float(), state) if self.use_prior else g.float()
         decoded = self.skill_model.decoder(z, state)
         # per inner step: plain tensors and numpy arrays appended to lists, stacked once per skill.
         # states[t] / decoded[t] are s_t / a'_t; step t's next state is states[t + 1].

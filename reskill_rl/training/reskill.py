@@ -25,14 +25,10 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
 from torch import nn
 from torchrl.collectors import Collector, MultiSyncCollector
-from torchrl.data import SamplerWithoutReplacement, TensorDictReplayBuffer, TensorStorage
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import ValueOperator
-from torchrl.objectives import ClipPPOLoss
-from torchrl.objectives.value import GAE
 from tqdm.auto import tqdm
 
 from reskill_rl import keys
@@ -50,6 +46,7 @@ from reskill_rl.agent.policy import ReSkillPolicy
 from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.modules import SkillModel, load_skill_model
 from reskill_rl.shipped import resolve_skills
+from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.reskill_config import PPOConfig, ReSkillConfig
 from reskill_rl.training.runs import CHECKPOINT, CONFIG, EVAL_SEED_OFFSET, RunFolder, read_checkpoint
 
@@ -96,7 +93,7 @@ def make_skill_env(config: ReSkillConfig, skill_model: SkillModel, residual: Res
                    num_envs: int | None = None, **env_kwargs: Any) -> SkillEnv:
     """The task's skill env; ``env_kwargs`` go to :class:`SkillEnv` (``record_frames``, ``frame_size``)."""
     return SkillEnv(config.env_id, skill_model, residual, num_envs=num_envs or config.num_envs, seed=seed,
-                    **env_kwargs, **config.env)
+                    use_prior=config.prior, **env_kwargs, **config.env)
 
 
 def make_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent, total_skills: int):
@@ -117,52 +114,6 @@ def _worker_env(config: ReSkillConfig, skill_model: SkillModel, seed: int) -> Sk
     workers on a small machine (a 40x slowdown was measured on 2 cores)."""
     torch.set_num_threads(1)
     return make_skill_env(config, skill_model, None, seed)
-
-
-def make_loss(actor, value, cfg: PPOConfig, action_key: str, log_prob_key: str, steps_key=None):
-    """``ClipPPOLoss`` and its ``GAE``; ``steps_key`` makes GAE discount by ``gamma ** steps``."""
-    loss = ClipPPOLoss(actor, value, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
-                       critic_coeff=cfg.critic_coeff, loss_critic_type="l2", normalize_advantage=True)
-    loss.set_keys(action=action_key, sample_log_prob=log_prob_key)
-    advantage = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=value, average_gae=False)
-    if steps_key is not None:
-        advantage.set_keys(steps_to_next_obs=steps_key)
-    return loss, advantage
-
-
-def make_optimizer(actor, value, cfg: PPOConfig) -> torch.optim.Adam:
-    return torch.optim.Adam([{"params": actor.parameters(), "lr": cfg.lr},
-                             {"params": value.parameters(), "lr": cfg.critic_lr}])
-
-
-def ppo_update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, batch: TensorDictBase, cfg: PPOConfig) -> dict[str, float]:
-    """Up to ``cfg.epochs`` passes of ``cfg.minibatches`` minibatches over ``batch`` (flat, advantages
-    already computed), stopping once ``kl_approx > 1.5 * cfg.target_kl``; returns the mean of each
-    loss output and ``epochs``, the passes made."""
-    batch = batch.reshape(-1)
-    size = max(1, math.ceil(batch.numel() / cfg.minibatches))
-    buffer = TensorDictReplayBuffer(storage=TensorStorage(batch), sampler=SamplerWithoutReplacement(), batch_size=size)
-    params = [p for group in optimizer.param_groups for p in group["params"]]
-    totals: dict[str, float] = {}
-    count = epochs = 0
-    stop = False
-    while epochs < cfg.epochs and not stop:
-        epochs += 1
-        for minibatch in buffer:
-            out = loss(minibatch)
-            if cfg.target_kl is not None and float(out["kl_approx"]) > 1.5 * cfg.target_kl:
-                stop = True  # this minibatch's step would move the policy too far
-                break
-            total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
-            optimizer.zero_grad()
-            total.backward()
-            torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
-            optimizer.step()
-            for key, value in out.items():
-                if value.numel() == 1:
-                    totals[key] = totals.get(key, 0.0) + float(value.detach())
-            count += 1
-    return {**{key: value / max(count, 1) for key, value in totals.items()}, "epochs": float(epochs)}
 
 
 # -- evaluation -----------------------------------------------------------------------------------

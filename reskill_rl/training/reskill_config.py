@@ -83,6 +83,8 @@ class ReSkillConfig:
         workers: collector processes; 1 collects in the training process.
         skills_per_batch: skills per collection batch over all envs (x H env steps).
         residual: ``False`` is the "ReSkill, no residual" ablation (gate at 0, no residual PPO).
+        prior: ``False`` is the "ReSkill, no prior" ablation: the high level acts in the skill
+            latent ``z`` directly (a Gaussian policy there, no flow), the residual as usual.
         residual_noise_correlation: correlation ``beta`` of the residual's exploration noise
             between consecutive steps of a skill (``ResidualPolicy.next_noise``): 0 (the paper's)
             draws it afresh each step, 1 holds one draw per skill.
@@ -105,6 +107,7 @@ class ReSkillConfig:
     workers: int = 1
     skills_per_batch: int = 400
     residual: bool = True
+    prior: bool = True
     residual_noise_correlation: float = 0.0
     gate_center: float = 10_000.0
     gate_rate: float = 3e-4

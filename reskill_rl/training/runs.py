@@ -118,10 +118,14 @@ class RunFolder:
         out: the run folder. config: the recipe's config (:class:`RunConfig`).
         resume: continue the run in ``out`` (:func:`prepare_run` checks the config).
         what: the algorithm's name in messages.
+        on_checkpoint: called with ``out`` before each checkpoint is written, to save what the
+            checkpoint file does not hold (SAC's replay buffer).
     """
 
-    def __init__(self, out: str | Path, config: RunConfig, resume: bool, what: str = "ReSkill") -> None:
+    def __init__(self, out: str | Path, config: RunConfig, resume: bool, what: str = "ReSkill",
+                 on_checkpoint: Callable[[Path], None] | None = None) -> None:
         self.out, self.config, self.resume, self.what = Path(out), config, resume, what
+        self.on_checkpoint = on_checkpoint
         prepare_run(self.out, config, resume, what)
         self.progress: dict[str, Any] = {"env_steps": 0, "updates": 0, "wall_time_s": 0.0, "evaluations": [], "next_eval": 0,
                                          "next_checkpoint": config.checkpoint_every, "commit": source_commit()}
@@ -155,9 +159,9 @@ class RunFolder:
         """Count wall time from now, on top of the time the run had taken before a resume."""
         self._started = time.perf_counter() - self.progress["wall_time_s"]
 
-    def tick(self) -> None:
-        """One update done: count it and the wall time."""
-        self.progress["updates"] += 1
+    def tick(self, updated: bool = True) -> None:
+        """One batch done: count the wall time, and the update if ``updated``."""
+        self.progress["updates"] += int(updated)
         self.progress["wall_time_s"] = time.perf_counter() - self._started
 
     def evaluate_if_due(self, evaluate: Callable[[], dict[str, float]], extra: Callable[[], dict[str, float]] | None = None,
@@ -177,6 +181,8 @@ class RunFolder:
         self.log.scalars({f"eval/{k}": v for k, v in result.items()}, step=progress["env_steps"])
 
     def checkpoint(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> None:
+        if self.on_checkpoint is not None:
+            self.on_checkpoint(self.out)
         save_checkpoint(self.out / CHECKPOINT, agent, optimizers, self.config, self.progress)
 
     def checkpoint_if_due(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> None:

@@ -1,0 +1,143 @@
+"""Flat PPO on raw actions: the paper's PPO baseline (Figure 5).
+
+    python -m reskill_rl.recipes.ppo --task slippery_push --out runs/ppo/slippery_push/seed0
+    reskill train --algo ppo --task slippery_push --out runs/ppo/slippery_push/seed0   # the same
+
+The composition, in the shape of TorchRL's ``sota-implementations/ppo``:
+
+    env        SerialEnv(num_envs) of the task's TorchRL env: state [S] -> action [4], sparse reward
+    modules    Gaussian actor (state-independent std, SpinningUp's) and critic MLPs over normalised states
+    collector  Collector(env, actor, frames_per_batch) -> batch [num_envs, T] of env steps
+    loss       GAE (gamma per env step) + ClipPPOLoss, minibatch epochs (reskill_rl.training.ppo)
+    loop       per batch: GAE, PPO update; evaluate / log / checkpoint when due (reskill_rl.training.runs)
+
+Settings: ``reskill_rl/recipes/ppo.yaml`` (:class:`PPORecipeConfig`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.modules import ValueOperator
+from tqdm.auto import tqdm
+
+from reskill_rl import keys
+from reskill_rl.agent.batches import finished_episodes
+from reskill_rl.agent.networks import GaussianHead, StateMLP, gaussian_actor
+from reskill_rl.modules import StateNormalizer
+from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
+from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
+from reskill_rl.training.reskill_config import PPOConfig, _from_dict
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder
+
+ACTION_LOG_PROB = "action_log_prob"
+"""Log-probability of the sampled ``action`` under the collecting policy, float32 ``[]``."""
+
+
+@dataclass
+class PPORecipeConfig(FlatConfig):
+    """Flat PPO: :class:`~reskill_rl.training.flat.FlatConfig` plus
+
+    Attributes:
+        frames_per_batch: env steps per PPO update over all envs (SpinningUp: 4000); a multiple
+            of ``num_envs``.
+        ppo: the :class:`~reskill_rl.training.reskill_config.PPOConfig` (gamma per env step).
+    """
+
+    ALGO = "ppo"
+    algo: str = "ppo"
+    frames_per_batch: int = 4_000
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+
+    def __post_init__(self):
+        if isinstance(self.ppo, dict):
+            self.ppo = _from_dict(PPOConfig, self.ppo, "ppo")
+        super().__post_init__()
+        if not isinstance(self.frames_per_batch, int) or self.frames_per_batch < 1 or self.frames_per_batch % self.num_envs:
+            raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({self.num_envs})")
+
+
+Config = PPORecipeConfig
+"""The recipe's config, by the name :mod:`reskill_rl.recipes` looks up."""
+
+
+class PPOAgent(nn.Module):
+    """The normaliser, the actor (``state [S] -> action [A]``, ``action_log_prob``) and the critic
+    (``state -> state_value [1]``), separate MLPs as SpinningUp's."""
+
+    def __init__(self, state_dim: int, action_dim: int, cfg: PPOConfig) -> None:
+        super().__init__()
+        self.normalizer = StateNormalizer(state_dim)
+        mean = StateMLP(self.normalizer, 0, action_dim, cfg.hidden, cfg.activation, out_init_scale=0.01)
+        self.actor = gaussian_actor(GaussianHead(mean, cfg.init_log_std, tuple(cfg.std_range)), [keys.STATE], "action", ACTION_LOG_PROB)
+        self.critic = ValueOperator(StateMLP(self.normalizer, 0, 1, cfg.hidden, cfg.activation), in_keys=[keys.STATE])
+
+
+def train(config: PPORecipeConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
+          progress_bar: bool = True) -> dict[str, Any]:
+    """Train flat PPO per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
+    ``resume`` continues from ``out/checkpoint.pt`` up to the (possibly larger) ``env_steps``."""
+    run = RunFolder(out, config, resume, what="PPO")
+    torch.manual_seed(config.seed)
+    env = make_flat_env(config, run.episode_seed, config.num_envs)
+    state_dim, action_dim = env.observation_spec[keys.STATE].shape[-1], env.action_spec.shape[-1]
+    agent = PPOAgent(state_dim, action_dim, config.ppo)
+    optimizers = {"ppo": make_optimizer(agent.actor, agent.critic, config.ppo)}
+    if resume:
+        run.restore(agent, optimizers)
+    else:
+        fit_normalizer(agent.normalizer, env, config.normalizer_steps)
+    progress = run.progress
+    loss, gae = make_loss(agent.actor, agent.critic, config.ppo, "action", ACTION_LOG_PROB)
+    eval_seed = config.seed + EVAL_SEED_OFFSET
+    eval_env = make_flat_env(config, eval_seed, min(config.eval_episodes, config.num_envs))
+    log = run.open_log(logger, exp_name=f"ppo_{config.task}")
+    remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
+
+    def run_evaluation() -> dict[str, float]:
+        return evaluate_flat(eval_env, agent.actor, config.eval_episodes, eval_seed, config.episode_steps)
+
+    if not resume:
+        run.evaluate_if_due(run_evaluation, force=True)
+    collector = (Collector(env, agent.actor, frames_per_batch=config.frames_per_batch, total_frames=remaining,
+                           auto_register_policy_transforms=False) if remaining else None)
+    bar = tqdm(total=config.env_steps, initial=progress["env_steps"], unit="step", desc=f"ppo {config.task}",
+               disable=not progress_bar, dynamic_ncols=True)
+    run.start_clock()
+    try:
+        for data in collector or ():
+            progress["env_steps"] += data.numel()  # data: [num_envs, T]
+            with torch.no_grad():
+                gae(data)
+            scalars = {f"ppo/{k}": v for k, v in ppo_update(loss, optimizers["ppo"], data, config.ppo).items()}
+            collector.update_policy_weights_()
+            run.tick()
+            ended = finished_episodes(data)
+            if ended["success"].numel():
+                scalars.update({"train/success_rate": float(ended["success"].float().mean()),
+                                "train/episode_return": float(ended["episode_return"].mean())})
+            log.scalars(scalars, step=progress["env_steps"])
+            run.evaluate_if_due(run_evaluation)
+            bar.update(data.numel())
+            bar.set_postfix(success=f"{progress['evaluations'][-1]['success_rate']:.2f}")
+            run.checkpoint_if_due(agent, optimizers)
+        bar.close()
+        return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
+    finally:
+        bar.close()
+        if collector is not None:
+            collector.shutdown()
+        env.close(raise_if_closed=False)
+        eval_env.close()
+
+
+if __name__ == "__main__":
+    from reskill_rl.recipes import recipe_main
+
+    raise SystemExit(recipe_main("ppo"))

@@ -1,0 +1,213 @@
+"""Flat SAC on raw actions: the paper's SAC baseline (Figure 5).
+
+    python -m reskill_rl.recipes.sac --task slippery_push --out runs/sac/slippery_push/seed0
+    reskill train --algo sac --task slippery_push --out runs/sac/slippery_push/seed0   # the same
+
+The composition, in the shape of TorchRL's ``sota-implementations/sac``:
+
+    env        SerialEnv(num_envs) of the task's TorchRL env: state [S] -> action [4], sparse reward
+    modules    TanhNormal actor (state-dependent std) and a Q-network Q(s, a), MLPs over normalised states
+    collector  Collector(env, actor, frames_per_batch, init_random_frames): uniform actions at first
+    buffer     TensorDictReplayBuffer(LazyTensorStorage(buffer_size)), uniform minibatches
+    loss       SACLoss (two Q-nets, learned temperature toward entropy -A), SoftUpdate of the targets
+    loop       per batch: extend the buffer, utd_ratio x frames updates; evaluate / log / checkpoint when due
+
+SpinningUp's SAC defaults. The replay buffer is saved beside the checkpoint (``replay_buffer/``,
+TorchRL's ``dumps``), so a resumed run continues with the same data.
+Settings: ``reskill_rl/recipes/sac.yaml`` (:class:`SACRecipeConfig`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict.nn import NormalParamExtractor, TensorDictModule
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.objectives import SACLoss, SoftUpdate
+from tqdm.auto import tqdm
+
+from reskill_rl import keys
+from reskill_rl.agent.batches import finished_episodes
+from reskill_rl.agent.networks import StateMLP
+from reskill_rl.modules import StateNormalizer
+from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder
+
+REPLAY_BUFFER = "replay_buffer"
+"""The run folder's sub-folder holding the replay buffer at the last checkpoint."""
+
+TRANSITION_KEYS = (keys.STATE, "action", ("next", keys.STATE), ("next", "reward"), ("next", "done"), ("next", "terminated"))
+"""What the replay buffer keeps of each collected step."""
+
+
+@dataclass
+class SACRecipeConfig(FlatConfig):
+    """Flat SAC: :class:`~reskill_rl.training.flat.FlatConfig` plus
+
+    Attributes:
+        frames_per_batch: env steps collected between two rounds of updates (over all envs).
+        utd_ratio: gradient updates per collected env step.
+        batch_size: transitions per update. buffer_size: replay capacity in transitions.
+        init_random_frames: the first env steps take uniformly random actions (SpinningUp's
+            ``start_steps``). update_after: env steps before the first update.
+        gamma: discount per env step. tau: target networks' soft-update rate.
+        lr: Adam's learning rate (actor, critics, temperature). alpha_init: the starting temperature.
+        hidden, activation: actor and Q MLPs.
+    """
+
+    ALGO = "sac"
+    algo: str = "sac"
+    num_envs: int = 1
+    frames_per_batch: int = 50
+    utd_ratio: float = 1.0
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    init_random_frames: int = 10_000
+    update_after: int = 1_000
+    gamma: float = 0.99
+    tau: float = 0.005
+    lr: float = 3e-4
+    alpha_init: float = 1.0
+    hidden: list[int] = field(default_factory=lambda: [256, 256])
+    activation: str = "relu"
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.frames_per_batch < 1 or self.frames_per_batch % self.num_envs:
+            raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({self.num_envs})")
+        if not (self.utd_ratio > 0 and self.batch_size >= 1 and self.buffer_size >= self.batch_size and 0 < self.gamma <= 1
+                and 0 < self.tau <= 1 and self.lr > 0 and self.alpha_init > 0 and self.init_random_frames >= 0 and self.update_after >= 0):
+            raise ValueError("bad SAC config: utd_ratio, lr, alpha_init > 0; buffer_size >= batch_size >= 1; gamma, tau in (0, 1]; "
+                             "init_random_frames, update_after >= 0")
+
+
+Config = SACRecipeConfig
+"""The recipe's config, by the name :mod:`reskill_rl.recipes` looks up."""
+
+
+class SACAgent(nn.Module):
+    """The normaliser, the actor (``state [S] -> action [A]`` in ``[-1, 1]``, TanhNormal) and the
+    Q-network (``(state, action) -> state_action_value [1]``), and :attr:`loss`, TorchRL's
+    ``SACLoss`` over them, which holds the two Q-nets, their targets and the temperature (all in
+    this module's ``state_dict``). Call :meth:`make_loss` once the normaliser is fitted: the
+    Q-nets the loss copies carry its statistics."""
+
+    def __init__(self, state_dim: int, action_dim: int, config: SACRecipeConfig) -> None:
+        super().__init__()
+        self.normalizer = StateNormalizer(state_dim)
+        self.action_dim = action_dim
+        trunk = nn.Sequential(StateMLP(self.normalizer, 0, 2 * action_dim, config.hidden, config.activation), NormalParamExtractor())
+        self.actor = ProbabilisticActor(TensorDictModule(trunk, in_keys=[keys.STATE], out_keys=["loc", "scale"]),
+                                        in_keys=["loc", "scale"], out_keys=["action"], distribution_class=TanhNormal,
+                                        distribution_kwargs={"low": -1.0, "high": 1.0})
+        self.qvalue = ValueOperator(StateMLP(self.normalizer, action_dim, 1, config.hidden, config.activation),
+                                    in_keys=[keys.STATE, "action"], out_keys=["state_action_value"])
+        self.loss: SACLoss | None = None
+
+    def make_loss(self, config: SACRecipeConfig) -> SACLoss:
+        self.loss = SACLoss(self.actor, self.qvalue, num_qvalue_nets=2, loss_function="l2", alpha_init=config.alpha_init,
+                            target_entropy=-float(self.action_dim))
+        self.loss.make_value_estimator(gamma=config.gamma)
+        _ = self.loss.target_entropy  # registers its lazily made buffer now, so a checkpoint loads into a fresh loss
+        return self.loss
+
+
+def sac_update(loss: SACLoss, optimizer: torch.optim.Optimizer, target: SoftUpdate, buffer: TensorDictReplayBuffer,
+               updates: int) -> dict[str, float]:
+    """``updates`` gradient steps on minibatches from ``buffer``, each followed by the targets' soft
+    update; returns the mean ``loss_actor``, ``loss_qvalue``, ``loss_alpha``, ``alpha`` and ``entropy``."""
+    totals: dict[str, float] = {}
+    for _ in range(updates):
+        out = loss(buffer.sample())
+        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]  # actor loss reads detached Q-params
+        optimizer.zero_grad()
+        total.backward()
+        optimizer.step()
+        target.step()
+        for key in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"):
+            totals[key] = totals.get(key, 0.0) + float(out[key].detach())
+    return {key: value / max(updates, 1) for key, value in totals.items()}
+
+
+def make_optimizer(loss: SACLoss, lr: float) -> torch.optim.Adam:
+    """One Adam over the actor's, the Q-nets' and the temperature's parameters."""
+    return torch.optim.Adam([{"params": list(loss.actor_network_params.values(True, True))},
+                             {"params": list(loss.qvalue_network_params.values(True, True))},
+                             {"params": [loss.log_alpha]}], lr=lr)
+
+
+def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
+          progress_bar: bool = True) -> dict[str, Any]:
+    """Train flat SAC per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
+    ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger) ``env_steps``."""
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
+    run = RunFolder(out, config, resume, what="SAC", on_checkpoint=lambda folder: buffer.dumps(folder / REPLAY_BUFFER))
+    torch.manual_seed(config.seed)
+    env = make_flat_env(config, run.episode_seed, config.num_envs)
+    state_dim, action_dim = env.observation_spec[keys.STATE].shape[-1], env.action_spec.shape[-1]
+    agent = SACAgent(state_dim, action_dim, config)
+    if not resume:
+        fit_normalizer(agent.normalizer, env, config.normalizer_steps)
+    loss = agent.make_loss(config)
+    optimizers = {"sac": make_optimizer(loss, config.lr)}
+    if resume:
+        run.restore(agent, optimizers)
+        buffer.loads(run.out / REPLAY_BUFFER)
+    target = SoftUpdate(loss, tau=config.tau)
+    progress = run.progress
+    eval_seed = config.seed + EVAL_SEED_OFFSET
+    eval_env = make_flat_env(config, eval_seed, min(config.eval_episodes, config.num_envs))
+    log = run.open_log(logger, exp_name=f"sac_{config.task}")
+    remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
+
+    def run_evaluation() -> dict[str, float]:
+        return evaluate_flat(eval_env, agent.actor, config.eval_episodes, eval_seed, config.episode_steps)
+
+    if not resume:
+        run.evaluate_if_due(run_evaluation, force=True)
+    collector = (Collector(env, agent.actor, frames_per_batch=config.frames_per_batch, total_frames=remaining,
+                           init_random_frames=max(0, config.init_random_frames - progress["env_steps"]),
+                           auto_register_policy_transforms=False) if remaining else None)
+    bar = tqdm(total=config.env_steps, initial=progress["env_steps"], unit="step", desc=f"sac {config.task}",
+               disable=not progress_bar, dynamic_ncols=True)
+    run.start_clock()
+    try:
+        for data in collector or ():
+            progress["env_steps"] += data.numel()  # data: [num_envs, T]
+            buffer.extend(data.select(*TRANSITION_KEYS).reshape(-1))
+            scalars: dict[str, float] = {}
+            if progress["env_steps"] >= config.update_after:
+                updates = max(1, round(config.utd_ratio * data.numel()))
+                scalars.update({f"sac/{k}": v for k, v in sac_update(loss, optimizers["sac"], target, buffer, updates).items()})
+                collector.update_policy_weights_()
+            run.tick(updated=progress["env_steps"] >= config.update_after)
+            ended = finished_episodes(data)
+            if ended["success"].numel():
+                scalars.update({"train/success_rate": float(ended["success"].float().mean()),
+                                "train/episode_return": float(ended["episode_return"].mean())})
+            log.scalars(scalars, step=progress["env_steps"])
+            run.evaluate_if_due(run_evaluation)
+            bar.update(data.numel())
+            bar.set_postfix(success=f"{progress['evaluations'][-1]['success_rate']:.2f}")
+            run.checkpoint_if_due(agent, optimizers)
+        bar.close()
+        return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
+    finally:
+        bar.close()
+        if collector is not None:
+            collector.shutdown()
+        env.close(raise_if_closed=False)
+        eval_env.close()
+
+
+if __name__ == "__main__":
+    from reskill_rl.recipes import recipe_main
+
+    raise SystemExit(recipe_main("sac"))

@@ -1,0 +1,166 @@
+"""The baseline recipes (reskill train --algo): flat PPO and SAC, the ReSkill ablations."""
+
+import json
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.collectors import Collector
+from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import EnvBase
+from torchrl.objectives import SoftUpdate
+
+from reskill_rl import keys, recipes
+from reskill_rl.cli import main
+from reskill_rl.recipes import ppo, sac
+from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
+from reskill_rl.training.reskill_config import PPOConfig
+
+TINY = {"env": {"horizon": 20}, "env_steps": 400, "num_envs": 2, "normalizer_steps": 40, "eval_every": 200,
+        "eval_episodes": 2, "checkpoint_every": 200}
+TINY_ALGO = {"ppo": {"frames_per_batch": 200},
+             "sac": {"num_envs": 1, "frames_per_batch": 20, "init_random_frames": 100, "update_after": 100,
+                     "batch_size": 32, "buffer_size": 1000, "hidden": [32, 32]}}
+
+
+class PointReach(EnvBase):
+    """A dense-reward sanity task: a point in the plane moves by ``0.1 * action`` toward a fixed goal,
+    reward ``-|position - goal|`` per step, 20-step episodes from random starts. ``state`` is
+    ``(position, goal)`` ``[4]``, ``action`` ``[2]`` in ``[-1, 1]``."""
+
+    def __init__(self, num_envs: int = 4, seed: int = 0):
+        super().__init__(batch_size=torch.Size([num_envs]))
+        n = num_envs
+        self.observation_spec = Composite({keys.STATE: Unbounded((n, 4))}, shape=(n,))
+        self.action_spec = Bounded(-1.0, 1.0, (n, 2))
+        self.reward_spec = Unbounded((n, 1))
+        self.goal = torch.tensor([0.5, -0.5])
+        self.rng = torch.Generator().manual_seed(seed)
+
+    def _reset(self, tensordict=None):
+        n = self.batch_size[0]
+        self.pos = torch.rand(n, 2, generator=self.rng) * 2 - 1
+        self.t = torch.zeros(n, dtype=torch.long)
+        return TensorDict({keys.STATE: self._state(), **self._flags(torch.zeros(n, 1, dtype=torch.bool))}, self.batch_size)
+
+    def _step(self, tensordict):
+        self.pos = (self.pos + 0.1 * tensordict["action"].clamp(-1, 1)).clamp(-1, 1)
+        self.t += 1
+        reward = -(self.pos - self.goal).norm(dim=-1, keepdim=True)
+        truncated = (self.t >= 20).unsqueeze(-1)
+        return TensorDict({keys.STATE: self._state(), "reward": reward, **self._flags(truncated)}, self.batch_size)
+
+    def _state(self):
+        return torch.cat([self.pos, self.goal.expand_as(self.pos)], -1)
+
+    def _flags(self, truncated):
+        return {"done": truncated.clone(), "terminated": torch.zeros_like(truncated), "truncated": truncated}
+
+    def _set_seed(self, seed):
+        self.rng.manual_seed(seed)
+
+
+def overlay(tmp_path, algo):
+    path = tmp_path / f"{algo}.yaml"
+    path.write_text(json.dumps({**TINY, **TINY_ALGO[algo]}))  # json is yaml
+    return str(path)
+
+
+def rows(run):
+    return [int(line.split(",")[0]) for line in (run / "metrics.csv").read_text().splitlines()[1:]]
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_a_flat_recipe_runs_end_to_end_and_resumes(tmp_path, capsys, algo):
+    run = tmp_path / "run"
+    argv = ["train", "--algo", algo, "--task", "slippery_push", "--out", str(run), "--config", overlay(tmp_path, algo)]
+    assert main(argv) == 0
+    header = (run / "metrics.csv").read_text().splitlines()[0].split(",")
+    assert header == ["env_steps", "success_rate", "episode_return", "wall_time_s"]
+    assert rows(run) == [0, 200, 400]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["algo"] == algo and summary["env_steps"] == 400 and summary["updates"] > 0
+    assert {"task", "final_success_rate", "best_success_rate", "wall_time_s", "seed"} <= set(summary)
+    payload = torch.load(run / "checkpoint.pt", weights_only=True)
+    assert main(argv) == 2 and "already holds" in capsys.readouterr().err
+    assert main(["train", "--resume", str(run), "--env-steps", "600"]) == 0  # the algo comes from config.json
+    assert rows(run) == [0, 200, 400, 600]
+    resumed = torch.load(run / "checkpoint.pt", weights_only=True)
+    assert resumed["progress"]["env_steps"] == 600 and resumed["progress"]["updates"] > payload["progress"]["updates"]
+    # the weights went on from the checkpoint's: the fitted normaliser is the same, the actor has moved
+    state = {k: v for k, v in resumed["agent"].items() if k.startswith("normalizer.")}
+    for name, value in state.items():
+        torch.testing.assert_close(value, payload["agent"][name])
+    actor = [k for k in payload["agent"] if k.startswith("actor.") and "normalizer" not in k]
+    assert any(not torch.equal(payload["agent"][k], resumed["agent"][k]) for k in actor)
+
+
+def test_flat_recipes_refuse_reskill_only_settings(tmp_path, capsys):
+    assert main(["train", "--algo", "ppo", "--task", "slippery_push", "--out", str(tmp_path / "r"), "--no-residual"]) == 2
+    assert "no residual setting" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="unknown settings"):
+        recipes.config_for("sac", "slippery_push", skill_len=3)
+
+
+def test_ppo_critic_loss_falls_on_a_dense_reward_task():
+    torch.manual_seed(0)
+    cfg = PPOConfig()
+    env = PointReach(num_envs=4, seed=0)
+    agent = ppo.PPOAgent(4, 2, cfg)
+    agent.normalizer.fit(torch.rand(100, 4) * 2 - 1)
+    loss, gae = make_loss(agent.actor, agent.critic, cfg, "action", ppo.ACTION_LOG_PROB)
+    optimizer = make_optimizer(agent.actor, agent.critic, cfg)
+    critic = []
+    for data in Collector(env, agent.actor, frames_per_batch=400, total_frames=400 * 12, auto_register_policy_transforms=False):
+        with torch.no_grad():
+            gae(data)
+        critic.append(ppo_update(loss, optimizer, data, cfg)["loss_critic"])
+    assert sum(critic[-3:]) < 0.4 * sum(critic[:3]), critic  # measured: 202 -> 50
+
+
+def test_sac_critic_loss_falls_on_a_dense_reward_task():
+    torch.manual_seed(0)
+    config = sac.SACRecipeConfig(hidden=[64, 64], gamma=0.9)
+    env = PointReach(num_envs=4, seed=0)
+    agent = sac.SACAgent(4, 2, config)
+    agent.normalizer.fit(torch.rand(100, 4) * 2 - 1)
+    loss = agent.make_loss(config)
+    optimizer, target = sac.make_optimizer(loss, 1e-3), SoftUpdate(loss, tau=0.01)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(4000), batch_size=128)
+    critic = []
+    for data in Collector(env, agent.actor, frames_per_batch=80, total_frames=80 * 20, auto_register_policy_transforms=False):
+        buffer.extend(data.select(*sac.TRANSITION_KEYS).reshape(-1))
+        critic.append(sac.sac_update(loss, optimizer, target, buffer, 20)["loss_qvalue"])
+    assert sum(critic[-4:]) < 0.5 * sum(critic[:4]), critic  # measured: 0.38 -> 0.14
+
+
+def test_without_the_prior_the_high_level_action_is_the_skill_latent():
+    from reskill_rl.agent.skill_env import SkillEnv
+    from reskill_rl.shipped import load_shipped_skills
+
+    model = load_shipped_skills("block")[0]
+    g = torch.randn(2, model.z_dim)
+    for use_prior in (True, False):
+        env = SkillEnv("reskill/SlipperyPush-v0", model, None, num_envs=2, seed=0, use_prior=use_prior)
+        td = env.reset().set(keys.HL_ACTION, g)
+        z = env.step(td)["next", keys.INNER, keys.SKILL_Z][:, 0]
+        expected = g if not use_prior else model.prior.inverse(g, td[keys.STATE])
+        torch.testing.assert_close(z, expected)
+    assert not torch.allclose(model.prior.inverse(g, td[keys.STATE]), g)
+
+
+@pytest.mark.parametrize("algo, switches", [("reskill_no_prior", {"prior": False, "residual": True}),
+                                            ("reskill_no_residual", {"prior": True, "residual": False})])
+def test_the_reskill_ablations_are_named_algorithms(tmp_path, algo, switches):
+    run = tmp_path / "run"
+    tiny = {"env_steps": 200, "num_envs": 2, "skills_per_batch": 20, "eval_every": 200, "eval_episodes": 2,
+            "checkpoint_every": 200, "env": {"horizon": 50}}
+    path = tmp_path / "tiny.yaml"
+    path.write_text(json.dumps(tiny))
+    assert main(["train", "--algo", algo, "--task", "slippery_push", "--out", str(run), "--config", str(path)]) == 0
+    config = json.loads((run / "config.json").read_text())
+    assert {k: config[k] for k in switches} == switches and recipes.algo_of(config) == algo
+    assert rows(run) == [0, 200]
+    assert main(["train", "--resume", str(run), "--env-steps", "400"]) == 0
+    assert rows(run) == [0, 200, 400]
