@@ -194,6 +194,15 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    from reskill_rl.analysis.compare import compare
+
+    figure, table = compare(args.run_dirs, args.out)
+    print(table)
+    print(f"\nfigure: {figure}, table: {figure.with_suffix('.md')}")
+    return 0
+
+
 def _quickstart(args: argparse.Namespace) -> int:
     import time
 
@@ -338,6 +347,12 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--seed", type=int, default=2_000_003, help="first episode's seed (apart from training's)")
     evaluate.add_argument("--video", default=None, help="write one episode as a GIF here")
     evaluate.set_defaults(run=_evaluate)
+
+    compare = commands.add_parser("compare", help="success against env steps per method, one panel per task (Figure 5), and a table")
+    compare.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
+                         help="run folders of reskill train (any --algo), or folders holding them; a method's seeds are averaged")
+    compare.add_argument("--out", required=True, help="the figure (PNG); the markdown table goes beside it (.md)")
+    compare.set_defaults(run=_compare)
 
     quick = commands.add_parser("quickstart", help="the main job: ReSkill on Slippery Push, curve and video (~15 min)")
     quick.add_argument("--env-steps", type=int, default=QUICKSTART_ENV_STEPS)

@@ -37,7 +37,7 @@ def plot_learning_curves(
 ) -> Path:
     """One curve per label: the mean success rate over its run folders (one per seed), the band
     between the lowest and highest seed, and the residual weight ``w`` of the first run (dotted,
-    right axis). Runs are compared on the env steps they share. Returns the PNG's path."""
+    right axis; runs without one, the baselines', draw none). Runs are compared on the env steps they share. Returns the PNG's path."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -50,7 +50,8 @@ def plot_learning_curves(
         (line,) = ax.plot(steps, success.mean(0), label=f"{label} ({len(dirs)} seed{'s' if len(dirs) > 1 else ''})")
         if len(dirs) > 1:
             ax.fill_between(steps, success.min(0), success.max(0), color=line.get_color(), alpha=0.2)
-        weight_ax.plot(steps, metrics[0]["residual_weight"][: len(steps)], ":", color=line.get_color(), alpha=0.6)
+        if "residual_weight" in metrics[0]:  # ReSkill's runs; a baseline has no residual
+            weight_ax.plot(steps, metrics[0]["residual_weight"][: len(steps)], ":", color=line.get_color(), alpha=0.6)
     if target is not None:
         ax.axhline(target, color="grey", lw=0.8, ls="--")
     ax.set_xlabel("env steps")

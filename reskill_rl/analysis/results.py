@@ -168,15 +168,24 @@ def plot_results(
     untrained policy (mean first evaluation over all runs of the task, dashed grey) and, where
     ``scripted`` (task -> controller -> success rate) has the task, its best controller (dotted black).
     """
+    runs = find_runs(root)
+    if not runs:
+        raise ValueError(f"no run folder with evaluations under {root}")
+    return plot_panels(runs, out_png, scripted)
+
+
+def plot_panels(
+    runs: Mapping[str, Mapping[str, Sequence[Path]]], out_png: str | Path,
+    scripted: Mapping[str, Mapping[str, float]] | None = None,
+) -> Path:
+    """The figure of :func:`plot_results` for ``runs`` (task -> setting -> run folders, one per
+    seed, as :func:`find_runs` gives them); returns the PNG's path."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.ticker import FuncFormatter
 
-    runs = find_runs(root)
-    if not runs:
-        raise ValueError(f"no run folder with evaluations under {root}")
     fig, axes = plt.subplots(1, len(runs), figsize=(5 * len(runs), 4), squeeze=False)
     for ax, (task, settings) in zip(axes[0], runs.items()):
         for setting, run_dirs in settings.items():

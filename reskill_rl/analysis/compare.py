@@ -1,0 +1,106 @@
+"""``reskill compare``: methods side by side, in the layout of the paper's Figure 5.
+
+Run folders (any recipe's, ``reskill train --algo``) are grouped by task and method, read from
+each folder's ``config.json`` (``task``; the method is
+:func:`reskill_rl.recipes.algo_of`) and compared on ``metrics.csv``: success rate (share of
+evaluation episodes, in [0, 1]) against env steps, mean and min-max band over seeds, one panel
+per task, and a markdown table of final and best success and of the first env step at which the
+seeds' mean success reaches 0.5 and 0.9.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from reskill_rl.analysis.learning_curves import METRICS, success_over_seeds
+from reskill_rl.analysis.results import TASK_ORDER, _markdown_row, _rate, format_steps, plot_panels
+from reskill_rl.recipes import CONFIG, algo_of, config_from_run
+
+MARKS = (0.5, 0.9)
+"""Success rates whose first env step the table gives."""
+
+_PER_RUN = ("seed", "env_steps", "workers")
+"""Settings that may differ between the seeds of one method."""
+
+
+def collect_runs(paths: Sequence[str | Path]) -> dict[str, dict[str, list[Path]]]:
+    """Task -> method -> run folders (by seed): each path is a run folder (it holds ``config.json``
+    and ``metrics.csv``) or a folder searched for run folders. Tasks come in the order of the
+    results figure, methods by name. ``ValueError`` when two runs of one method and task differ in
+    more than their seed and budget (they would be averaged as seeds) or when no run is found."""
+    found: list[Path] = []
+    for path in map(Path, paths):
+        if not path.is_dir():
+            raise FileNotFoundError(f"no run folder {path}")
+        found += [path] if (path / CONFIG).is_file() else sorted(p.parent for p in path.rglob(CONFIG))
+    runs: dict[str, dict[str, list[tuple[dict, Path]]]] = {}
+    for run_dir in dict.fromkeys(found):
+        if not (run_dir / METRICS).is_file():
+            continue
+        config = config_from_run(run_dir).to_dict()  # settings newer than the run take their defaults
+        runs.setdefault(config["task"], {}).setdefault(algo_of(config), []).append((config, run_dir))
+    if not runs:
+        raise ValueError(f"no run folder (config.json and metrics.csv) in {', '.join(map(str, paths))}")
+    ordered: dict[str, dict[str, list[Path]]] = {}
+    rank = {task: i for i, task in enumerate(TASK_ORDER)}
+    for task in sorted(runs, key=lambda t: (rank.get(t, len(rank)), t)):
+        ordered[task] = {}
+        for method, members in sorted(runs[task].items()):
+            _check_same_settings(task, method, members)
+            ordered[task][method] = [run_dir for _, run_dir in sorted(members, key=lambda m: m[0]["seed"])]
+    return ordered
+
+
+def _check_same_settings(task: str, method: str, members: list[tuple[dict, Path]]) -> None:
+    first, first_dir = members[0]
+    for config, run_dir in members[1:]:
+        differs = sorted(k for k in set(first) | set(config) if k not in _PER_RUN and first.get(k) != config.get(k))
+        if differs:
+            raise ValueError(f"{task}/{method}: {first_dir} and {run_dir} differ in {differs}; compare them in separate calls")
+
+
+def compare_table(runs: dict[str, dict[str, list[Path]]]) -> list[dict]:
+    """One row per task and method: ``task``, ``method``, ``seeds``, ``env_steps`` (the evaluated
+    env steps all seeds reached), ``final`` and ``final_range`` (success at that step: mean, and
+    (min, max) over seeds), ``best`` (mean over seeds of each seed's best success) and ``first_at``
+    (mark -> first env step where the seeds' mean success is ``>= mark``, ``None`` if never)."""
+    rows = []
+    for task, methods in runs.items():
+        for method, run_dirs in methods.items():
+            steps, success, metrics = success_over_seeds(run_dirs)
+            mean = success.mean(0)
+            first_at = {}
+            for mark in MARKS:
+                hits = np.flatnonzero(mean >= mark - 1e-6)  # rates are stored from float32
+                first_at[mark] = int(steps[hits[0]]) if hits.size else None
+            rows.append({"task": task, "method": method, "seeds": len(run_dirs), "env_steps": int(steps[-1]),
+                         "final": float(mean[-1]), "final_range": (float(success[:, -1].min()), float(success[:, -1].max())),
+                         "best": float(np.mean([m["success_rate"].max() for m in metrics])), "first_at": first_at})
+    return rows
+
+
+def format_compare_table(rows: Sequence[dict]) -> str:
+    """Rows of :func:`compare_table` as a GitHub markdown table (steps as ``420k``; never reached ``-``)."""
+    header = ["task", "method", "seeds", "env steps", "final success (min-max)", "best success"]
+    header += [f"first step at {mark:g}" for mark in MARKS]
+    lines = [_markdown_row(header), _markdown_row(["---"] * len(header))]
+    for row in rows:
+        low, high = row["final_range"]
+        cells = [row["task"], row["method"], str(row["seeds"]), format_steps(row["env_steps"]),
+                 f"{_rate(row['final'])} ({_rate(low)}-{_rate(high)})", _rate(row["best"])]
+        cells += ["-" if row["first_at"][mark] is None else format_steps(row["first_at"][mark]) for mark in MARKS]
+        lines.append(_markdown_row(cells))
+    return "\n".join(lines)
+
+
+def compare(paths: Sequence[str | Path], out_png: str | Path) -> tuple[Path, str]:
+    """The figure (one panel per task, written to ``out_png``) and the markdown table of the runs
+    under ``paths`` (also written beside the figure, ``.md``); returns both."""
+    runs = collect_runs(paths)
+    figure = plot_panels(runs, out_png)
+    table = format_compare_table(compare_table(runs))
+    figure.with_suffix(".md").write_text(table + "\n")
+    return figure, table

@@ -1,0 +1,75 @@
+"""``reskill compare`` over handmade run folders (no training, no simulator)."""
+
+import json
+from pathlib import Path
+
+import pytest
+from matplotlib.figure import Figure
+
+from reskill_rl import recipes
+from reskill_rl.analysis.compare import collect_runs
+from reskill_rl.cli import main
+
+EVERY = 20_000
+
+
+def write_run(run_dir: Path, algo: str, task: str, seed: int, success, last_step: int = 100_000, **settings) -> None:
+    """A run folder: the ``config.json`` of ``algo`` on ``task`` and a ``metrics.csv`` evaluated every
+    20k env steps, ``success(step)``."""
+    run_dir.mkdir(parents=True)
+    config = recipes.config_for(algo, task, seed=seed, **settings).to_dict()
+    (run_dir / "config.json").write_text(json.dumps(config))
+    lines = ["env_steps,success_rate,episode_return,wall_time_s"]
+    lines += [f"{s},{success(s)},0.0,{s / 1000}" for s in range(0, last_step + 1, EVERY)]
+    (run_dir / "metrics.csv").write_text("\n".join(lines) + "\n")
+
+
+@pytest.fixture
+def root(tmp_path: Path) -> Path:
+    """table_cleanup: reskill seeds 0, 1 (ramps to 1.0 and 0.5 at 100k); ppo seeds 0, 1 (0, then 0.1 at
+    the end; seed 1 stops at 60k); slippery_push: reskill_no_prior seed 0 (0.9 from 40k)."""
+    write_run(tmp_path / "tc" / "reskill" / "seed0", "reskill", "table_cleanup", 0, lambda s: s / 100_000)
+    write_run(tmp_path / "tc" / "reskill" / "seed1", "reskill", "table_cleanup", 1, lambda s: s / 200_000)
+    write_run(tmp_path / "tc" / "ppo" / "seed0", "ppo", "table_cleanup", 0, lambda s: 0.1 if s == 100_000 else 0.0)
+    write_run(tmp_path / "tc" / "ppo" / "seed1", "ppo", "table_cleanup", 1, lambda s: 0.0, last_step=60_000)
+    write_run(tmp_path / "sp" / "seed0", "reskill_no_prior", "slippery_push", 0, lambda s: 0.8999999761581421 if s >= 40_000 else 0.0)
+    return tmp_path
+
+
+def test_compare_draws_a_panel_per_task_and_writes_the_table(root, tmp_path, monkeypatch, capsys):
+    seen = {}
+    savefig = Figure.savefig
+
+    def spy(fig, *args, **kwargs):
+        seen["titles"] = [ax.get_title() for ax in fig.axes]
+        seen["lines"] = [{line.get_label(): line for line in ax.get_lines()} for ax in fig.axes]
+        return savefig(fig, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", spy)
+    png = tmp_path / "out" / "figure5.png"
+    # a task folder and a single run folder
+    assert main(["compare", str(root / "tc"), str(root / "sp" / "seed0"), "--out", str(png)]) == 0
+    assert png.is_file() and png.stat().st_size > 1000
+    assert seen["titles"] == ["slippery push", "table cleanup"]  # the results figure's task order
+    push, cleanup = seen["lines"]
+    assert set(cleanup) == {"ppo (2 seeds)", "reskill (2 seeds)", "untrained policy"}
+    assert cleanup["ppo (2 seeds)"].get_xdata()[-1] == 60_000  # the steps both seeds reached
+    assert list(cleanup["reskill (2 seeds)"].get_ydata()) == pytest.approx([0.0, 0.15, 0.3, 0.45, 0.6, 0.75])
+    assert set(push) == {"reskill_no_prior (1 seed)", "untrained policy"}
+    table = (png.with_suffix(".md")).read_text()
+    assert table.strip() in capsys.readouterr().out
+    lines = table.splitlines()
+    assert lines[0] == ("| task | method | seeds | env steps | final success (min-max) | best success "
+                        "| first step at 0.5 | first step at 0.9 |")
+    assert "| slippery_push | reskill_no_prior | 1 | 100k | 0.90 (0.90-0.90) | 0.90 | 40k | 40k |" in lines
+    assert "| table_cleanup | ppo | 2 | 60k | 0.00 (0.00-0.00) | 0.05 | - | - |" in lines
+    assert "| table_cleanup | reskill | 2 | 100k | 0.75 (0.50-1.00) | 0.75 | 80k | - |" in lines
+    assert len(lines) == 2 + 3
+
+
+def test_compare_refuses_to_average_runs_of_different_settings(root, capsys):
+    write_run(root / "tc" / "reskill_ref" / "seed2", "reskill", "table_cleanup", 2, lambda s: 0.0, skills="block_ref")
+    with pytest.raises(ValueError, match=r"differ in \['skills'\]"):
+        collect_runs([root / "tc"])
+    assert main(["compare", str(root / "nowhere"), "--out", str(root / "x.png")]) == 2
+    assert "no run folder" in capsys.readouterr().err
