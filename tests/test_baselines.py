@@ -6,23 +6,23 @@ import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.collectors import Collector
-from torchrl.data import Bounded, Composite, Unbounded
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data import Bounded, Composite, LazyTensorStorage, TensorDictReplayBuffer, Unbounded
 from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SoftUpdate
 
 from reskill_rl import keys, recipes
 from reskill_rl.cli import main
-from reskill_rl.recipes import ppo, sac
+from reskill_rl.recipes import behaviour_prior, ppo, sac, spirl
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.reskill_config import PPOConfig
 
-TINY = {"env": {"horizon": 20}, "env_steps": 400, "num_envs": 2, "normalizer_steps": 40, "eval_every": 200,
-        "eval_episodes": 2, "checkpoint_every": 200}
-TINY_ALGO = {"ppo": {"frames_per_batch": 200},
-             "sac": {"num_envs": 1, "frames_per_batch": 20, "init_random_frames": 100, "update_after": 100,
-                     "batch_size": 32, "buffer_size": 1000, "hidden": [32, 32]}}
-
+TINY = {"env": {"horizon": 20}, "env_steps": 400, "num_envs": 2, "eval_every": 200, "eval_episodes": 2, "checkpoint_every": 200}
+TINY_ALGO = {"ppo": {"frames_per_batch": 200, "normalizer_steps": 40},
+             "behaviour_prior": {"frames_per_batch": 200},
+             "sac": {"num_envs": 1, "frames_per_batch": 20, "init_random_frames": 100, "update_after": 100, "batch_size": 32,
+                     "buffer_size": 1000, "hidden": [32, 32], "normalizer_steps": 40},
+             "spirl": {"frames_per_batch": 4, "update_after": 100, "batch_size": 16, "buffer_size": 1000, "hidden": [32, 32]}}
 
 class PointReach(EnvBase):
     """A dense-reward sanity task: a point in the plane moves by ``0.1 * action`` toward a fixed goal,
@@ -71,8 +71,8 @@ def rows(run):
     return [int(line.split(",")[0]) for line in (run / "metrics.csv").read_text().splitlines()[1:]]
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac"])
-def test_a_flat_recipe_runs_end_to_end_and_resumes(tmp_path, capsys, algo):
+@pytest.mark.parametrize("algo", list(TINY_ALGO))
+def test_a_baseline_runs_end_to_end_and_resumes(tmp_path, capsys, algo):
     run = tmp_path / "run"
     argv = ["train", "--algo", algo, "--task", "slippery_push", "--out", str(run), "--config", overlay(tmp_path, algo)]
     assert main(argv) == 0
@@ -107,7 +107,7 @@ def test_ppo_critic_loss_falls_on_a_dense_reward_task():
     torch.manual_seed(0)
     cfg = PPOConfig()
     env = PointReach(num_envs=4, seed=0)
-    agent = ppo.PPOAgent(4, 2, cfg)
+    agent = ppo.PPOAgent(ppo.PPORecipeConfig(ppo=cfg), 4, 2)
     agent.normalizer.fit(torch.rand(100, 4) * 2 - 1)
     loss, gae = make_loss(agent.actor, agent.critic, cfg, "action", ppo.ACTION_LOG_PROB)
     optimizer = make_optimizer(agent.actor, agent.critic, cfg)
@@ -164,3 +164,55 @@ def test_the_reskill_ablations_are_named_algorithms(tmp_path, algo, switches):
     assert rows(run) == [0, 200]
     assert main(["train", "--resume", str(run), "--env-steps", "400"]) == 0
     assert rows(run) == [0, 200, 400]
+
+
+@pytest.fixture(scope="module")
+def spirl_batch():
+    """Skill transitions from the decoded skills of random latents (2 envs x 4 skills) on Slippery Push."""
+    from reskill_rl.agent.skill_env import SkillEnv
+    from reskill_rl.shipped import load_shipped_skills
+
+    model = load_shipped_skills("block")[0]
+    torch.manual_seed(0)
+    env = SkillEnv("reskill/SlipperyPush-v0", model, None, num_envs=2, seed=0, use_prior=False)
+    return model, env.rollout(4, break_when_any_done=False).select(*spirl.TRANSITION_KEYS).reshape(-1)
+
+
+def test_spirl_log_prob_is_the_log_ratio_to_the_skill_prior(spirl_batch):
+    model, batch = spirl_batch
+    agent = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32]))
+    dist = agent.actor.get_dist(batch)
+    z = dist.sample()
+    gaussian = torch.distributions.Normal(dist.mean, dist.stddev).log_prob(z).sum(-1)
+    torch.testing.assert_close(dist.log_prob(z), gaussian - model.prior.log_prob(z, batch[keys.STATE]))
+
+
+@pytest.mark.parametrize("offset, direction", [(-3.0, 1.0), (3.0, -1.0)])
+def test_spirl_temperature_rises_above_the_target_divergence_and_falls_below(spirl_batch, offset, direction):
+    """The target is set 3 nats below (above) the batch's KL estimate: one step on alpha's loss raises (lowers) alpha."""
+    model, batch = spirl_batch
+    torch.manual_seed(0)
+    agent = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32]))
+    torch.manual_seed(1)
+    kl = -float(agent.loss(batch.clone())["entropy"])
+    agent.loss.target_entropy.fill_(-(kl + offset))  # target_entropy = -target_divergence
+    optimizer = torch.optim.SGD([agent.loss.log_alpha], lr=0.1)
+    before = float(agent.loss.log_alpha.detach())
+    torch.manual_seed(1)  # the same z: the same KL estimate
+    agent.loss(batch.clone())["loss_alpha"].backward()
+    optimizer.step()
+    # d loss_alpha / d log_alpha = -(KL - target) = offset: SGD moves log_alpha by -lr * offset
+    assert float(agent.loss.log_alpha.detach()) - before == pytest.approx(0.1 * 3.0 * direction, rel=1e-3)
+
+
+def test_the_behaviour_prior_policy_executes_the_priors_actions():
+    from reskill_rl.shipped import load_shipped_behaviour_prior
+
+    config = recipes.config_for("behaviour_prior", "slippery_push")
+    agent = behaviour_prior.BehaviourPriorAgent(config, 22, 4)
+    prior = load_shipped_behaviour_prior("behaviour_block")[0]
+    torch.manual_seed(0)
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):  # as the collector runs it
+        td = agent.policy(TensorDict({keys.STATE: torch.randn(16, 22) * 0.1 + prior.normalizer.loc}, [16]))
+        torch.testing.assert_close(td["action"], prior.action(td["g"], td[keys.STATE]).clamp(-1, 1))
+    assert td["g"].std() == pytest.approx(1.0, abs=0.2)  # the untrained policy samples g ~ N(0, I)

@@ -23,6 +23,8 @@ ALGOS: dict[str, tuple[str, dict[str, Any]]] = {
     "reskill_no_prior": ("reskill", {"prior": False}),
     "ppo": ("ppo", {}),
     "sac": ("sac", {}),
+    "spirl": ("spirl", {}),
+    "behaviour_prior": ("behaviour_prior", {}),
 }
 """Algorithm name -> (its recipe module in this package, the settings the name fixes)."""
 

@@ -17,11 +17,13 @@ Settings: ``reskill_rl/recipes/ppo.yaml`` (:class:`PPORecipeConfig`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import torch
+from tensordict.nn import TensorDictModuleBase
 from torch import nn
 from torchrl.collectors import Collector
 from torchrl.modules import ValueOperator
@@ -68,46 +70,58 @@ Config = PPORecipeConfig
 
 
 class PPOAgent(nn.Module):
-    """The normaliser, the actor (``state [S] -> action [A]``, ``action_log_prob``) and the critic
-    (``state -> state_value [1]``), separate MLPs as SpinningUp's."""
+    """The normaliser (fitted on random steps by :func:`train`), the actor (``state [S] -> action [A]``,
+    ``action_log_prob``) and the critic (``state -> state_value [1]``), separate MLPs as SpinningUp's.
+    ``policy`` is what the collector and the evaluation run (here the actor itself); ``action_key``
+    and ``log_prob_key`` are what ``ClipPPOLoss`` reads."""
 
-    def __init__(self, state_dim: int, action_dim: int, cfg: PPOConfig) -> None:
+    action_key, log_prob_key = "action", ACTION_LOG_PROB
+
+    def __init__(self, config: PPORecipeConfig, state_dim: int, action_dim: int, normalizer: StateNormalizer | None = None) -> None:
         super().__init__()
-        self.normalizer = StateNormalizer(state_dim)
+        cfg = config.ppo
+        self.normalizer = StateNormalizer(state_dim) if normalizer is None else normalizer
         mean = StateMLP(self.normalizer, 0, action_dim, cfg.hidden, cfg.activation, out_init_scale=0.01)
-        self.actor = gaussian_actor(GaussianHead(mean, cfg.init_log_std, tuple(cfg.std_range)), [keys.STATE], "action", ACTION_LOG_PROB)
+        self.actor = gaussian_actor(GaussianHead(mean, cfg.init_log_std, tuple(cfg.std_range)), [keys.STATE],
+                                    self.action_key, self.log_prob_key)
         self.critic = ValueOperator(StateMLP(self.normalizer, 0, 1, cfg.hidden, cfg.activation), in_keys=[keys.STATE])
+
+    @property
+    def policy(self) -> TensorDictModuleBase:
+        return self.actor
 
 
 def train(config: PPORecipeConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
-          progress_bar: bool = True) -> dict[str, Any]:
+          progress_bar: bool = True, make_agent: Callable[..., PPOAgent] = PPOAgent) -> dict[str, Any]:
     """Train flat PPO per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
-    ``resume`` continues from ``out/checkpoint.pt`` up to the (possibly larger) ``env_steps``."""
-    run = RunFolder(out, config, resume, what="PPO")
+    ``resume`` continues from ``out/checkpoint.pt`` up to the (possibly larger) ``env_steps``.
+    ``make_agent(config, state_dim, action_dim)`` builds the agent (another recipe's, with the
+    :class:`PPOAgent` attributes); a normaliser that comes unfitted is fitted here."""
+    run = RunFolder(out, config, resume, what=config.algo)
     torch.manual_seed(config.seed)
     env = make_flat_env(config, run.episode_seed, config.num_envs)
     state_dim, action_dim = env.observation_spec[keys.STATE].shape[-1], env.action_spec.shape[-1]
-    agent = PPOAgent(state_dim, action_dim, config.ppo)
+    agent = make_agent(config, state_dim, action_dim)
     optimizers = {"ppo": make_optimizer(agent.actor, agent.critic, config.ppo)}
     if resume:
         run.restore(agent, optimizers)
-    else:
+    elif not bool(agent.normalizer.fitted):
         fit_normalizer(agent.normalizer, env, config.normalizer_steps)
     progress = run.progress
-    loss, gae = make_loss(agent.actor, agent.critic, config.ppo, "action", ACTION_LOG_PROB)
+    loss, gae = make_loss(agent.actor, agent.critic, config.ppo, agent.action_key, agent.log_prob_key)
     eval_seed = config.seed + EVAL_SEED_OFFSET
     eval_env = make_flat_env(config, eval_seed, min(config.eval_episodes, config.num_envs))
-    log = run.open_log(logger, exp_name=f"ppo_{config.task}")
+    log = run.open_log(logger, exp_name=f"{config.algo}_{config.task}")
     remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
 
     def run_evaluation() -> dict[str, float]:
-        return evaluate_flat(eval_env, agent.actor, config.eval_episodes, eval_seed, config.episode_steps)
+        return evaluate_flat(eval_env, agent.policy, config.eval_episodes, eval_seed, config.episode_steps)
 
     if not resume:
         run.evaluate_if_due(run_evaluation, force=True)
-    collector = (Collector(env, agent.actor, frames_per_batch=config.frames_per_batch, total_frames=remaining,
+    collector = (Collector(env, agent.policy, frames_per_batch=config.frames_per_batch, total_frames=remaining,
                            auto_register_policy_transforms=False) if remaining else None)
-    bar = tqdm(total=config.env_steps, initial=progress["env_steps"], unit="step", desc=f"ppo {config.task}",
+    bar = tqdm(total=config.env_steps, initial=progress["env_steps"], unit="step", desc=f"{config.algo} {config.task}",
                disable=not progress_bar, dynamic_ncols=True)
     run.start_clock()
     try:

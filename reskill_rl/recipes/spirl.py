@@ -1,0 +1,217 @@
+"""SPiRL with a closed-loop decoder (clvrai/spirl's ``spirl_cl``), on this package's skills (Figure 5).
+
+    python -m reskill_rl.recipes.spirl --task slippery_push --out runs/spirl/slippery_push/seed0
+    reskill train --algo spirl --task slippery_push --out runs/spirl/slippery_push/seed0   # the same
+
+A high-level SAC picks a skill latent ``z`` every H env steps; the skill model's closed-loop
+decoder executes it, with no residual. SAC's entropy bonus becomes a divergence to the learned
+skill prior, ``KL(pi(z|s) || p(z|s))``, here the real NVP prior's density, estimated by Monte
+Carlo from the one reparameterised sample SAC draws: ``log pi(z|s) - log p(z|s)``. The
+temperature alpha is learned toward a target divergence (SPiRL's kitchen and block configs: 5).
+
+    env        SkillEnv(use_prior=False, no residual): action z [Z] -> H decoded env steps, summed reward
+    modules    Gaussian actor over z (state-dependent std) whose log_prob is the log-ratio to the prior
+               (:class:`PriorRatioNormal`), Q(s, z), MLPs over the skill model's state normaliser
+    collector  Collector(env, actor, frames_per_batch skills)
+    buffer     TensorDictReplayBuffer(LazyTensorStorage(buffer_size)) of skill transitions
+    loss       TorchRL's SACLoss on that actor: actor alpha * (log pi - log p) - Q, target
+               Q' - alpha * (log pi' - log p'), alpha's loss -log(alpha) * (KL - target): SPiRL's
+    loop       per batch: extend, utd_ratio x skills updates; evaluate / log / checkpoint when due
+
+gamma discounts per skill, as SPiRL's high level does. Settings: ``reskill_rl/recipes/spirl.yaml``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict.nn import NormalParamExtractor, TensorDictModule
+from torch import Tensor, nn
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
+from torchrl.objectives import SACLoss, SoftUpdate
+from tqdm.auto import tqdm
+
+from reskill_rl import keys
+from reskill_rl.agent.batches import finished_episodes
+from reskill_rl.agent.networks import StateMLP
+from reskill_rl.agent.skill_env import SkillEnv
+from reskill_rl.modules import ConditionalRealNVP, SkillModel, load_skill_model
+from reskill_rl.recipes.sac import REPLAY_BUFFER, make_optimizer, sac_update
+from reskill_rl.shipped import resolve_skills
+from reskill_rl.training.reskill import evaluate
+from reskill_rl.training.reskill_config import RecipeConfig
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder
+
+TRANSITION_KEYS = (keys.STATE, keys.HL_ACTION, ("next", keys.STATE), ("next", "reward"), ("next", "done"),
+                   ("next", "terminated"), ("next", keys.SKILL_LEN))
+"""What the replay buffer keeps of each skill step (``g`` is the skill latent itself here)."""
+
+
+@dataclass
+class SPiRLConfig(RecipeConfig):
+    """SPiRL: :class:`~reskill_rl.training.reskill_config.RecipeConfig` plus
+
+    Attributes:
+        skills: a shipped skill model or a ``skills.pt`` (``None``: the task family's default).
+        frames_per_batch: skills collected between two rounds of updates (a multiple of ``num_envs``).
+        utd_ratio: gradient updates per collected skill. batch_size, buffer_size: in skill transitions.
+        update_after: env steps before the first update (the policy, near the prior's scale, collects).
+        gamma: discount per skill. tau: targets' soft-update rate. lr: Adam's (actor, critics, alpha).
+        alpha_init: the starting temperature. target_divergence: the KL alpha steers toward (nats).
+        hidden, activation: actor and Q MLPs.
+    """
+
+    ALGO = "spirl"
+    algo: str = "spirl"
+    skills: str | None = None
+    frames_per_batch: int = 8
+    utd_ratio: float = 1.0
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    update_after: int = 5_000
+    gamma: float = 0.99
+    tau: float = 0.005
+    lr: float = 3e-4
+    alpha_init: float = 0.1
+    target_divergence: float = 5.0
+    hidden: list[int] = field(default_factory=lambda: [256, 256])
+    activation: str = "relu"
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.frames_per_batch < 1 or self.frames_per_batch % self.num_envs:
+            raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({self.num_envs})")
+        if not (self.utd_ratio > 0 and self.batch_size >= 1 and self.buffer_size >= self.batch_size and 0 < self.gamma <= 1
+                and 0 < self.tau <= 1 and self.lr > 0 and self.alpha_init > 0 and self.update_after >= 0):
+            raise ValueError("bad SPiRL config: utd_ratio, lr, alpha_init > 0; buffer_size >= batch_size >= 1; "
+                             "gamma, tau in (0, 1]; update_after >= 0")
+
+
+Config = SPiRLConfig
+"""The recipe's config, by the name :mod:`reskill_rl.recipes` looks up."""
+
+
+class PriorRatioNormal(IndependentNormal):
+    """The high-level policy ``pi(z|s) = N(loc, scale)`` over ``z [..., Z]``, whose :meth:`log_prob`
+    is the log-ratio to the skill prior, ``log pi(z|s) - log p(z|s)`` ``[...]``: on a sample of
+    ``pi`` it is the one-sample Monte-Carlo estimate of ``KL(pi || p)``, so TorchRL's ``SACLoss``
+    reading it as a log-probability optimises SPiRL's objective. Sampling, the mean (the
+    deterministic action) and the reparameterisation are the Gaussian's.
+
+    Args:
+        loc, scale: ``[..., Z]``. state: the raw states ``[..., S]`` the prior is conditioned on.
+        prior: the skill model's flow (frozen); ``prior.log_prob(z, state)`` is ``log p(z|s)``.
+    """
+
+    def __init__(self, loc: Tensor, scale: Tensor, state: Tensor, prior: ConditionalRealNVP) -> None:
+        super().__init__(loc, scale, tanh_loc=False)
+        self.state, self.prior = state, prior
+
+    def log_prob(self, value: Tensor) -> Tensor:
+        return super().log_prob(value) - self.prior.log_prob(value, self.state)
+
+
+class SPiRLAgent(nn.Module):
+    """The actor (``state [S] -> g = z [Z]``, :class:`PriorRatioNormal`), the Q-network
+    (``(state, g) -> state_action_value [1]``) and :attr:`loss`, TorchRL's ``SACLoss`` over them
+    with ``target_entropy = -target_divergence`` (its two Q-nets, targets and ``log_alpha`` are in
+    this module's ``state_dict``). The skill model's flow is read, never trained."""
+
+    def __init__(self, skill_model: SkillModel, config: SPiRLConfig) -> None:
+        super().__init__()
+        norm = copy.deepcopy(skill_model.normalizer).requires_grad_(False)
+        z_dim = skill_model.z_dim
+        trunk = nn.Sequential(StateMLP(norm, 0, 2 * z_dim, config.hidden, config.activation), NormalParamExtractor())
+        self.actor = ProbabilisticActor(
+            TensorDictModule(trunk, in_keys=[keys.STATE], out_keys=["loc", "scale"]),
+            in_keys={"loc": "loc", "scale": "scale", "state": keys.STATE}, out_keys=[keys.HL_ACTION],
+            distribution_class=PriorRatioNormal, distribution_kwargs={"prior": skill_model.prior})
+        self.qvalue = ValueOperator(StateMLP(norm, z_dim, 1, config.hidden, config.activation),
+                                    in_keys=[keys.STATE, keys.HL_ACTION], out_keys=["state_action_value"])
+        self.loss = SACLoss(self.actor, self.qvalue, num_qvalue_nets=2, loss_function="l2", alpha_init=config.alpha_init,
+                            target_entropy=-float(config.target_divergence))
+        self.loss.set_keys(action=keys.HL_ACTION)
+        self.loss.make_value_estimator(gamma=config.gamma)
+        _ = self.loss.target_entropy  # registers its lazily made buffer now, so a checkpoint loads into a fresh loss
+
+
+def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
+          progress_bar: bool = True) -> dict[str, Any]:
+    """Train SPiRL per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
+    ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger) ``env_steps``."""
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
+    run = RunFolder(out, config, resume, what="SPiRL", on_checkpoint=lambda folder: buffer.dumps(folder / REPLAY_BUFFER))
+    torch.manual_seed(config.seed)
+    skill_model, _ = load_skill_model(resolve_skills(config.skills, config.env_id))
+    agent = SPiRLAgent(skill_model, config)
+    optimizers = {"sac": make_optimizer(agent.loss, config.lr)}
+    if resume:
+        run.restore(agent, optimizers)
+        buffer.loads(run.out / REPLAY_BUFFER)
+    target = SoftUpdate(agent.loss, tau=config.tau)
+    progress = run.progress
+
+    def skill_env(seed: int, num_envs: int) -> SkillEnv:
+        return SkillEnv(config.env_id, skill_model, None, num_envs=num_envs, use_prior=False, seed=seed, **config.env)
+
+    env = skill_env(run.episode_seed, config.num_envs)
+    eval_seed = config.seed + EVAL_SEED_OFFSET
+    eval_env = skill_env(eval_seed, min(config.eval_episodes, config.num_envs))
+    log = run.open_log(logger, exp_name=f"spirl_{config.task}")
+    horizon = skill_model.horizon
+    remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / horizon / config.frames_per_batch) * config.frames_per_batch
+
+    def run_evaluation() -> dict[str, float]:
+        return evaluate(eval_env, agent.actor, config.eval_episodes, eval_seed)
+
+    if not resume:
+        run.evaluate_if_due(run_evaluation, force=True)
+    collector = (Collector(env, agent.actor, frames_per_batch=config.frames_per_batch, total_frames=remaining,
+                           auto_register_policy_transforms=False) if remaining else None)
+    bar = tqdm(total=config.env_steps, initial=progress["env_steps"], unit="step", desc=f"spirl {config.task}",
+               disable=not progress_bar, dynamic_ncols=True)
+    run.start_clock()
+    try:
+        for data in collector or ():
+            steps = int(data.get(("next", keys.SKILL_LEN)).sum())  # data: [num_envs, T] skills
+            progress["env_steps"] += steps
+            buffer.extend(data.select(*TRANSITION_KEYS).reshape(-1))
+            scalars: dict[str, float] = {}
+            updated = progress["env_steps"] >= config.update_after
+            if updated:
+                updates = max(1, round(config.utd_ratio * data.numel()))
+                result = sac_update(agent.loss, optimizers["sac"], target, buffer, updates)
+                result["kl"] = -result.pop("entropy")  # SACLoss's "entropy" is -(log pi - log p)
+                scalars.update({f"spirl/{k}": v for k, v in result.items()})
+                collector.update_policy_weights_()
+            run.tick(updated)
+            ended = finished_episodes(data)
+            if ended["success"].numel():
+                scalars.update({"train/success_rate": float(ended["success"].float().mean()),
+                                "train/episode_return": float(ended["episode_return"].mean())})
+            log.scalars(scalars, step=progress["env_steps"])
+            run.evaluate_if_due(run_evaluation)
+            bar.update(steps)
+            bar.set_postfix(success=f"{progress['evaluations'][-1]['success_rate']:.2f}")
+            run.checkpoint_if_due(agent, optimizers)
+        bar.close()
+        return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo, skills=config.skills)
+    finally:
+        bar.close()
+        if collector is not None:
+            collector.shutdown()
+        env.close(raise_if_closed=False)
+        eval_env.close()
+
+
+if __name__ == "__main__":
+    from reskill_rl.recipes import recipe_main
+
+    raise SystemExit(recipe_main("spirl"))

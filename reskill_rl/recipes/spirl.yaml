@@ -1,0 +1,19 @@
+# SPiRL, closed-loop decoder (reskill train --algo spirl --task TASK), the same for every task.
+# Keys are SPiRLConfig fields (reskill_rl/recipes/spirl.py); SPiRL's SAC settings (clvrai/spirl).
+env_steps: 1000000
+num_envs: 8
+frames_per_batch: 8        # one skill per env, then 8 updates
+utd_ratio: 1.0
+batch_size: 256
+buffer_size: 1000000
+update_after: 5000         # env steps
+gamma: 0.99                # per skill
+tau: 0.005
+lr: 0.0003
+alpha_init: 0.1
+target_divergence: 5.0     # SPiRL's kitchen and block-stacking configs
+hidden: [256, 256]
+activation: relu
+eval_every: 20000
+eval_episodes: 20
+checkpoint_every: 50000
