@@ -148,9 +148,6 @@ def _reskill_config(args: argparse.Namespace):
             overrides[name] = value
     if getattr(args, "no_residual", False):
         overrides["residual"] = False
-    reskill_only = sorted({"skills", "workers", "residual"} & set(overrides))
-    if reskill_only and recipes.ALGOS[args.algo][0] != "reskill":
-        raise ValueError(f"--algo {args.algo} has no {', '.join(reskill_only)} setting (ReSkill's)")
     return recipes.config_for(args.algo, args.task, overlays=tuple(args.config or ()), **overrides)
 
 

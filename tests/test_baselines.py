@@ -96,11 +96,12 @@ def test_a_baseline_runs_end_to_end_and_resumes(tmp_path, capsys, algo):
     assert any(not torch.equal(payload["agent"][k], resumed["agent"][k]) for k in actor)
 
 
-def test_flat_recipes_refuse_reskill_only_settings(tmp_path, capsys):
+def test_a_recipe_refuses_settings_it_does_not_have(tmp_path, capsys):
     assert main(["train", "--algo", "ppo", "--task", "slippery_push", "--out", str(tmp_path / "r"), "--no-residual"]) == 2
-    assert "no residual setting" in capsys.readouterr().err
-    with pytest.raises(ValueError, match="unknown settings"):
-        recipes.config_for("sac", "slippery_push", skill_len=3)
+    assert "the ppo recipe: unknown settings ['residual']" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+    with pytest.raises(ValueError, match=r"unknown settings \['workers'\]"):
+        recipes.config_for("spirl", "slippery_push", skills="block", workers=2)  # SPiRL has skills, not workers
 
 
 def test_ppo_critic_loss_falls_on_a_dense_reward_task():

@@ -17,7 +17,8 @@ import numpy as np
 
 from reskill_rl.analysis.learning_curves import METRICS, success_over_seeds
 from reskill_rl.analysis.results import TASK_ORDER, _markdown_row, _rate, format_steps, plot_panels
-from reskill_rl.recipes import CONFIG, algo_of, config_from_run
+from reskill_rl.recipes import algo_of, config_from_run
+from reskill_rl.training.runs import CONFIG
 
 MARKS = (0.5, 0.9)
 """Success rates whose first env step the table gives."""

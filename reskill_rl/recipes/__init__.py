@@ -28,8 +28,6 @@ ALGOS: dict[str, tuple[str, dict[str, Any]]] = {
 }
 """Algorithm name -> (its recipe module in this package, the settings the name fixes)."""
 
-CONFIG = "config.json"
-
 
 def recipe(algo: str) -> ModuleType:
     """The recipe module of ``algo`` (a key of :data:`ALGOS`)."""
@@ -40,7 +38,8 @@ def recipe(algo: str) -> ModuleType:
 
 def config_for(algo: str, task: str, overlays: tuple[str | Path, ...] = (), **overrides: Any):
     """``algo``'s config for ``task``: its shipped yaml, the ``overlays``, the settings the name
-    fixes (``reskill_no_prior``: ``prior: false``), then ``overrides``."""
+    fixes (``reskill_no_prior``: ``prior: false``), then ``overrides``; ``ValueError`` naming the
+    settings the recipe does not have (``--workers`` for PPO, ...)."""
     return recipe(algo).Config.for_task(task, overlays=overlays, **{**ALGOS[algo][1], **overrides})
 
 
@@ -58,6 +57,8 @@ def algo_of(values: dict[str, Any]) -> str:
 
 def config_from_run(run_dir: str | Path, env_steps: int | None = None):
     """The config of the run in ``run_dir`` (from its ``config.json``), with ``env_steps`` if given."""
+    from reskill_rl.training.runs import CONFIG
+
     path = Path(run_dir) / CONFIG
     if not path.is_file():
         raise FileNotFoundError(f"nothing to resume in {run_dir}: no {CONFIG}")

@@ -138,8 +138,10 @@ def sac_update(loss: SACLoss, optimizer: torch.optim.Optimizer, target: SoftUpda
 
 def make_optimizer(loss: SACLoss, lr: float) -> torch.optim.Adam:
     """One Adam over the actor's, the Q-nets' and the temperature's parameters."""
-    return torch.optim.Adam([{"params": list(loss.actor_network_params.values(True, True))},
-                             {"params": list(loss.qvalue_network_params.values(True, True))},
+    def trainable(params):
+        return [p for p in params.values(True, True) if p.requires_grad]  # not the normaliser's buffers
+
+    return torch.optim.Adam([{"params": trainable(loss.actor_network_params)}, {"params": trainable(loss.qvalue_network_params)},
                              {"params": [loss.log_alpha]}], lr=lr)
 
 
