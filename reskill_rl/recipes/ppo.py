@@ -73,7 +73,8 @@ class PPOAgent(nn.Module):
     """The normaliser (fitted on random steps by :func:`train`), the actor (``state [S] -> action [A]``,
     ``action_log_prob``) and the critic (``state -> state_value [1]``), separate MLPs as SpinningUp's.
     ``policy`` is what the collector and the evaluation run (here the actor itself); ``action_key``
-    and ``log_prob_key`` are what ``ClipPPOLoss`` reads."""
+    and ``log_prob_key`` are what ``ClipPPOLoss`` reads. ``normalizer``: a fitted one to read
+    states through (another recipe's), else a fresh one."""
 
     action_key, log_prob_key = "action", ACTION_LOG_PROB
 

@@ -5,7 +5,7 @@ num_envs: 1
 frames_per_batch: 50        # SpinningUp's update_every
 utd_ratio: 1.0              # one gradient step per env step
 batch_size: 256
-buffer_size: 1000000
+buffer_size: 300000        # every transition of the 300k budget (SpinningUp: 1M)
 init_random_frames: 10000   # SpinningUp's start_steps
 update_after: 1000
 gamma: 0.99

@@ -61,7 +61,8 @@ class SPiRLConfig(RecipeConfig):
     Attributes:
         skills: a shipped skill model or a ``skills.pt`` (``None``: the task family's default).
         frames_per_batch: skills collected between two rounds of updates (a multiple of ``num_envs``).
-        utd_ratio: gradient updates per collected skill. batch_size, buffer_size: in skill transitions.
+        utd_ratio: gradient updates per collected skill. batch_size, buffer_size: in skill
+            transitions (100k: every skill of 1M env steps; the saved buffer holds its full capacity).
         update_after: env steps before the first update (the policy, near the prior's scale, collects).
         gamma: discount per skill. tau: targets' soft-update rate. lr: Adam's (actor, critics, alpha).
         alpha_init: the starting temperature. target_divergence: the KL alpha steers toward (nats).
@@ -74,7 +75,7 @@ class SPiRLConfig(RecipeConfig):
     frames_per_batch: int = 8
     utd_ratio: float = 1.0
     batch_size: int = 256
-    buffer_size: int = 1_000_000
+    buffer_size: int = 100_000
     update_after: int = 5_000
     gamma: float = 0.99
     tau: float = 0.005

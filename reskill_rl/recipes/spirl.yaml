@@ -5,7 +5,7 @@ num_envs: 8
 frames_per_batch: 8        # one skill per env, then 8 updates
 utd_ratio: 1.0
 batch_size: 256
-buffer_size: 1000000
+buffer_size: 100000        # skills: every one of 1M env steps
 update_after: 5000         # env steps
 gamma: 0.99                # per skill
 tau: 0.005
