@@ -185,11 +185,12 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
             progress["env_steps"] += data.numel()  # data: [num_envs, T]
             buffer.extend(data.select(*TRANSITION_KEYS).reshape(-1))
             scalars: dict[str, float] = {}
-            if progress["env_steps"] >= config.update_after:
+            updated = progress["env_steps"] >= config.update_after
+            if updated:
                 updates = max(1, round(config.utd_ratio * data.numel()))
                 scalars.update({f"sac/{k}": v for k, v in sac_update(loss, optimizers["sac"], target, buffer, updates).items()})
                 collector.update_policy_weights_()
-            run.tick(updated=progress["env_steps"] >= config.update_after)
+            run.tick(updated)
             ended = finished_episodes(data)
             if ended["success"].numel():
                 scalars.update({"train/success_rate": float(ended["success"].float().mean()),
