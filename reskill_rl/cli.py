@@ -138,7 +138,8 @@ def _train_skills(args: argparse.Namespace) -> int:
 
 
 def _reskill_config(args: argparse.Namespace):
-    from reskill_rl.training.reskill_config import ReSkillConfig
+    """The config of `reskill train --algo ALGO --task TASK` (any recipe, despite the name)."""
+    from reskill_rl import recipes
 
     overrides = {}
     for name in ("env_steps", "seed", "skills", "workers"):
@@ -147,33 +148,22 @@ def _reskill_config(args: argparse.Namespace):
             overrides[name] = value
     if getattr(args, "no_residual", False):
         overrides["residual"] = False
-    return ReSkillConfig.for_task(args.task, overlays=tuple(args.config or ()), **overrides)
+    return recipes.config_for(args.algo, args.task, overlays=tuple(args.config or ()), **overrides)
 
 
 def _train(args: argparse.Namespace) -> int:
     import torch
 
-    from reskill_rl.training.reskill import train_reskill
-    from reskill_rl.training.reskill_config import ReSkillConfig
+    from reskill_rl import recipes
 
     if args.resume:
-        from reskill_rl.training.reskill import CONFIG
-
-        config_path = os.path.join(args.resume, CONFIG)
-        if not os.path.isfile(config_path):
-            raise FileNotFoundError(f"nothing to resume in {args.resume}: no {CONFIG}")
-        import json
-
-        values = json.load(open(config_path))
-        if args.env_steps is not None:
-            values["env_steps"] = args.env_steps
-        config, out = ReSkillConfig.from_dict(values, source=config_path), args.resume
+        config, out = recipes.config_from_run(args.resume, args.env_steps), args.resume
     else:
         if args.task is None or args.out is None:
             raise ValueError("give --task and --out (or --resume DIR)")
         config, out = _reskill_config(args), args.out
     torch.set_num_threads(1)  # small MLPs: one thread is faster, and two spin against the env workers
-    summary = train_reskill(config, out, resume=bool(args.resume), logger=args.logger)
+    summary = recipes.train(config, out, resume=bool(args.resume), logger=args.logger)
     print(f"{config.task}: success {summary['final_success_rate']:.2f} (best {summary['best_success_rate']:.2f}) "
           f"after {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min")
     print(f"run folder: {out} (metrics.csv, summary.json, checkpoint.pt)")
@@ -198,6 +188,15 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.video:
         frames, success = record_episode(agent, skill_model, config, args.seed)
         print(f"video of one episode ({'solved' if success else 'not solved'}): {write_gif(frames, args.video)}")
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from reskill_rl.analysis.compare import compare
+
+    figure, table = compare(args.run_dirs, args.out)
+    print(table)
+    print(f"\nfigure: {figure}, table: {figure.with_suffix('.md')}")
     return 0
 
 
@@ -321,7 +320,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     from reskill_rl.training.reskill_config import TASK_IDS
 
-    train = commands.add_parser("train", help="train ReSkill on a downstream task")
+    from reskill_rl.recipes import ALGOS
+
+    train = commands.add_parser("train", help="train ReSkill (or a baseline, --algo) on a downstream task")
+    train.add_argument("--algo", choices=list(ALGOS), default="reskill",
+                       help="the recipe (reskill_rl/recipes/, listed in recipes/README.md; default reskill)")
     train.add_argument("--task", choices=sorted(TASK_IDS), help="the downstream task")
     train.add_argument("--out", help="run folder (config, checkpoints, metrics.csv, summary.json)")
     train.add_argument("--skills", default=None, help="a shipped skill model (block, block_ref, hook) or a skills.pt path (default: the task family's shipped model: block or hook)")
@@ -341,6 +344,12 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--seed", type=int, default=2_000_003, help="first episode's seed (apart from training's)")
     evaluate.add_argument("--video", default=None, help="write one episode as a GIF here")
     evaluate.set_defaults(run=_evaluate)
+
+    compare = commands.add_parser("compare", help="success against env steps per method, one panel per task (Figure 5), and a table")
+    compare.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
+                         help="run folders of reskill train (any --algo), or folders holding them; a method's seeds are averaged")
+    compare.add_argument("--out", required=True, help="the figure (PNG); the markdown table goes beside it (.md)")
+    compare.set_defaults(run=_compare)
 
     quick = commands.add_parser("quickstart", help="the main job: ReSkill on Slippery Push, curve and video (~15 min)")
     quick.add_argument("--env-steps", type=int, default=QUICKSTART_ENV_STEPS)

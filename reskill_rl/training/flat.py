@@ -1,0 +1,74 @@
+"""What the flat agents (PPO, SAC on raw actions) share: their config, env, state normaliser and evaluation.
+
+A flat agent acts every env step on the task's TorchRL env
+(:func:`reskill_rl.envs.torchrl_env.make_env`: ``state`` ``[S]`` in, ``action`` ``[4]`` in
+``[-1, 1]`` out, sparse reward, ``is_success``), ``num_envs`` of them in one TorchRL
+``SerialEnv``. Its networks read states through a :class:`~reskill_rl.modules.StateNormalizer`
+fitted on ``normalizer_steps`` random-action steps before training (as TorchRL's
+``ObservationNorm.init_stats``; these steps are not counted in ``env_steps``), saved with the agent.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import torch
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import EnvBase, SerialEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from reskill_rl import keys
+from reskill_rl.agent.batches import finished_episodes
+from reskill_rl.envs.torchrl_env import make_env
+from reskill_rl.modules import StateNormalizer
+from reskill_rl.training.reskill_config import RecipeConfig
+
+
+@dataclass
+class FlatConfig(RecipeConfig):
+    """A flat recipe's settings: :class:`~reskill_rl.training.reskill_config.RecipeConfig`'s and
+
+    Attributes:
+        normalizer_steps: random-action env steps whose states fit the normaliser.
+    """
+
+    normalizer_steps: int = 2_000
+
+    def __post_init__(self):
+        super().__post_init__()
+        if not isinstance(self.normalizer_steps, int) or self.normalizer_steps < 2:
+            raise ValueError(f"normalizer_steps must be an integer >= 2, got {self.normalizer_steps!r}")
+
+
+def make_flat_env(config: FlatConfig, seed: int, num_envs: int) -> SerialEnv:
+    """``num_envs`` task envs in a ``SerialEnv`` (batch ``[num_envs]``), seeded from ``seed``."""
+    env = SerialEnv(num_envs, functools.partial(make_env, config.env_id, **config.env))
+    env.set_seed(seed)
+    return env
+
+
+@torch.no_grad()
+def fit_normalizer(normalizer: StateNormalizer, env: EnvBase, steps: int) -> StateNormalizer:
+    """Fit ``normalizer`` on the states of (at least) ``steps`` uniformly random actions in ``env``."""
+    rollout = env.rollout(max(2, math.ceil(steps / env.batch_size.numel())), break_when_any_done=False)
+    return normalizer.fit(rollout.get(keys.STATE))
+
+
+@torch.no_grad()
+def evaluate_flat(env: SerialEnv, policy: TensorDictModuleBase, episodes: int, seed: int, episode_steps: int) -> dict[str, float]:
+    """The deterministic policy (the distribution's mode) on ``episodes`` episodes of
+    ``episode_steps`` steps, the env seeded ``seed`` (then ``seed + k * num_envs`` per round):
+    success rate (``is_success`` at the episode's last step) and mean episode return."""
+    successes, returns = [], []
+    n = env.batch_size.numel()
+    for r in range(math.ceil(episodes / n)):
+        env.set_seed(seed + r * n)
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            rollout = env.rollout(episode_steps, policy, break_when_any_done=False)
+        ended = finished_episodes(rollout)
+        successes.append(ended["success"].float())
+        returns.append(ended["episode_return"])
+    success, ret = torch.cat(successes)[:episodes], torch.cat(returns)[:episodes]
+    return {"success_rate": float(success.mean()), "episode_return": float(ret.mean())}
