@@ -34,7 +34,7 @@ def test_a_run_writes_a_loadable_model_metrics_and_logs(datasets, tmp_path):
     column = rows[0].split(",").index("closed_loop_success")
     assert [r.split(",")[column] for r in rows[1:]][0] == "nan" and 0.0 <= metrics["closed_loop_success"] <= 1.0
     best = load_skill_model(tmp_path / "run" / "skills_best.pt")[1]
-    assert best["step"] == 60 and best["closed_loop_success"] == metrics["closed_loop_success"]
+    assert best["steps"] == 60 and best["closed_loop_success"] == metrics["closed_loop_success"] == best["val"]["closed_loop_success"]
     assert (tmp_path / "run" / "logs").is_dir()
     assert (tmp_path / "run" / "reconstruction.png").stat().st_size > 10_000
     assert (tmp_path / "run" / "prior_skills.png").stat().st_size > 10_000

@@ -196,7 +196,8 @@ def train_skills(
                     metrics["closed_loop_success"] = success
                     if success > best:
                         best = success
-                        save_skill_model(out / BEST_MODEL, model, {"step": done, "closed_loop_success": success, "dataset": str(data_dir)})
+                        save_skill_model(out / BEST_MODEL, model, {"steps": done, "dataset": str(data_dir), "val": metrics,
+                                                                   "closed_loop_success": success})
             log.scalars({f"val/{key}": value for key, value in metrics.items()}, done)
             log.row({"step": done, **metrics})
         if done % config.checkpoint_every == 0 or done == config.steps:
