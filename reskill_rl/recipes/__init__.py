@@ -61,8 +61,13 @@ def config_from_run(run_dir: str | Path, env_steps: int | None = None):
 
     path = Path(run_dir) / CONFIG
     if not path.is_file():
-        raise FileNotFoundError(f"nothing to resume in {run_dir}: no {CONFIG}")
-    values = json.loads(path.read_text())
+        raise FileNotFoundError(f"nothing to resume in {run_dir}: no {CONFIG}; start a run there with "
+                                f"`reskill train --task TASK --out {run_dir}`")
+    try:
+        values = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path} is not valid JSON ({error}); start a new run with `reskill train --task TASK "
+                         "--out NEWDIR`") from error
     if env_steps is not None:
         values["env_steps"] = env_steps
     return recipe(algo_of(values)).Config.from_dict(values, source=str(path))
