@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from reskill_rl.agent.skill_check import PriorLatentPolicy, prior_success
+from reskill_rl.agent.skill_check import PriorLatentPolicy, encoded_success, prior_success
 from reskill_rl.modules import SkillModel, load_skill_model
 from reskill_rl.shipped import resolve_skills
 
@@ -27,3 +27,16 @@ def test_the_latent_policy_writes_zeros_or_seeded_draws():
     assert torch.equal(a, b) and a.std() > 0.5
     with pytest.raises(ValueError, match="latent_std"):
         PriorLatentPolicy(4, latent_std=-1.0)
+
+
+def test_the_hook_decoder_reproduces_its_controller_given_the_controllers_own_latents():
+    from reskill_rl.controllers import make_controller
+
+    trained, _ = load_skill_model(resolve_skills("hook", "reskill/FetchHookSkills-v0"))
+    torch.manual_seed(0)
+    untrained = SkillModel(43)
+    hook = make_controller("hook")
+    good = encoded_success(trained, "reskill/FetchHookSkills-v0", hook, episodes=5)
+    bad = encoded_success(untrained, "reskill/FetchHookSkills-v0", hook, episodes=5)
+    assert good["success_rate"] >= 0.4 and bad["success_rate"] == 0.0
+    assert good["reconstruction_mse"] < bad["reconstruction_mse"]

@@ -73,3 +73,59 @@ def prior_success(skill_model: SkillModel, env_id: str, *, episodes: int = 32, l
         env.close()
     success, ret = torch.cat(successes)[:episodes], torch.cat(returns)[:episodes]
     return {"success_rate": float(success.mean()), "episode_return": float(ret.mean())}
+
+
+@torch.no_grad()
+def encoded_success(skill_model: SkillModel, env_id: str, controller, *, episodes: int = 20, seed: int = 0) -> dict[str, float]:
+    """The decoder alone, closed loop, given the latent its controller's own skill encodes to.
+
+    Every ``H`` steps the simulator state is saved, ``controller`` (a reactive
+    :class:`~reskill_rl.controllers.Controller` of the env's layout) acts ``H`` steps on the raw
+    env, those states and actions are encoded (posterior mean), the state is restored, and the
+    decoder runs the skill. Where :func:`prior_success` is low and this is high, the prior picks
+    poor skills; where both are low, the decoder does not reproduce its data away from the
+    recorded states. For envs whose whole state is the MuJoCo state (the collection envs).
+
+    Returns ``success_rate`` and ``reconstruction_mse``: the decoder's MSE against the
+    controller's actions on the looked-ahead windows, i.e. on the states closed-loop decoding reaches.
+    """
+    import gymnasium as gym
+    import mujoco
+    import numpy as np
+
+    from reskill_rl.data.episodes import flat_state
+
+    env = gym.make(env_id, disable_env_checker=True)
+    sim = env.unwrapped
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    snapshot = np.empty(mujoco.mj_stateSize(sim.model, spec))
+    horizon, successes, errors = skill_model.horizon, [], []
+    skill_model.eval()
+    as_tensor = lambda array: torch.as_tensor(np.asarray(array), dtype=torch.float32)  # noqa: E731
+    try:
+        for episode in range(episodes):
+            obs, _ = env.reset(seed=seed + episode)
+            done = success = False
+            while not done:
+                mujoco.mj_getState(sim.model, sim.data, snapshot, spec)
+                states, actions, look = [], [], obs
+                for _ in range(horizon):
+                    states.append(flat_state(look))
+                    actions.append(np.clip(controller(states[-1]), -1.0, 1.0))
+                    look, *_ = sim.step(actions[-1])
+                mujoco.mj_setState(sim.model, sim.data, snapshot, spec)
+                mujoco.mj_forward(sim.model, sim.data)
+                window_states, window_actions = as_tensor(states), as_tensor(actions)
+                z, _ = skill_model.encoder(window_states[None], window_actions[None])
+                decoded = skill_model.decoder(z.expand(horizon, -1), window_states)
+                errors.append(float(((decoded - window_actions) ** 2).mean()))
+                for _ in range(horizon):
+                    action = skill_model.decoder(z, as_tensor(flat_state(obs))[None])[0].numpy()
+                    obs, _, terminated, truncated, info = env.step(action)
+                    success, done = bool(info["is_success"]), terminated or truncated
+                    if done:
+                        break
+            successes.append(success)
+    finally:
+        env.close()
+    return {"success_rate": float(np.mean(successes)), "reconstruction_mse": float(np.mean(errors))}
