@@ -37,9 +37,9 @@ from reskill_rl.data.format import (
     file_sizes,
     read_manifest,
     shard_dir,
-    write_json_atomic,
 )
 from reskill_rl.envs.registration import TASKS, env_class
+from reskill_rl.files import write_json_atomic
 
 
 @dataclass(frozen=True)

@@ -64,13 +64,6 @@ def verify_shard(folder: Path) -> dict:
     return meta
 
 
-def write_json_atomic(path: Path, payload: dict) -> None:
-    """Write ``payload`` to ``path`` through a temporary file, so a reader never sees half of it."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(payload, indent=2, sort_keys=True))
-    os.replace(tmp, path)
-
-
 def read_manifest(root: str | os.PathLike) -> dict:
     """The manifest of the dataset at ``root``.
 
@@ -87,7 +80,12 @@ def read_manifest(root: str | os.PathLike) -> dict:
         manifest = json.loads(path.read_text())
     except json.JSONDecodeError as error:
         raise ValueError(f"{path} is not valid JSON ({error}); the dataset's manifest is corrupt") from error
-    version = manifest.get("format_version")
+    version = manifest.get("format_version") if isinstance(manifest, dict) else None
+    if isinstance(version, int) and version > FORMAT_VERSION:
+        raise ValueError(
+            f"{path} has format version {version}, newer than the version {FORMAT_VERSION} this reskill_rl reads; "
+            "read it with the newer reskill_rl that wrote it, or re-collect it with this one"
+        )
     if version != FORMAT_VERSION:
         raise ValueError(
             f"{path} has format version {version!r}, but this reskill_rl reads version {FORMAT_VERSION}; "

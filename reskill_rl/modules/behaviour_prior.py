@@ -24,6 +24,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from reskill_rl.files import load_weights_only
 from reskill_rl.modules.flows import ConditionalRealNVP
 from reskill_rl.modules.normalization import StateNormalizer
 from reskill_rl.modules.skill_model import FORMAT_VERSION, SkillCheckpointError, save_skill_model
@@ -98,12 +99,7 @@ def load_behaviour_prior(
     behaviour prior (a skill model's checkpoint included); both messages name the path.
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"behaviour-prior checkpoint not found: {path}")
-    try:
-        payload = torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as err:  # truncated zip, foreign pickle, ...: torch raises several types
-        raise SkillCheckpointError(f"cannot read behaviour-prior checkpoint {path}: {type(err).__name__}: {err}") from err
+    payload = load_weights_only(path, "behaviour-prior checkpoint", SkillCheckpointError, map_location)
     if not isinstance(payload, dict) or payload.get("kind") != KIND:
         found = payload.get("kind", "a skill model") if isinstance(payload, dict) else type(payload).__name__
         raise SkillCheckpointError(f"{path} is not a behaviour-prior checkpoint (it holds {found})")

@@ -17,6 +17,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from reskill_rl.files import load_weights_only, save_torch_atomic
 from reskill_rl.modules.flows import ConditionalRealNVP
 from reskill_rl.modules.normalization import StateNormalizer
 from reskill_rl.modules.skill_vae import SkillDecoder, SkillEncoder, decoder_module, encoder_module
@@ -154,10 +155,7 @@ def save_skill_model(path: str | os.PathLike, model: SkillModel, extra: dict[str
     state_dict = {name: tensor.detach().cpu() for name, tensor in model.state_dict().items()}
     payload = {"config": dict(model.config), "state_dict": state_dict, "format_version": FORMAT_VERSION, **extra}
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
-    return path
+    return save_torch_atomic(path, payload)
 
 
 def load_skill_model(
@@ -170,14 +168,11 @@ def load_skill_model(
     both messages name the path.
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"skill checkpoint not found: {path}")
-    try:
-        payload = torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as err:  # truncated zip, foreign pickle, ...: torch raises several types
-        raise SkillCheckpointError(f"cannot read skill checkpoint {path}: {type(err).__name__}: {err}") from err
+    payload = load_weights_only(path, "skill checkpoint", SkillCheckpointError, map_location)
     if not isinstance(payload, dict) or "config" not in payload or "state_dict" not in payload:
         raise SkillCheckpointError(f"{path} is not a skill checkpoint (no 'config' and 'state_dict' entries)")
+    if "kind" in payload:  # behaviour priors share the format and say what they are
+        raise SkillCheckpointError(f"{path} holds a {payload['kind']} model, not a skill model")
     version = payload.get("format_version")
     if version != FORMAT_VERSION:
         raise SkillCheckpointError(f"{path} has skill checkpoint format {version!r}; this code reads {FORMAT_VERSION}")

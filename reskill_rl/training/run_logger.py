@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+from reskill_rl.files import write_atomic
+
 
 class RunLogger:
     """Scalars go to TorchRL's logger (``logs/`` for CSV, or an offline wandb run in the run folder);
@@ -36,10 +38,14 @@ class RunLogger:
         if fields is None:  # an empty file: the first row writes the header
             self.path.unlink()
             return
-        with self.path.open("w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=fields)
-            writer.writeheader()
-            writer.writerows(rows)
+
+        def write(tmp: Path) -> None:
+            with tmp.open("w", newline="") as handle:
+                writer = csv.DictWriter(handle, fieldnames=fields)
+                writer.writeheader()
+                writer.writerows(rows)
+
+        write_atomic(self.path, write)
 
     def row(self, values: dict[str, float]) -> None:
         new = not self.path.exists()

@@ -1,0 +1,93 @@
+"""Writing files so that a reader never sees half of one, and reading weights-only checkpoints.
+
+Every file the package writes for later (checkpoints, models, configs, manifests, summaries) goes
+through :func:`write_atomic`: it is written to ``<name>.tmp`` next to its destination and renamed
+over it with ``os.replace`` only when whole. A process killed mid-write leaves at most the
+``.tmp`` file (:func:`remove_stale_tmp` clears those on resume); a failed write (a full disk)
+removes its ``.tmp`` and raises an ``OSError`` naming the destination.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from pathlib import Path
+from typing import Any, Callable
+
+TMP_SUFFIX = ".tmp"
+
+
+def write_atomic(path: str | os.PathLike, write: Callable[[Path], Any]) -> Path:
+    """Call ``write(tmp_path)``, then rename the temporary file to ``path``; returns ``path``.
+
+    Raises:
+        OSError: the write failed (e.g. ``ENOSPC``); the message names ``path``, the ``.tmp`` file
+            is removed and an existing ``path`` is left as it was.
+    """
+    path = Path(path)
+    tmp = path.with_name(path.name + TMP_SUFFIX)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except OSError as error:
+        tmp.unlink(missing_ok=True)
+        raise OSError(error.errno, f"cannot write {path}: {error.strerror or error}") from error
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+    return write_atomic(path, lambda tmp: tmp.write_text(text))
+
+
+def write_json_atomic(path: str | os.PathLike, payload: Any) -> Path:
+    return write_text_atomic(path, json.dumps(payload, indent=2, sort_keys=True))
+
+
+def save_torch_atomic(path: str | os.PathLike, payload: Any) -> Path:
+    import torch
+
+    return write_atomic(path, lambda tmp: torch.save(payload, tmp))
+
+
+def remove_stale_tmp(folder: str | os.PathLike) -> list[Path]:
+    """Delete the ``*.tmp`` files a killed process left directly in ``folder``; returns them."""
+    stale = sorted(Path(folder).glob(f"*{TMP_SUFFIX}"))
+    for path in stale:
+        if path.is_file():
+            path.unlink()
+    return stale
+
+
+def load_weights_only(path: str | os.PathLike, what: str, error: type[Exception] = ValueError,
+                      map_location: Any = "cpu") -> Any:
+    """``torch.load(path, weights_only=True)``, its failures as one line of ``error`` naming ``what`` and ``path``.
+
+    A file that holds pickled Python objects (a whole ``nn.Module``, a foreign training script's
+    checkpoint) is refused without running any of its code; torch's several-paragraph message is
+    cut to the class it refused.
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        error: the file is truncated, not a torch file, or not weights-only.
+    """
+    import pickle
+
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no {what} at {path}")
+    try:
+        return torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as err:
+        found = re.search(r"Unsupported global: GLOBAL (\S+)", str(err))
+        holds = f" ({found.group(1)})" if found else ""
+        raise error(f"cannot read {what} {path}: it holds pickled Python objects{holds}, not only weights; "
+                    "reskill_rl loads checkpoints with weights_only=True and does not run code from a file") from err
+    except Exception as err:  # truncated zip, not a torch file: torch raises several types
+        first_line = str(err).strip().splitlines()[0] if str(err).strip() else ""
+        raise error(f"cannot read {what} {path} (truncated or not a torch file): {type(err).__name__}: {first_line}") from err
