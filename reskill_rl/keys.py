@@ -18,6 +18,12 @@ DESIRED_GOAL = "desired_goal"
 SUCCESS = "is_success"
 """Whether the task's success test holds on this step, bool ``[1]``; equals ``reward == 1``."""
 
+UNSTABLE = "sim_unstable"
+"""Whether the simulator blew up on this step (MuJoCo's bad-state warnings, or a non-finite or huge
+state), bool ``[1]``; the episode is then truncated and the step's observation is the last sane one
+(:meth:`reskill_rl.envs.fetch_base.FetchTaskEnv.step`). In the skill env: whether the sub-env's
+episode ended so inside the skill."""
+
 STEP_COUNT = "step_count"
 """Steps since the last reset, int64 ``[1]`` (TorchRL's :class:`~torchrl.envs.StepCounter`)."""
 

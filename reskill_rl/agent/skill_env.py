@@ -17,7 +17,8 @@ One outer step, per sub-env (appendix A.0.2, B; Eq. 4):
 
 Outer keys (batch ``[N]``): in ``"g" [Z]``; out ``"state" [S]``, ``"reward" [1]``,
 ``"done"``/``"terminated"``/``"truncated"`` ``[1]``, ``"is_success" [1]`` (at the skill's last
-step), ``"episode_reward" [1]``, ``"skill_len" [1]`` and ``"inner"``, a TensorDict of batch
+step), ``"episode_reward" [1]``, ``"skill_len" [1]``, ``"sim_unstable" [1]`` (the episode was
+truncated by a simulator blow-up inside the skill, :data:`reskill_rl.keys.UNSTABLE`) and ``"inner"``, a TensorDict of batch
 ``[N, H]`` holding per inner step ``state``, ``next_state`` ``[S]``, ``z [Z]``,
 ``decoded_action``, ``next_decoded_action``, ``residual``, ``action`` ``[A]``,
 ``residual_log_prob []``, ``residual_weight``, ``reward`` ``[1]`` and ``done``,
@@ -133,6 +134,7 @@ class SkillEnv(EnvBase):
                 keys.SUCCESS: flag(n, 1),
                 keys.EPISODE_REWARD: Unbounded((n, 1)),
                 keys.SKILL_LEN: Unbounded((n, 1)),
+                keys.UNSTABLE: flag(n, 1),
                 keys.INNER: inner,
             },
             shape=(n,),
@@ -180,8 +182,12 @@ class SkillEnv(EnvBase):
     @torch.no_grad()
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         g = tensordict.get(keys.HL_ACTION)
-        if g.shape != (self.num_envs, self.z_dim):
-            raise ValueError(f"SkillEnv expects {keys.HL_ACTION!r} of shape {(self.num_envs, self.z_dim)}, got {tuple(g.shape)}")
+        if g.shape != (self.num_envs, self.z_dim) or not g.is_floating_point():
+            raise ValueError(f"SkillEnv expects {keys.HL_ACTION!r} of shape {(self.num_envs, self.z_dim)} and a float dtype, "
+                             f"got shape {tuple(g.shape)} of {g.dtype}")
+        if not torch.isfinite(g).all():
+            raise ValueError(f"SkillEnv got a non-finite {keys.HL_ACTION!r} (NaN or inf) for sub-envs "
+                             f"{(~torch.isfinite(g)).any(-1).nonzero().flatten().tolist()}: the policy diverged")
         n, h_max = self.num_envs, self.horizon
         residual = self.residual
         deterministic = exploration_type() in _DETERMINISTIC
@@ -196,6 +202,7 @@ class SkillEnv(EnvBase):
         rewards, flags, valids = [], [], []
         next_state_np = state.numpy().copy()
         alive = np.ones(n, dtype=bool)
+        unstable = np.zeros(n, dtype=bool)
         noise = None
         for _ in range(h_max):
             if residual is not None:
@@ -214,6 +221,7 @@ class SkillEnv(EnvBase):
                 next_state_np[i] = flat_state(obs)
                 reward_np[i] = reward
                 flags_np[i] = terminated, truncated, bool(info.get(keys.SUCCESS, False))
+                unstable[i] |= bool(info.get(keys.UNSTABLE, False))
                 if i == 0 and self.record_frames:
                     self.frames.append(self.envs[0].render())
             state = torch.from_numpy(next_state_np.copy())
@@ -267,6 +275,7 @@ class SkillEnv(EnvBase):
                 keys.SUCCESS: rec[keys.SUCCESS][rows, last],
                 keys.EPISODE_REWARD: self._episode_reward.clone(),
                 keys.SKILL_LEN: valid.sum(1).float(),
+                keys.UNSTABLE: torch.from_numpy(unstable).unsqueeze(-1),
                 keys.INNER: inner,
             },
             batch_size=self.batch_size,

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
+from reskill_rl import keys
 from reskill_rl.controllers import Controller
 from reskill_rl.controllers.noise import PerlinNoise, PerlinNoiseConfig
 
@@ -22,6 +23,8 @@ class Episode:
         success: whether ``info["is_success"]`` held at the last step.
         reset_seed: the seed the env was reset with; replaying ``actions`` from it repeats the
             trajectory exactly.
+        unstable: the simulator blew up at the last step (``info["sim_unstable"]``); such an
+            episode is cut there and never stored.
     """
 
     states: np.ndarray
@@ -29,6 +32,7 @@ class Episode:
     raw_actions: np.ndarray
     success: bool
     reset_seed: int
+    unstable: bool = False
 
     def __len__(self) -> int:
         return len(self.states)
@@ -60,7 +64,7 @@ def run_episode(
     if len(perturbation) < horizon:
         raise ValueError(f"the noise covers {len(perturbation)} steps, the episode may last {horizon}")
     states, raw = [], []
-    success = False
+    success = unstable = False
     for t in range(horizon):
         state = flat_state(obs)
         action = controller(state)
@@ -69,7 +73,8 @@ def run_episode(
         raw.append(action)
         obs, _, terminated, truncated, info = env.step(np.clip(action, -1.0, 1.0))
         success = bool(info["is_success"])
-        if terminated or truncated or (stop_on_success and success):
+        unstable = bool(info.get(keys.UNSTABLE, False))
+        if unstable or terminated or truncated or (stop_on_success and success):
             break
     raw_actions = np.asarray(raw, dtype=np.float32)
     return Episode(
@@ -78,6 +83,7 @@ def run_episode(
         raw_actions=raw_actions,
         success=success,
         reset_seed=reset_seed,
+        unstable=unstable,
     )
 
 

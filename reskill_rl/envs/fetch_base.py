@@ -19,6 +19,7 @@ from gymnasium_robotics.envs.fetch import MujocoFetchEnv
 from gymnasium_robotics.envs.fetch.fetch_env import DEFAULT_CAMERA_CONFIG
 from gymnasium_robotics.utils import rotations
 
+from reskill_rl import keys
 from reskill_rl.envs.layout import BLOCK_LAYOUT, StateLayout
 from reskill_rl.envs.params import Param, resolve
 from reskill_rl.envs.scene import fetch_asset_path
@@ -28,6 +29,11 @@ FINGER_GEOMS = ("robot0:r_gripper_finger_link", "robot0:l_gripper_finger_link")
 INITIAL_ROBOT_QPOS = {"robot0:slide0": 0.405, "robot0:slide1": 0.48, "robot0:slide2": 0.0}
 TIMESTEP = 0.002
 """MuJoCo timestep of the Fetch assets (s); one env step is ``n_substeps`` of them."""
+INSTABILITY_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
+"""MuJoCo's warnings of a simulation gone bad (NaN, inf or > 1e10 in qpos, qvel or qacc); on each,
+MuJoCo resets the state to the model's rest pose and carries on, so the state jumps."""
+MAX_STATE = 1e3
+"""Largest ``|qpos|`` (m, rad) and ``|qvel|`` (m/s, rad/s) a sane scene reaches; beyond, it blew up."""
 
 
 class FetchTaskEnv(MujocoFetchEnv):
@@ -237,11 +243,38 @@ class FetchTaskEnv(MujocoFetchEnv):
         distance = np.linalg.norm(np.asarray(achieved_goal) - np.asarray(desired_goal), axis=-1)
         return (distance < self.distance_threshold).astype(np.float32)
 
+    def reset(self, *args, **kwargs):
+        obs, info = super().reset(*args, **kwargs)
+        self._last_obs = obs
+        return obs, {**info, keys.UNSTABLE: False}
+
     def step(self, action):
+        """One env step of ``action`` (``[4]``, finite; ``ValueError`` otherwise).
+
+        A simulator blow-up (:data:`INSTABILITY_WARNINGS`, or a non-finite or huge state beyond
+        :data:`MAX_STATE`) truncates the episode: ``info["sim_unstable"]`` is True, the
+        observation is the last sane one, the reward 0 and ``is_success`` False, so no NaN or
+        teleported state reaches a dataset or a training batch.
+        """
+        action = np.asarray(action)
+        if action.shape != (4,) or not (np.issubdtype(action.dtype, np.floating) or np.issubdtype(action.dtype, np.integer)):
+            raise ValueError(f"{type(self).__name__} takes an action of shape (4,) of numbers [dx, dy, dz, gripper], "
+                             f"got shape {action.shape} of {action.dtype}")
+        if not np.isfinite(action).all():
+            raise ValueError(f"{type(self).__name__} got a non-finite action {action.tolist()}")
+        warnings = self._instability_warnings()
         obs, _, terminated, truncated, info = super().step(action)
+        state = np.concatenate([self.data.qpos, self.data.qvel])
+        if self._instability_warnings() > warnings or not np.isfinite(state).all() or np.abs(state).max() > MAX_STATE:
+            info = {**info, "is_success": False, keys.UNSTABLE: True}
+            return {name: value.copy() for name, value in self._last_obs.items()}, 0.0, terminated, True, info
+        self._last_obs = obs
         sparse = self.config.get("reward_style", "sparse") == "sparse"
         reward = float(info["is_success"]) if sparse else self._reference_reward()
-        return obs, reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, {**info, keys.UNSTABLE: False}
+
+    def _instability_warnings(self) -> int:
+        return sum(int(self.data.warning[warning].number) for warning in INSTABILITY_WARNINGS)
 
     def _reference_reward(self) -> float:
         """The reference code's shaped reward of this step, for tasks with a ``reward_style``."""

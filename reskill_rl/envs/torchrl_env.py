@@ -38,8 +38,8 @@ def make_env(
     :class:`~torchrl.envs.CatTensors` (``"state"`` = ``observation`` + ``desired_goal``, the
     flat layout of :mod:`reskill_rl.envs.layout`), :class:`~torchrl.envs.StepCounter`,
     :class:`~torchrl.envs.RewardSum` (``"episode_reward"``) and
-    :class:`~torchrl.envs.InitTracker`; ``"is_success"`` (bool ``[1]``) is read from gymnasium's
-    info dict.
+    :class:`~torchrl.envs.InitTracker`; ``"is_success"`` and ``"sim_unstable"`` (bool ``[1]``,
+    see :data:`reskill_rl.keys.UNSTABLE`) are read from gymnasium's info dict.
 
     Args:
         env_id: a key of :data:`reskill_rl.envs.registration.TASKS`, e.g. ``"reskill/SlipperyPush-v0"``.
@@ -64,8 +64,8 @@ def make_env(
     if from_pixels:
         kwargs.update(from_pixels=True, pixels_only=False, render_mode="rgb_array")
     base = GymEnv(env_id, device=device, **kwargs)
-    success_spec = Composite({keys.SUCCESS: Categorical(2, shape=(1,), dtype=torch.bool, device=device)})
-    base.set_info_dict_reader(_SuccessReader(spec=success_spec))
+    flag_spec = Composite({key: Categorical(2, shape=(1,), dtype=torch.bool, device=device) for key in _FLAGS})
+    base.set_info_dict_reader(_FlagReader(spec=flag_spec))
     env = TransformedEnv(
         base,
         Compose(
@@ -81,14 +81,17 @@ def make_env(
     return env
 
 
-class _SuccessReader(default_info_dict_reader):
-    """Reads ``info["is_success"]`` as a bool ``[1]``, like ``done`` (TorchRL's default reader
-    would keep gymnasium's scalar shape and float dtype)."""
+_FLAGS = (keys.SUCCESS, keys.UNSTABLE)
+
+
+class _FlagReader(default_info_dict_reader):
+    """Reads ``info["is_success"]`` and ``info["sim_unstable"]`` as bool ``[1]``, like ``done``
+    (TorchRL's default reader would keep gymnasium's scalar shape and float dtype)."""
 
     def __init__(self, spec: Composite):
-        super().__init__(keys=[keys.SUCCESS], spec=spec)
+        super().__init__(keys=list(_FLAGS), spec=spec)
 
     def __call__(self, info_dict: dict, tensordict):
-        value = bool(info_dict.get(keys.SUCCESS, False))
-        tensordict.set(keys.SUCCESS, torch.tensor([value], device=tensordict.device))
+        for key in _FLAGS:
+            tensordict.set(key, torch.tensor([bool(info_dict.get(key, False))], device=tensordict.device))
         return tensordict
