@@ -161,7 +161,8 @@ def _train(args: argparse.Namespace) -> int:
 
         config_path = os.path.join(args.resume, CONFIG)
         if not os.path.isfile(config_path):
-            raise FileNotFoundError(f"nothing to resume in {args.resume}: no {CONFIG}")
+            raise FileNotFoundError(f"nothing to resume in {args.resume}: no {CONFIG}; start a run there with "
+                                    f"`reskill train --task TASK --out {args.resume}`")
         import json
 
         values = json.load(open(config_path))
@@ -376,14 +377,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+TRACEBACK_ENV = "RESKILL_TRACEBACK"
+"""Set this environment variable to 1 to see the traceback of an error instead of its one line."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one command. An error ends in one line on stderr, ``reskill CMD: error: ...``, and exit
+    status 2 for bad input (a value, a file, a folder, a checkpoint) or 1 for a failure while
+    running (a full disk, a dead worker, anything unforeseen); Ctrl-C exits with 130."""
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
-    except (ValueError, FileExistsError, FileNotFoundError) as error:
-        # Bad input: say what and where, without a traceback.
-        print(f"reskill {args.command}: error: {error}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        print(f"reskill {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as error:
+        if os.environ.get(TRACEBACK_ENV) == "1":
+            raise
+        from reskill_rl.modules import SkillCheckpointError
+
+        bad_input = isinstance(error, (ValueError, TypeError, FileExistsError, FileNotFoundError, NotADirectoryError,
+                                       SkillCheckpointError))
+        text = " ".join(str(error).split()) or "(no message)"
+        if not bad_input:
+            text = f"{type(error).__name__}: {text} ({TRACEBACK_ENV}=1 shows the traceback)"
+        print(f"reskill {args.command}: error: {text}", file=sys.stderr)
+        return 2 if bad_input else 1
 
 
 if __name__ == "__main__":

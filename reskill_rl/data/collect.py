@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -39,7 +41,7 @@ from reskill_rl.data.format import (
     shard_dir,
 )
 from reskill_rl.envs.registration import TASKS, env_class
-from reskill_rl.files import write_json_atomic
+from reskill_rl.files import remove_stale_tmp, write_json_atomic
 
 
 @dataclass(frozen=True)
@@ -120,7 +122,13 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
             that are not a dataset. Nothing there is touched.
         ValueError: ``out`` holds a dataset made with another config (the message lists what
             differs).
+        RuntimeError: a worker process died; the shards written so far are kept for ``resume``.
+
+    A folder holding no finished shard (a run killed before its first) is collected from the
+    start, ``resume`` or not, and a line on stderr says so.
     """
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     out = Path(out)
     _prepare(config, out, resume)
     done = {index: meta for index in range(config.num_shards) if (meta := _read_shard_meta(out, index))}
@@ -139,19 +147,28 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
                 bar.update(done[index]["attempted"])
         else:
             context = get_context("spawn")  # fork would copy torch's thread pools into workers
-            with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
-                futures = [pool.submit(collect_shard, config.to_dict(), str(out), index) for index in todo]
-                for future in as_completed(futures):
-                    meta = future.result()
-                    done[meta["index"]] = meta
-                    bar.update(meta["attempted"])
+            try:
+                with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
+                    futures = [pool.submit(collect_shard, config.to_dict(), str(out), index) for index in todo]
+                    for future in as_completed(futures):
+                        meta = future.result()
+                        done[meta["index"]] = meta
+                        bar.update(meta["attempted"])
+            except BrokenProcessPool as error:
+                raise RuntimeError(
+                    f"a collection worker died ({error}); the {len(done)} shards written are kept: finish the "
+                    "dataset by running the same `reskill collect` command with --resume"
+                ) from error
     manifest = _manifest(config, [done[index] for index in sorted(done)])
     write_json_atomic(out / MANIFEST, manifest)
     return manifest
 
 
 def _prepare(config: CollectConfig, out: Path, resume: bool) -> None:
-    if (out / MANIFEST).exists():
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"--out {out} is a file, not a dataset folder; choose another --out")
+    finished = sorted((out / SHARDS).glob("shard_*")) if out.is_dir() else []
+    if (out / MANIFEST).exists() and finished:
         manifest = read_manifest(out)
         on_disk, asked = CollectConfig.from_dict(manifest["config"]).to_dict(), config.to_dict()  # fills settings added since
         differs = sorted(k for k in set(on_disk) | set(asked) if on_disk.get(k) != asked.get(k))
@@ -162,24 +179,44 @@ def _prepare(config: CollectConfig, out: Path, resume: bool) -> None:
                 "choose another --out"
             )
         if not resume:
-            state = "complete" if manifest["complete"] else f"{len(manifest['shards'])}/{config.num_shards} shards"
-            raise FileExistsError(f"{out} already holds a dataset ({state}); pass --resume to finish it, or choose another --out")
-    elif out.exists() and any(out.iterdir()):
+            state = "complete" if manifest["complete"] else f"{len(finished)}/{config.num_shards} shards"
+            raise FileExistsError(f"{out} already holds a dataset ({state}); finish it by running the same "
+                                  "`reskill collect` command with --resume, or choose another --out")
+    elif _only_leftovers(out):
+        if out.is_dir() and any(out.iterdir()):
+            print(f"{out} holds no finished shard (its collection stopped before the first one): "
+                  "collecting from the start", file=sys.stderr)
+    else:
         raise FileExistsError(f"{out} is not empty and holds no {MANIFEST}: not a dataset folder, so nothing is written there")
     (out / SHARDS).mkdir(parents=True, exist_ok=True)
     for stale in (out / SHARDS).glob(".tmp_*"):  # shards a killed run left half-written
         shutil.rmtree(stale)
-    if not (out / MANIFEST).exists():
+    remove_stale_tmp(out)
+    if not finished:
         write_json_atomic(out / MANIFEST, _manifest(config, []))
+
+
+def _only_leftovers(out: Path) -> bool:
+    """Whether ``out`` is missing or holds only what a collection killed before its first shard
+    leaves: a manifest, ``*.tmp`` files and a ``shards/`` folder of half-written ``.tmp_*`` shards."""
+    if not out.exists():
+        return True
+    for entry in out.iterdir():
+        if entry.name == SHARDS and entry.is_dir():
+            if any(not shard.name.startswith(".tmp_") for shard in entry.iterdir()):
+                return False
+        elif entry.name != MANIFEST and not entry.name.endswith(".tmp"):
+            return False
+    return True
 
 
 def _manifest(config: CollectConfig, shards: list[dict]) -> dict:
     layout = env_class(config.env_id).layout
-    totals = {"attempted": 0, "kept": 0, "steps": 0, "env_steps": 0, "seconds": 0.0}
+    totals = {"attempted": 0, "kept": 0, "steps": 0, "env_steps": 0, "unstable": 0, "seconds": 0.0}
     per_controller = {name: {"attempted": 0, "kept": 0, "successes": 0} for name in config.controllers}
     for meta in shards:
         for key in totals:
-            totals[key] += meta[key]
+            totals[key] += meta.get(key, 0)  # "unstable": shards written before it was counted
         for name, counts in meta["controllers"].items():
             for key, value in counts.items():
                 per_controller[name][key] += value
@@ -191,7 +228,8 @@ def _manifest(config: CollectConfig, shards: list[dict]) -> dict:
         "complete": len(shards) == config.num_shards,
         "shards": [meta["index"] for meta in shards],
         "counts": {**totals, "controllers": per_controller},
-        # "env_steps" counts dropped trajectories too; "seconds" is worker time summed over shards.
+        # "env_steps" counts dropped trajectories too; "unstable" the episodes cut by a simulator
+        # blow-up (dropped); "seconds" is worker time summed over shards.
     }
 
 
@@ -226,7 +264,7 @@ def collect_shard(config_dict: dict, out: str, index: int) -> dict:
     controllers = [make_controller(name, **config.controller_settings.get(name, {})) for name in config.controllers]
     counts = {name: {"attempted": 0, "kept": 0, "successes": 0} for name in config.controllers}
     kept: list[tuple[int, int, Episode]] = []
-    started, env_steps = time.perf_counter(), 0
+    started, env_steps, unstable = time.perf_counter(), 0, 0
     episodes = config.shard_episodes(index)
     for episode_index in episodes:
         rng = episode_rng(config.seed, episode_index)
@@ -236,7 +274,8 @@ def collect_shard(config_dict: dict, out: str, index: int) -> dict:
         name = config.controllers[choice]
         counts[name]["attempted"] += 1
         counts[name]["successes"] += int(episode.success)
-        if len(episode) >= config.min_length:
+        unstable += int(episode.unstable)
+        if len(episode) >= config.min_length and not episode.unstable:
             counts[name]["kept"] += 1
             kept.append((episode_index, choice, episode))
     meta = {
@@ -245,6 +284,7 @@ def collect_shard(config_dict: dict, out: str, index: int) -> dict:
         "kept": len(kept),
         "steps": sum(len(episode) for _, _, episode in kept),
         "env_steps": env_steps,
+        "unstable": unstable,
         "seconds": time.perf_counter() - started,
         "controllers": counts,
     }
@@ -280,6 +320,12 @@ def _write_shard(out: Path, index: int, kept: list, meta: dict, state_dim: int) 
     tmp = final.parent / f".tmp_{final.name}"
     if tmp.exists():
         shutil.rmtree(tmp)
-    TensorDict(steps=steps, trajectories=trajectories).memmap(tmp)
-    write_json_atomic(tmp / SHARD_META, {**meta, "files": file_sizes(tmp)})
-    tmp.rename(final)
+    try:
+        TensorDict(steps=steps, trajectories=trajectories).memmap(tmp)
+        write_json_atomic(tmp / SHARD_META, {**meta, "files": file_sizes(tmp)})
+        tmp.rename(final)
+    except BaseException as error:  # a full disk: nothing half-written stays
+        shutil.rmtree(tmp, ignore_errors=True)
+        if isinstance(error, OSError):
+            raise OSError(error.errno, f"cannot write the shard {final}: {error.strerror or error}") from error
+        raise

@@ -22,8 +22,8 @@ import copy
 import functools
 import json
 import math
-import os
 import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -52,7 +52,10 @@ from reskill_rl.agent.networks import (
 )
 from reskill_rl.agent.policy import ReSkillPolicy
 from reskill_rl.agent.skill_env import SkillEnv
-from reskill_rl.modules import SkillModel, load_skill_model
+from reskill_rl.envs.params import HORIZON, resolve
+from reskill_rl.envs.registration import env_class
+from reskill_rl.files import load_weights_only, remove_stale_tmp, save_torch_atomic, write_json_atomic
+from reskill_rl.modules import SkillModel, check_state_size, load_skill_model
 from reskill_rl.shipped import resolve_skills
 from reskill_rl.training.reskill_config import PPOConfig, ReSkillConfig
 from reskill_rl.training.run_logger import RunLogger
@@ -146,7 +149,11 @@ def ppo_update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, batch: Tenso
     loss output and ``epochs``, the passes made."""
     batch = batch.reshape(-1)
     size = max(1, math.ceil(batch.numel() / cfg.minibatches))
-    buffer = TensorDictReplayBuffer(storage=TensorStorage(batch), sampler=SamplerWithoutReplacement(), batch_size=size)
+    # compilable: plain tensors for the buffer's counters instead of multiprocessing.Values, each of
+    # which holds a named semaphore (five per buffer, two buffers per update; a killed run leaked
+    # them into /dev/shm); the minibatches and the random stream are the same
+    buffer = TensorDictReplayBuffer(storage=TensorStorage(batch, compilable=True), sampler=SamplerWithoutReplacement(),
+                                    batch_size=size, compilable=True)
     params = [p for group in optimizer.param_groups for p in group["params"]]
     totals: dict[str, float] = {}
     count = epochs = 0
@@ -218,19 +225,12 @@ def save_checkpoint(path: Path, agent: Agent, optimizers, config: ReSkillConfig,
         "progress": progress,
         "torch_rng_state": torch.get_rng_state(),
     }
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
+    save_torch_atomic(path, payload)
 
 
 def read_checkpoint(path: Path) -> dict[str, Any]:
     """A checkpoint of :func:`save_checkpoint`; ``ValueError`` naming the file if it is unreadable."""
-    if not path.is_file():
-        raise FileNotFoundError(f"no ReSkill checkpoint at {path}")
-    try:
-        payload = torch.load(path, weights_only=True)
-    except Exception as error:  # truncated zip, foreign pickle: torch raises several types
-        raise ValueError(f"cannot read the ReSkill checkpoint {path}: {type(error).__name__}: {error}") from error
+    payload = load_weights_only(path, "ReSkill checkpoint")
     if not isinstance(payload, dict) or not {"config", "agent", "progress"} <= set(payload):
         raise ValueError(f"{path} is not a ReSkill checkpoint (no config/agent/progress entries)")
     return payload
@@ -246,20 +246,60 @@ def load_agent(run_dir: str | Path) -> tuple[Agent, SkillModel, ReSkillConfig, d
     return agent, skill_model, config, payload["progress"]
 
 
-def _prepare_run(out: Path, config: ReSkillConfig, resume: bool) -> None:
+def check_inputs(config: ReSkillConfig) -> SkillModel:
+    """The run's skill model, after checking everything a run reads before it writes anything:
+    the skill checkpoint (readable, a skill model of the task's state size) and the task overrides.
+
+    Raises:
+        FileNotFoundError, SkillCheckpointError, ValueError, TypeError: naming the bad input.
+    """
+    task = env_class(config.env_id)
+    env = dict(config.env)
+    horizon = env.pop("horizon", None)
+    if horizon is not None:
+        HORIZON.validate("horizon", horizon)
+    resolve(task.params, env, config.env_id)
+    skill_model, _ = load_skill_model(skills_path(config))
+    check_state_size(skill_model, task.layout.state_dim, f"{config.task} ({config.env_id})")
+    return skill_model
+
+
+def _prepare_run(out: Path, config: ReSkillConfig, resume: bool) -> bool:
+    """Check the run folder ``out`` and write its ``config.json``; returns whether there is a
+    checkpoint to continue from.
+
+    A folder with a checkpoint is continued (``resume``, same config) or refused; a folder
+    without one (the run was killed before its first checkpoint, or failed at its start) lost
+    nothing, so it starts from the beginning, with this config, and says so.
+    """
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"--out {out} is a file, not a run folder; choose another --out")
     path = out / CONFIG
-    if path.exists():
+    if (out / CHECKPOINT).is_file():
         if not resume:
-            raise FileExistsError(f"{out} already holds a ReSkill run; pass --resume to continue it, or choose another --out")
+            raise FileExistsError(f"{out} already holds a ReSkill run; continue it with `reskill train --resume {out}`, "
+                                  "or choose another --out")
         on_disk = ReSkillConfig.from_dict(json.loads(path.read_text()), source=str(path)).to_dict()  # fills new defaults
         mine = config.to_dict()
         differs = sorted(k for k in mine if k != "env_steps" and on_disk.get(k) != mine[k])
         if differs:
-            raise ValueError(f"{out} was trained with another config (differs in {differs}); resume with the same one")
-    elif resume:
-        raise FileNotFoundError(f"nothing to resume in {out}: no {CONFIG}")
+            raise ValueError(f"{out} was trained with another config (differs in {differs}); continue it with its own, "
+                             f"`reskill train --resume {out}`, or choose another --out")
+        remove_stale_tmp(out)
+        write_json_atomic(path, config.to_dict())
+        return True
+    if resume and not path.is_file():
+        raise FileNotFoundError(f"nothing to resume in {out}: no {CONFIG}; start a run there with "
+                                f"`reskill train --task TASK --out {out}`")
+    if path.is_file():
+        print(f"{out} holds no checkpoint yet (its run stopped before the first one): starting from the beginning",
+              file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(config.to_dict(), indent=2, sort_keys=True))
+    remove_stale_tmp(out)
+    for stale in (SUMMARY, METRICS):
+        (out / stale).unlink(missing_ok=True)
+    write_json_atomic(path, config.to_dict())
+    return False
 
 
 def source_commit() -> str | None:
@@ -284,11 +324,13 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
     ``resume`` continues from ``out/checkpoint.pt``: same weights, optimisers, env-step count,
     torch RNG state and evaluation history, up to the (possibly larger) ``env_steps``
     of ``config``. The envs start fresh episodes, seeded from the seed and the step count.
+    A folder without a checkpoint starts from the beginning, ``resume`` or not (see
+    :func:`_prepare_run`). Inputs are checked (:func:`check_inputs`) before anything is written.
     """
     out = Path(out)
-    _prepare_run(out, config, resume)
+    skill_model = check_inputs(config)
+    resume = _prepare_run(out, config, resume)
     torch.manual_seed(config.seed)
-    skill_model, _ = load_skill_model(skills_path(config))
     agent = Agent(skill_model, config)
     optimizers = _optimizers(agent, config)
     progress: dict[str, Any] = {"env_steps": 0, "updates": 0, "wall_time_s": 0.0, "evaluations": [], "next_eval": 0,
@@ -361,8 +403,10 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
 
             ended = finished_episodes(data)
             weight = agent.residual.gate.weight()
+            unstable = int(data.get(("next", keys.UNSTABLE)).sum())  # episodes cut by a simulator blow-up
+            progress["unstable_episodes"] = progress.get("unstable_episodes", 0) + unstable
             scalars.update({"train/residual_weight": weight, "train/skill_reward": float(data.get(("next", "reward")).mean()),
-                            "hl/std": float(hl_data.get("scale").mean())})
+                            "hl/std": float(hl_data.get("scale").mean()), "train/unstable_episodes": unstable})
             if ended["success"].numel():
                 scalars.update({"train/success_rate": float(ended["success"].float().mean()),
                                 "train/episode_return": float(ended["episode_return"].mean())})
@@ -389,6 +433,7 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
     summary = {"task": config.task, "env_steps": progress["env_steps"], "final_success_rate": rates[-1],
                "best_success_rate": max(rates), "wall_time_s": round(progress["wall_time_s"], 2),
                "updates": progress["updates"], "workers": config.workers, "seed": config.seed,
-               "skills": config.skills, "commit": progress.get("commit")}
-    (out / SUMMARY).write_text(json.dumps(summary, indent=2))
+               "skills": config.skills, "commit": progress.get("commit"),
+               "unstable_episodes": progress.get("unstable_episodes", 0)}
+    write_json_atomic(out / SUMMARY, summary)
     return summary

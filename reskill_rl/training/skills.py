@@ -21,7 +21,7 @@ pictures.
 from __future__ import annotations
 
 import json
-import os
+import sys
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -31,6 +31,7 @@ import torch
 from tqdm.auto import tqdm
 
 from reskill_rl.data.dataset import SkillDataset
+from reskill_rl.files import load_weights_only, remove_stale_tmp, save_torch_atomic, write_json_atomic
 from reskill_rl.modules import (
     BehaviourPrior,
     SkillModel,
@@ -114,16 +115,19 @@ def train_skills(
     """Train a skill model (or, with ``config.kind == "behaviour_prior"``, a behaviour prior) on
     the dataset at ``data_dir`` into ``out_dir``; returns the final validation metrics.
 
+    The dataset is read before anything is written; a run folder without a checkpoint starts
+    from the beginning, ``resume`` or not.
+
     Raises:
-        FileExistsError: ``out_dir`` holds a run and ``resume`` is False.
+        FileExistsError: ``out_dir`` holds a run with a checkpoint and ``resume`` is False.
         ValueError: resuming with another config, or a checkpoint whose state size differs from
             the dataset's (the message names both sizes).
     """
     out = Path(out_dir)
-    _prepare_run(out, config, data_dir, resume)
-    torch.manual_seed(config.seed)
     single_step = config.kind == "behaviour_prior"
-    train, val = SkillDataset.splits(data_dir, 1 if single_step else config.horizon, config.val_fraction)
+    train, val = SkillDataset.splits(data_dir, 1 if single_step else config.horizon, config.val_fraction)  # checked first
+    resume = _prepare_run(out, config, data_dir, resume)
+    torch.manual_seed(config.seed)
     if single_step:
         model = BehaviourPrior(train.state_dim, action_dim=train.action_dim, **config.model)
         loss_fn = BehaviourPriorLoss(model)
@@ -134,7 +138,7 @@ def train_skills(
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
     sampler = torch.Generator().manual_seed(config.seed)
     start_step = 0
-    if resume and (out / CHECKPOINT).exists():
+    if resume:
         start_step = _load_checkpoint(out / CHECKPOINT, KINDS[config.kind], model, optimizer, sampler, train.state_dim, data_dir)
     val_batch = val.sample(config.val_windows, torch.Generator().manual_seed(config.seed + 1))
     log = RunLogger(out, logger, exp_name=config.kind, metrics_name=METRICS)
@@ -163,6 +167,8 @@ def train_skills(
             log.row({"step": done, **metrics})
         if done % config.checkpoint_every == 0 or done == config.steps:
             _save_checkpoint(out / CHECKPOINT, model, optimizer, sampler, done)
+    if not metrics:  # resumed from the last checkpoint of a finished run
+        metrics = validate(loss_fn, val_batch)
     log.close()
     extra = {"steps": config.steps, "dataset": str(data_dir), "val": metrics}
     if single_step:
@@ -195,20 +201,35 @@ def validate(loss_fn: SkillPriorLoss | BehaviourPriorLoss, batch, seed: int = 0)
     return {key: float(value) for key, value in losses.items()}
 
 
-def _prepare_run(out: Path, config: SkillTrainingConfig, data_dir, resume: bool) -> None:
+def _prepare_run(out: Path, config: SkillTrainingConfig, data_dir, resume: bool) -> bool:
+    """Check the run folder ``out`` and write its ``config.json``; returns whether there is a
+    checkpoint to continue from. As for ReSkill runs
+    (:func:`reskill_rl.training.reskill._prepare_run`): a folder with a checkpoint is continued
+    (``resume``, same config) or refused, one without starts from the beginning and says so."""
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"--out {out} is a file, not a run folder; choose another --out")
     config_path = out / CONFIG
     record = {"config": asdict(config), "data": str(Path(data_dir).resolve())}
-    if config_path.exists():
+    if (out / CHECKPOINT).is_file():
         if not resume:
-            raise FileExistsError(f"{out} already holds a skill-training run; pass --resume to continue it, or choose another --out")
+            raise FileExistsError(f"{out} already holds a skill-training run; continue it by running the same "
+                                  "`reskill train-skills` command with --resume, or choose another --out")
         on_disk = json.loads(config_path.read_text())
         on_disk["config"].setdefault("kind", "skills")  # runs from before the behaviour prior
         if on_disk["config"] != record["config"]:
             differs = sorted(k for k in record["config"] if on_disk["config"].get(k) != record["config"][k])
-            raise ValueError(f"{out} was trained with another config (differs in {differs}); resume with the same one")
-        return
+            raise ValueError(f"{out} was trained with another config (differs in {differs}); resume with the one in "
+                             f"{config_path}, or choose another --out")
+        remove_stale_tmp(out)
+        return True
+    if config_path.is_file():
+        print(f"{out} holds no checkpoint yet (its run stopped before the first one): starting from the beginning",
+              file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
-    config_path.write_text(json.dumps(record, indent=2, sort_keys=True))
+    remove_stale_tmp(out)
+    (out / METRICS).unlink(missing_ok=True)
+    write_json_atomic(config_path, record)
+    return False
 
 
 def _save_checkpoint(path: Path, model, optimizer, sampler: torch.Generator, step: int) -> None:
@@ -220,16 +241,11 @@ def _save_checkpoint(path: Path, model, optimizer, sampler: torch.Generator, ste
         "sampler_state": sampler.get_state(),
         "torch_rng_state": torch.get_rng_state(),
     }
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
+    save_torch_atomic(path, payload)
 
 
 def _load_checkpoint(path: Path, model_class: type, model, optimizer, sampler: torch.Generator, state_dim: int, data_dir) -> int:
-    try:
-        payload = torch.load(path, weights_only=True)
-    except Exception as error:
-        raise ValueError(f"cannot read the training checkpoint {path}: {type(error).__name__}: {error}") from error
+    payload = load_weights_only(path, "skill-training checkpoint")
     check_state_size(model_class(**payload["config"]), state_dim, f"the dataset at {data_dir}")
     model.load_state_dict(payload["model"])
     optimizer.load_state_dict(payload["optimizer"])
