@@ -165,7 +165,11 @@ def _train(args: argparse.Namespace) -> int:
                                     f"`reskill train --task TASK --out {args.resume}`")
         import json
 
-        values = json.load(open(config_path))
+        try:
+            values = json.loads(open(config_path).read())
+        except json.JSONDecodeError as error:
+            raise ValueError(f"{config_path} is not valid JSON ({error}); start a new run with `reskill train --task TASK "
+                             "--out NEWDIR`") from error
         if args.env_steps is not None:
             values["env_steps"] = args.env_steps
         config, out = ReSkillConfig.from_dict(values, source=config_path), args.resume

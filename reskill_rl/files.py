@@ -89,5 +89,5 @@ def load_weights_only(path: str | os.PathLike, what: str, error: type[Exception]
         raise error(f"cannot read {what} {path}: it holds pickled Python objects{holds}, not only weights; "
                     "reskill_rl loads checkpoints with weights_only=True and does not run code from a file") from err
     except Exception as err:  # truncated zip, not a torch file: torch raises several types
-        first_line = str(err).strip().splitlines()[0] if str(err).strip() else ""
-        raise error(f"cannot read {what} {path} (truncated or not a torch file): {type(err).__name__}: {first_line}") from err
+        first_sentence = str(err).strip().split("\n")[0].split(". ")[0]  # torch adds paragraphs of advice
+        raise error(f"cannot read {what} {path} (truncated or not a torch file): {type(err).__name__}: {first_sentence}") from err

@@ -11,6 +11,7 @@ run's, no ``.tmp`` or half-written file remains and the final files load.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -55,13 +56,15 @@ def killed(target: str, when: int, where: str, argv) -> None:
     proc = subprocess.run([sys.executable, "-c", DRIVER, module, name, str(when), where, *map(str, argv)],
                           env=ENV, capture_output=True, text=True, timeout=300)
     assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
+    # the resource tracker cleans up after a killed run: at most tqdm's lock, no longer PPO's buffers' dozens
+    assert not re.search(r"There appear to be ([2-9]|\d\d+) leaked semaphore", proc.stderr), proc.stderr[-2000:]
 
 
 def reskill(argv) -> str:
     """Run ``reskill ARGV`` to the end; its stderr."""
     proc = subprocess.run([sys.executable, "-m", "reskill_rl.cli", *map(str, argv)], env=ENV, capture_output=True,
                           text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.returncode == 0 and "leaked" not in proc.stderr, proc.stderr[-2000:]
     return proc.stderr
 
 

@@ -322,3 +322,56 @@ def test_a_dataset_folder_without_a_shard_is_collected_from_the_start(tmp_path, 
     assert sorted(p.name for p in (out / "shards").iterdir()) == ["shard_00000"] and not list(out.glob("*.tmp"))
     code, err = run_cli(argv, capsys)
     assert code == 2 and "the same `reskill collect` command with --resume" in err
+
+
+# -- determinism, and no semaphores left to leak ---------------------------------------------------
+@pytest.fixture(scope="module")
+def two_trainings(tmp_path_factory):
+    """Two tiny ReSkill runs of one seeded config; the first counts the named semaphores that the
+    replay buffers of PPO create (multiprocessing.Value locks, which a killed run leaks)."""
+    import multiprocessing.synchronize as synchronize
+    import traceback
+
+    from reskill_rl.training.reskill import train_reskill
+    from reskill_rl.training.reskill_config import ReSkillConfig
+
+    config = ReSkillConfig.for_task("slippery_push", env_steps=400, seed=3, num_envs=2, skills_per_batch=20, eval_every=200,
+                                    eval_episodes=2, checkpoint_every=200, env={"horizon": 50})
+    root = tmp_path_factory.mktemp("determinism")
+    created = []
+    init = synchronize.SemLock.__init__
+
+    def counting_init(self, *args, **kwargs):
+        created.append(traceback.format_stack())
+        init(self, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(synchronize.SemLock, "__init__", counting_init)
+        train_reskill(config, root / "a", progress_bar=False)
+    train_reskill(config, root / "b", progress_bar=False)
+    return root / "a", root / "b", created
+
+
+def test_training_creates_no_semaphores_to_leak(two_trainings):
+    *_, created = two_trainings
+    assert not [stack for stack in created if "replay_buffers" in "".join(stack)]
+
+
+def test_the_same_seed_gives_the_same_training_metrics(two_trainings):
+    from reskill_rl.training.reskill import read_checkpoint
+
+    a, b, _ = two_trainings
+
+    def without_time(path):
+        rows = [line.split(",") for line in (path / "metrics.csv").read_text().splitlines()]
+        keep = [i for i, name in enumerate(rows[0]) if name != "wall_time_s"]
+        return [[row[i] for i in keep] for row in rows]
+
+    assert without_time(a) == without_time(b) and len(without_time(a)) == 4  # the header, 0, 200, 400
+    scalars = sorted(p.relative_to(a) for p in a.glob("logs/*/scalars/**/*.csv"))
+    assert len(scalars) > 10
+    for name in scalars:
+        assert (a / name).read_text() == (b / name).read_text(), name
+    weights_a, weights_b = (read_checkpoint(run / "checkpoint.pt")["agent"] for run in (a, b))
+    for key in weights_a:
+        assert torch.equal(weights_a[key], weights_b[key]), key

@@ -238,7 +238,11 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
 
 def load_agent(run_dir: str | Path) -> tuple[Agent, SkillModel, ReSkillConfig, dict[str, Any]]:
     """The agent of a run folder's last checkpoint: ``(agent, skill_model, config, progress)``."""
-    payload = read_checkpoint(Path(run_dir) / CHECKPOINT)
+    path = Path(run_dir) / CHECKPOINT
+    if not path.is_file():
+        raise FileNotFoundError(f"no ReSkill checkpoint at {path}: train one with `reskill train --task TASK --out {run_dir}` "
+                                "(a run writes its first at checkpoint_every env steps)")
+    payload = read_checkpoint(path)
     config = ReSkillConfig.from_dict(payload["config"], source=str(run_dir))
     skill_model, _ = load_skill_model(skills_path(config))
     agent = Agent(skill_model, config)
