@@ -166,20 +166,20 @@ TINY_RESKILL = ("num_envs: 2\nskills_per_batch: 20\neval_every: 200\neval_episod
                 "env: {horizon: 50}\n")  # 200 env steps per batch, checkpoints at 400 and at the end
 
 
-@pytest.mark.parametrize("target, when, where, rerun", [
-    ("reskill_rl.training.reskill:ppo_update", 5, "before", "resume"),  # between batches 2 and 3 (two updates each)
-    ("reskill_rl.training.reskill:save_checkpoint", 1, "after", "resume"),  # right after the step-400 checkpoint
-    ("reskill_rl.training.reskill:ppo_update", 1, "before", "again"),  # before any checkpoint: the same command
+@pytest.mark.parametrize("target, when, where, checkpoint", [
+    ("reskill_rl.training.reskill:ppo_update", 5, "before", True),  # between batches 2 and 3 (two updates each)
+    ("reskill_rl.training.reskill:save_checkpoint", 1, "after", True),  # right after the step-400 checkpoint
+    ("reskill_rl.training.reskill:ppo_update", 1, "before", False),  # before any checkpoint (the issue's dead end)
 ])
-def test_train_killed_resumes_from_its_last_checkpoint(tmp_path, target, when, where, rerun):
+def test_train_killed_resumes_from_its_last_checkpoint(tmp_path, target, when, where, checkpoint):
     (tmp_path / "tiny.yaml").write_text(TINY_RESKILL)
     out = tmp_path / "run"
     argv = ["train", "--task", "slippery_push", "--env-steps", "600", "--config", tmp_path / "tiny.yaml", "--out", out]
     killed(target, when, where, argv)
-    before = read_checkpoint(out / "checkpoint.pt")["progress"] if rerun == "resume" else None
+    before = read_checkpoint(out / "checkpoint.pt")["progress"] if checkpoint else None
     assert before is None or before["env_steps"] == 400
-    err = reskill(["train", "--resume", out] if rerun == "resume" else argv)
-    assert rerun == "resume" or "starting from the beginning" in err
+    err = reskill(["train", "--resume", out])
+    assert checkpoint or "starting from the beginning" in err
     assert not leftovers(out)
     progress = read_checkpoint(out / "checkpoint.pt")["progress"]
     assert progress["env_steps"] == 600 and progress["updates"] == 3
