@@ -187,7 +187,8 @@ def _prepare(config: CollectConfig, out: Path, resume: bool) -> None:
             print(f"{out} holds no finished shard (its collection stopped before the first one): "
                   "collecting from the start", file=sys.stderr)
     else:
-        raise FileExistsError(f"{out} is not empty and holds no {MANIFEST}: not a dataset folder, so nothing is written there; choose another --out")
+        raise FileExistsError(f"{out} is not empty and holds no {MANIFEST}: not a dataset folder, so nothing is written "
+                              "there; choose another --out")
     (out / SHARDS).mkdir(parents=True, exist_ok=True)
     for stale in (out / SHARDS).glob(".tmp_*"):  # shards a killed run left half-written
         shutil.rmtree(stale)

@@ -290,7 +290,6 @@ def _prepare_run(out: Path, config: ReSkillConfig, resume: bool) -> bool:
             raise ValueError(f"{out} was trained with another config (differs in {differs}); continue it with its own, "
                              f"`reskill train --resume {out}`, or choose another --out")
         remove_stale_tmp(out)
-        write_json_atomic(path, config.to_dict())
         return True
     if resume and not path.is_file():
         raise FileNotFoundError(f"nothing to resume in {out}: no {CONFIG}; start a run there with "
