@@ -169,6 +169,7 @@ TINY_RESKILL = ("num_envs: 2\nskills_per_batch: 20\neval_every: 200\neval_episod
 @pytest.mark.parametrize("target, when, where, checkpoint", [
     ("reskill_rl.training.reskill:ppo_update", 5, "before", True),  # between batches 2 and 3 (two updates each)
     ("reskill_rl.training.reskill:save_checkpoint", 1, "after", True),  # right after the step-400 checkpoint
+    ("reskill_rl.training.reskill:save_checkpoint", 2, "before", True),  # at the last checkpoint, all of step 600 logged
     ("reskill_rl.training.reskill:ppo_update", 1, "before", False),  # before any checkpoint (the issue's dead end)
 ])
 def test_train_killed_resumes_from_its_last_checkpoint(tmp_path, target, when, where, checkpoint):
@@ -187,6 +188,9 @@ def test_train_killed_resumes_from_its_last_checkpoint(tmp_path, target, when, w
     if before is not None:  # continued from the checkpoint: its history is kept as it was
         assert progress["evaluations"][:3] == before["evaluations"]
     assert [int(line.split(",")[0]) for line in (out / "metrics.csv").read_text().splitlines()[1:]] == [0, 200, 400, 600]
+    for path in out.glob("logs/*/scalars/**/*.csv"):  # TorchRL's logs: each step once
+        steps = [int(line.split(",")[0]) for line in path.read_text().splitlines()]
+        assert steps == sorted(set(steps)), path
 
 
 def test_a_killed_training_worker_ends_the_run_with_a_clear_error(tmp_path):

@@ -299,8 +299,7 @@ def _prepare_run(out: Path, config: ReSkillConfig, resume: bool) -> bool:
               file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_tmp(out)
-    for stale in (SUMMARY, METRICS):
-        (out / stale).unlink(missing_ok=True)
+    (out / SUMMARY).unlink(missing_ok=True)
     write_json_atomic(path, config.to_dict())
     return False
 
@@ -356,7 +355,7 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
     eval_env = make_skill_env(config, skill_model, agent.residual, config.seed + EVAL_SEED_OFFSET,
                               num_envs=min(config.eval_episodes, config.num_envs))
     log = RunLogger(out, logger, exp_name=f"reskill_{config.task}")
-    log.trim("env_steps", progress["env_steps"])
+    log.trim("env_steps", progress["env_steps"] if resume else -1)
     horizon = skill_model.horizon
     remaining_skills = max(0, math.ceil((config.env_steps - progress["env_steps"]) / horizon))
     remaining_skills = math.ceil(remaining_skills / config.skills_per_batch) * config.skills_per_batch

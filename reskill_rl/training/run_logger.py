@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from reskill_rl.files import write_atomic
+from reskill_rl.files import write_atomic, write_text_atomic
 
 
 class RunLogger:
@@ -21,15 +21,22 @@ class RunLogger:
             self.logger = CSVLogger(exp_name=exp_name, log_dir=str(out / "logs"))
         else:
             raise ValueError(f"logger must be 'csv' or 'wandb', got {backend!r}")
-        self.path = out / metrics_name
+        self.path, self.backend = out / metrics_name, backend
 
     def scalars(self, values: dict[str, float], step: int) -> None:
         for name, value in values.items():
             self.logger.log_scalar(name, value, step=step)
 
     def trim(self, key: str, last: float) -> None:
-        """Drop the ``metrics_name`` rows whose ``key`` exceeds ``last``: after a resume from a checkpoint
-        at ``last``, the rows a killed run wrote past it would otherwise appear twice."""
+        """Drop the ``metrics_name`` rows whose ``key`` exceeds ``last``, and the CSV logger's scalars
+        logged at steps past ``last``: after a resume from a checkpoint at ``last`` (or a restart
+        from nothing, ``last = -1``), what a killed run wrote past it would otherwise appear twice."""
+        if self.backend == "csv":
+            for path in sorted((Path(self.logger.experiment.log_dir) / "scalars").rglob("*.csv")):
+                lines = path.read_text().splitlines(keepends=True)
+                kept = [line for line in lines if float(line.split(",")[0]) <= last]
+                if len(kept) < len(lines):
+                    write_text_atomic(path, "".join(kept))
         if not self.path.exists():
             return
         with self.path.open(newline="") as handle:

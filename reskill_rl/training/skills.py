@@ -142,7 +142,7 @@ def train_skills(
         start_step = _load_checkpoint(out / CHECKPOINT, KINDS[config.kind], model, optimizer, sampler, train.state_dim, data_dir)
     val_batch = val.sample(config.val_windows, torch.Generator().manual_seed(config.seed + 1))
     log = RunLogger(out, logger, exp_name=config.kind, metrics_name=METRICS)
-    log.trim("step", start_step)
+    log.trim("step", start_step)  # 0 when starting afresh: every row and scalar is logged at a step >= 1
     bar = tqdm(range(start_step, config.steps), initial=start_step, total=config.steps, desc=f"train {config.kind}", disable=not progress)
     metrics: dict[str, float] = {}
     started = time.perf_counter()
@@ -227,7 +227,6 @@ def _prepare_run(out: Path, config: SkillTrainingConfig, data_dir, resume: bool)
               file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_tmp(out)
-    (out / METRICS).unlink(missing_ok=True)
     write_json_atomic(config_path, record)
     return False
 
