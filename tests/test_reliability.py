@@ -188,6 +188,26 @@ def test_bad_arguments_end_in_one_line_and_write_nothing(files, tmp_path, capsys
     assert not out.exists()
 
 
+@pytest.mark.parametrize("error, code, line", [
+    (SkillCheckpointError("PATH is not\n a skill checkpoint"), 2, "reskill envs: error: PATH is not a skill checkpoint"),
+    (ZeroDivisionError("division by zero"), 1,
+     "reskill envs: error: ZeroDivisionError: division by zero (RESKILL_TRACEBACK=1 shows the traceback)"),
+    (KeyboardInterrupt(), 130, "reskill envs: interrupted"),
+])
+def test_every_error_of_a_command_is_one_line(monkeypatch, capsys, error, code, line):
+    import reskill_rl.cli as cli
+
+    def fail(args):
+        raise error
+
+    monkeypatch.setattr(cli, "_envs", fail)
+    assert main(["envs"]) == code and capsys.readouterr().err == line + "\n"
+    monkeypatch.setenv("RESKILL_TRACEBACK", "1")
+    if code != 130:
+        with pytest.raises(type(error)):
+            main(["envs"])
+
+
 def test_an_unknown_task_is_refused_by_the_parser(capsys):
     with pytest.raises(SystemExit) as raised:
         main(["train", "--task", "fly", "--out", "x"])
