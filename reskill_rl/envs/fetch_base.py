@@ -243,8 +243,8 @@ class FetchTaskEnv(MujocoFetchEnv):
         distance = np.linalg.norm(np.asarray(achieved_goal) - np.asarray(desired_goal), axis=-1)
         return (distance < self.distance_threshold).astype(np.float32)
 
-    def reset(self, *args, **kwargs):
-        obs, info = super().reset(*args, **kwargs)
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = super().reset(seed=seed, options=options)
         self._last_obs = obs
         return obs, {**info, keys.UNSTABLE: False}
 
