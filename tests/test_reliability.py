@@ -38,7 +38,7 @@ def block_skills():
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
-    """Bad checkpoints and two tiny datasets (block, hook), made once."""
+    """Bad checkpoints, bad yaml, a file, a tiny ReSkill overlay and two tiny datasets (block, hook), made once."""
     root = tmp_path_factory.mktemp("bad_inputs")
     good = (SKILLS_DIR / "block.pt").read_bytes()
     (root / "truncated.pt").write_bytes(good[: len(good) // 2])
@@ -48,6 +48,9 @@ def files(tmp_path_factory):
     collect(CollectConfig(HOOK, ("hook",), episodes=2, shard_size=2, seed=1), root / "hook", progress=False)
     (root / "a_file").write_text("not a folder")
     (root / "tiny.yaml").write_text(TINY_RESKILL)
+    (root / "unknown_key.yaml").write_text("learning_rate: 0.1\n")
+    (root / "unknown_override.yaml").write_text("env: {fricton: 0.1}\n")
+    (root / "unknown_kind.yaml").write_text("kind: magic\n")
     return root
 
 
@@ -176,9 +179,6 @@ def test_a_damaged_dataset_is_named(files, tmp_path, how, error, words):
     (["evaluate", "{files}/nowhere"], "no ReSkill checkpoint at"),
 ])
 def test_bad_arguments_end_in_one_line_and_write_nothing(files, tmp_path, capsys, argv, words):
-    (files / "unknown_key.yaml").write_text("learning_rate: 0.1\n")
-    (files / "unknown_override.yaml").write_text("env: {fricton: 0.1}\n")
-    (files / "unknown_kind.yaml").write_text("kind: magic\n")
     out = tmp_path / "out"
     argv = [arg.format(files=files) for arg in argv]
     if argv[0] != "evaluate" and "--resume" not in argv:
