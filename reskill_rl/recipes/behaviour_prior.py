@@ -22,6 +22,7 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequ
 from torch import Tensor, nn
 
 from reskill_rl import keys
+from reskill_rl.envs.registration import env_class
 from reskill_rl.modules import BehaviourPrior, load_behaviour_prior
 from reskill_rl.recipes import ppo
 from reskill_rl.shipped import resolve_behaviour_prior
@@ -79,7 +80,18 @@ class BehaviourPriorAgent(ppo.PPOAgent):
         return TensorDictSequential(self.actor, self.to_action)
 
 
-train = functools.partial(ppo.train, make_agent=BehaviourPriorAgent)
+def check_inputs(config: BehaviourPriorConfig) -> BehaviourPrior:
+    """The run's behaviour prior, read before anything is written: a behaviour-prior checkpoint
+    (not a skill model's) whose states are the task's; the error names the bad input."""
+    prior, _ = load_behaviour_prior(resolve_behaviour_prior(config.prior, config.env_id))
+    state_dim = env_class(config.env_id).layout.state_dim
+    if int(prior.state_dim) != int(state_dim):
+        raise ValueError(f"behaviour prior takes states of size {prior.state_dim}, but {config.task} ({config.env_id}) "
+                         f"gives states of size {state_dim}")
+    return prior
+
+
+train = functools.partial(ppo.train, make_agent=BehaviourPriorAgent, check_inputs=check_inputs)
 """Train per a :class:`BehaviourPriorConfig` (:func:`reskill_rl.recipes.ppo.train` with this agent)."""
 
 

@@ -93,12 +93,18 @@ class PPOAgent(nn.Module):
 
 
 def train(config: PPORecipeConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
-          progress_bar: bool = True, make_agent: Callable[..., PPOAgent] = PPOAgent) -> dict[str, Any]:
+          progress_bar: bool = True, make_agent: Callable[..., PPOAgent] = PPOAgent,
+          check_inputs: Callable[[PPORecipeConfig], Any] | None = None) -> dict[str, Any]:
     """Train flat PPO per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
-    ``resume`` continues from ``out/checkpoint.pt`` up to the (possibly larger) ``env_steps``.
-    ``make_agent(config, state_dim, action_dim)`` builds the agent (another recipe's, with the
-    :class:`PPOAgent` attributes); a normaliser that comes unfitted is fitted here."""
+    ``resume`` continues from ``out/checkpoint.pt`` up to the (possibly larger) ``env_steps`` (a
+    folder without a checkpoint starts from the beginning). ``make_agent(config, state_dim,
+    action_dim)`` builds the agent (another recipe's, with the :class:`PPOAgent` attributes); a
+    normaliser that comes unfitted is fitted here. ``check_inputs(config)``, if given, checks what
+    the agent reads (a prior's file) before anything is written."""
+    if check_inputs is not None:
+        check_inputs(config)
     run = RunFolder(out, config, resume, what=config.algo)
+    resume = run.resume
     torch.manual_seed(config.seed)
     env = make_flat_env(config, run.episode_seed, config.num_envs)
     state_dim, action_dim = env.observation_spec[keys.STATE].shape[-1], env.action_spec.shape[-1]
@@ -133,6 +139,7 @@ def train(config: PPORecipeConfig, out: str | Path, *, resume: bool = False, log
             scalars = {f"ppo/{k}": v for k, v in ppo_update(loss, optimizers["ppo"], data, config.ppo).items()}
             collector.update_policy_weights_()
             run.tick()
+            scalars["train/unstable_episodes"] = run.count_unstable(data)  # episodes cut by a simulator blow-up
             ended = finished_episodes(data)
             if ended["success"].numel():
                 scalars.update({"train/success_rate": float(ended["success"].float().mean()),

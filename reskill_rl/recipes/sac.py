@@ -151,6 +151,7 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
     ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger) ``env_steps``."""
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
     run = RunFolder(out, config, resume, what="SAC", on_checkpoint=lambda folder: buffer.dumps(folder / REPLAY_BUFFER))
+    resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
     torch.manual_seed(config.seed)
     env = make_flat_env(config, run.episode_seed, config.num_envs)
     state_dim, action_dim = env.observation_spec[keys.STATE].shape[-1], env.action_spec.shape[-1]
@@ -191,6 +192,7 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
                 scalars.update({f"sac/{k}": v for k, v in sac_update(loss, optimizers["sac"], target, buffer, updates).items()})
                 collector.update_policy_weights_()
             run.tick(updated)
+            scalars["train/unstable_episodes"] = run.count_unstable(data)  # episodes cut by a simulator blow-up
             ended = finished_episodes(data)
             if ended["success"].numel():
                 scalars.update({"train/success_rate": float(ended["success"].float().mean()),

@@ -42,10 +42,9 @@ from reskill_rl import keys
 from reskill_rl.agent.batches import finished_episodes
 from reskill_rl.agent.networks import StateMLP
 from reskill_rl.agent.skill_env import SkillEnv
-from reskill_rl.modules import ConditionalRealNVP, SkillModel, load_skill_model
+from reskill_rl.modules import ConditionalRealNVP, SkillModel
 from reskill_rl.recipes.sac import REPLAY_BUFFER, make_optimizer, sac_update
-from reskill_rl.shipped import resolve_skills
-from reskill_rl.training.reskill import evaluate
+from reskill_rl.training.reskill import check_inputs, evaluate
 from reskill_rl.training.reskill_config import RecipeConfig
 from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder
 
@@ -148,9 +147,10 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
     """Train SPiRL per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
     ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger) ``env_steps``."""
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
+    torch.manual_seed(config.seed)  # before the skill model is built: the random stream of a run is as it was
+    skill_model = check_inputs(config)  # the skills and the task overrides, before anything is written
     run = RunFolder(out, config, resume, what="SPiRL", on_checkpoint=lambda folder: buffer.dumps(folder / REPLAY_BUFFER))
-    torch.manual_seed(config.seed)
-    skill_model, _ = load_skill_model(resolve_skills(config.skills, config.env_id))
+    resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
     agent = SPiRLAgent(skill_model, config)
     optimizers = {"sac": make_optimizer(agent.loss, config.lr)}
     if resume:
@@ -193,6 +193,7 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
                 scalars.update({f"spirl/{k}": v for k, v in result.items()})
                 collector.update_policy_weights_()
             run.tick(updated)
+            scalars["train/unstable_episodes"] = run.count_unstable(data)  # episodes cut by a simulator blow-up
             ended = finished_episodes(data)
             if ended["success"].numel():
                 scalars.update({"train/success_rate": float(ended["success"].float().mean()),

@@ -36,7 +36,11 @@ def ppo_update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, batch: Tenso
     loss output and ``epochs``, the passes made."""
     batch = batch.reshape(-1)
     size = max(1, math.ceil(batch.numel() / cfg.minibatches))
-    buffer = TensorDictReplayBuffer(storage=TensorStorage(batch), sampler=SamplerWithoutReplacement(), batch_size=size)
+    # compilable: plain tensors for the buffer's counters instead of multiprocessing.Values, each of
+    # which holds a named semaphore (five per buffer, two buffers per update; a killed run leaked
+    # them into /dev/shm); the minibatches and the random stream are the same
+    buffer = TensorDictReplayBuffer(storage=TensorStorage(batch, compilable=True), sampler=SamplerWithoutReplacement(),
+                                    batch_size=size, compilable=True)
     params = [p for group in optimizer.param_groups for p in group["params"]]
     totals: dict[str, float] = {}
     count = epochs = 0

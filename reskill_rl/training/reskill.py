@@ -44,14 +44,15 @@ from reskill_rl.agent.networks import (
 )
 from reskill_rl.agent.policy import ReSkillPolicy
 from reskill_rl.agent.skill_env import SkillEnv
-from reskill_rl.modules import SkillModel, load_skill_model
+from reskill_rl.envs.registration import env_class
+from reskill_rl.modules import SkillModel, check_state_size, load_skill_model
 from reskill_rl.shipped import resolve_skills
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.reskill_config import PPOConfig, ReSkillConfig
-from reskill_rl.training.runs import CHECKPOINT, CONFIG, EVAL_SEED_OFFSET, RunFolder, read_checkpoint
+from reskill_rl.training.runs import CHECKPOINT, CONFIG, EVAL_SEED_OFFSET, RunFolder, check_task_overrides, read_checkpoint
 
-__all__ = ["CHECKPOINT", "CONFIG", "Agent", "evaluate", "load_agent", "make_collector", "make_skill_env", "read_checkpoint",
-           "record_episode", "train_reskill"]
+__all__ = ["CHECKPOINT", "CONFIG", "Agent", "check_inputs", "evaluate", "load_agent", "make_collector", "make_skill_env",
+           "read_checkpoint", "record_episode", "train_reskill"]
 
 
 # -- building blocks ------------------------------------------------------------------------------
@@ -156,12 +157,30 @@ def _optimizers(agent: Agent, config: ReSkillConfig) -> dict[str, torch.optim.Op
 
 def load_agent(run_dir: str | Path) -> tuple[Agent, SkillModel, ReSkillConfig, dict[str, Any]]:
     """The agent of a run folder's last checkpoint: ``(agent, skill_model, config, progress)``."""
-    payload = read_checkpoint(Path(run_dir) / CHECKPOINT)
+    path = Path(run_dir) / CHECKPOINT
+    if not path.is_file():
+        raise FileNotFoundError(f"no ReSkill checkpoint at {path}: train one with `reskill train --task TASK --out {run_dir}` "
+                                "(a run writes its first at checkpoint_every env steps)")
+    payload = read_checkpoint(path)
     config = ReSkillConfig.from_dict(payload["config"], source=str(run_dir))
     skill_model, _ = load_skill_model(skills_path(config))
     agent = Agent(skill_model, config)
     agent.load_state_dict(payload["agent"])
     return agent, skill_model, config, payload["progress"]
+
+
+def check_inputs(config: ReSkillConfig) -> SkillModel:
+    """The run's skill model, after checking everything a run reads before it writes anything:
+    the task overrides (:func:`~reskill_rl.training.runs.check_task_overrides`) and the skill
+    checkpoint (readable, a skill model of the task's state size). SPiRL's runs check theirs so too.
+
+    Raises:
+        FileNotFoundError, SkillCheckpointError, ValueError, TypeError: naming the bad input.
+    """
+    check_task_overrides(config)
+    skill_model, _ = load_skill_model(skills_path(config))
+    check_state_size(skill_model, env_class(config.env_id).layout.state_dim, f"{config.task} ({config.env_id})")
+    return skill_model
 
 
 # -- the loop -------------------------------------------------------------------------------------
@@ -172,10 +191,13 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
     ``resume`` continues from ``out/checkpoint.pt``: same weights, optimisers, env-step count,
     torch RNG state and evaluation history, up to the (possibly larger) ``env_steps``
     of ``config``. The envs start fresh episodes, seeded from the seed and the step count.
+    A folder without a checkpoint starts from the beginning, ``resume`` or not (see
+    :func:`~reskill_rl.training.runs.prepare_run`). Inputs are checked (:func:`check_inputs`) before anything is written.
     """
+    torch.manual_seed(config.seed)  # before the skill model is built (it draws initial weights): the draws are main's
+    skill_model = check_inputs(config)
     run = RunFolder(out, config, resume)
-    torch.manual_seed(config.seed)
-    skill_model, _ = load_skill_model(skills_path(config))
+    resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
     agent = Agent(skill_model, config)
     optimizers = _optimizers(agent, config)
     if resume:
@@ -229,8 +251,9 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
 
             ended = finished_episodes(data)
             weight = agent.residual.gate.weight()
+            unstable = run.count_unstable(data)  # episodes cut by a simulator blow-up
             scalars.update({"train/residual_weight": weight, "train/skill_reward": float(data.get(("next", "reward")).mean()),
-                            "hl/std": float(hl_data.get("scale").mean())})
+                            "hl/std": float(hl_data.get("scale").mean()), "train/unstable_episodes": unstable})
             if ended["success"].numel():
                 scalars.update({"train/success_rate": float(ended["success"].float().mean()),
                                 "train/episode_return": float(ended["episode_return"].mean())})
