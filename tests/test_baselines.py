@@ -96,6 +96,34 @@ def test_a_baseline_runs_end_to_end_and_resumes(tmp_path, capsys, algo):
     assert any(not torch.equal(payload["agent"][k], resumed["agent"][k]) for k in actor)
 
 
+@pytest.mark.parametrize("algo", list(TINY_ALGO))
+def test_a_baseline_run_has_no_dead_ends(tmp_path, capsys, algo):
+    """docs/reliability.md for every recipe (runs.RunFolder): an --out that is a file and a bad task
+    override are refused before anything is written; a folder without a checkpoint (a run killed
+    before its first) starts from the beginning, its stale logs and .tmp files dropped; the summary
+    counts the episodes a simulator blow-up cut short."""
+    config = overlay(tmp_path, algo)
+    (tmp_path / "a_file").write_text("x")
+    argv = ["train", "--algo", algo, "--task", "slippery_push", "--config", config, "--out"]
+    assert main([*argv, str(tmp_path / "a_file")]) == 2 and "is a file, not a" in capsys.readouterr().err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(json.dumps({**json.loads(open(config).read()), "env": {"horizon": 20, "fricton": 0.1}}))
+    assert main(["train", "--algo", algo, "--task", "slippery_push", "--config", str(bad), "--out", str(tmp_path / "bad")]) == 2
+    assert "fricton" in capsys.readouterr().err and not (tmp_path / "bad").exists()
+    run = tmp_path / "run"
+    assert main([*argv, str(run)]) == 0
+    (run / "checkpoint.pt").unlink()  # as if killed before its first checkpoint
+    (run / "checkpoint.pt.tmp").write_bytes(b"half")
+    capsys.readouterr()
+    assert main(["train", "--resume", str(run)]) == 0
+    assert "starting from the beginning" in capsys.readouterr().err
+    assert rows(run) == [0, 200, 400] and not list(run.glob("*.tmp"))
+    for path in run.glob("logs/*/scalars/**/*.csv"):  # TorchRL's logs: each step once
+        steps = [int(line.split(",")[0]) for line in path.read_text().splitlines()]
+        assert steps == sorted(set(steps)), path
+    assert json.loads((run / "summary.json").read_text())["unstable_episodes"] == 0
+
+
 def test_a_recipe_refuses_settings_it_does_not_have(tmp_path, capsys):
     assert main(["train", "--algo", "ppo", "--task", "slippery_push", "--out", str(tmp_path / "r"), "--no-residual"]) == 2
     assert "the ppo recipe: unknown settings ['residual']" in capsys.readouterr().err

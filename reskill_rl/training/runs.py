@@ -6,13 +6,17 @@ A run folder holds ``config.json`` (the resolved config: the run is repeatable f
 ``episode_return``, the recipe's extra columns, ``wall_time_s``), ``summary.json`` and TorchRL's
 logger folder (``logs/`` or an offline wandb run). :class:`RunFolder` keeps that bookkeeping, so
 that a recipe's file is only its composition and loop.
+
+Every file is written atomically (:mod:`reskill_rl.files`), so a killed run leaves its last
+checkpoint whole; a folder without a checkpoint starts from the beginning (no dead end), and a
+resume drops what the killed run logged past its checkpoint (docs/reliability.md).
 """
 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -21,6 +25,8 @@ from typing import Any, Protocol
 import torch
 from torch import nn
 
+from reskill_rl import keys
+from reskill_rl.files import load_weights_only, remove_stale_tmp, save_torch_atomic, write_json_atomic
 from reskill_rl.training.run_logger import RunLogger
 
 CHECKPOINT, CONFIG, METRICS, SUMMARY = "checkpoint.pt", "config.json", "metrics.csv", "summary.json"
@@ -32,6 +38,8 @@ class RunConfig(Protocol):
     """What the bookkeeping reads from a recipe's config (a dataclass)."""
 
     task: str
+    env_id: str
+    env: dict[str, Any]
     seed: int
     env_steps: int
     eval_every: int
@@ -43,23 +51,59 @@ class RunConfig(Protocol):
     def from_dict(cls, values: dict[str, Any], source: str = "config") -> RunConfig: ...
 
 
-def prepare_run(out: Path, config: RunConfig, resume: bool, what: str = "ReSkill") -> None:
-    """Write ``out/config.json``; refuse to overwrite a run unless ``resume``, and to resume one
-    made with another config (all but ``env_steps`` must agree; settings a newer version added
-    take their defaults). ``what`` names the algorithm in the messages."""
+def check_task_overrides(config: RunConfig) -> None:
+    """Check the task overrides of ``config`` (its ``env`` entries: known names, valid values, and
+    the ``horizon``) before anything is written; ``ValueError``/``TypeError`` naming the bad one."""
+    from reskill_rl.envs.params import HORIZON, resolve
+    from reskill_rl.envs.registration import env_class
+
+    env = dict(config.env)
+    horizon = env.pop("horizon", None)
+    if horizon is not None:
+        HORIZON.validate("horizon", horizon)
+    resolve(env_class(config.env_id).params, env, config.env_id)
+
+
+def _start_command(config: RunConfig, out: Path) -> str:
+    algo = getattr(config, "algo", None)
+    return f"`reskill train {f'--algo {algo} ' if algo else ''}--task TASK --out {out}`"
+
+
+def prepare_run(out: Path, config: RunConfig, resume: bool, what: str = "ReSkill") -> bool:
+    """Check the run folder ``out`` and write its ``config.json``; returns whether there is a
+    checkpoint to continue from. ``what`` names the algorithm in the messages.
+
+    A folder with a checkpoint is continued (``resume``, with the same config: all but
+    ``env_steps`` must agree; settings a newer version added take their defaults) or refused; a
+    folder without one (the run was killed before its first checkpoint, or failed at its start)
+    lost nothing, so it starts from the beginning, with this config, and says so on stderr. A
+    ``--out`` that is a file is refused. The ``*.tmp`` files a killed run left are removed.
+    """
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"--out {out} is a file, not a run folder; choose another --out")
     path = out / CONFIG
-    if path.exists():
+    if (out / CHECKPOINT).is_file():
         if not resume:
-            raise FileExistsError(f"{out} already holds a {what} run; pass --resume to continue it, or choose another --out")
+            raise FileExistsError(f"{out} already holds a {what} run; continue it with `reskill train --resume {out}`, "
+                                  "or choose another --out")
         on_disk = type(config).from_dict(json.loads(path.read_text()), source=str(path)).to_dict()  # fills new defaults
         mine = config.to_dict()
         differs = sorted(k for k in mine if k != "env_steps" and on_disk.get(k) != mine[k])
         if differs:
-            raise ValueError(f"{out} was trained with another config (differs in {differs}); resume with the same one")
-    elif resume:
-        raise FileNotFoundError(f"nothing to resume in {out}: no {CONFIG}")
+            raise ValueError(f"{out} was trained with another config (differs in {differs}); continue it with its own, "
+                             f"`reskill train --resume {out}`, or choose another --out")
+        remove_stale_tmp(out)
+        return True
+    if resume and not path.is_file():
+        raise FileNotFoundError(f"nothing to resume in {out}: no {CONFIG}; start a run there with {_start_command(config, out)}")
+    if path.is_file():
+        print(f"{out} holds no checkpoint yet (its run stopped before the first one): starting from the beginning",
+              file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(config.to_dict(), indent=2, sort_keys=True))
+    remove_stale_tmp(out)
+    (out / SUMMARY).unlink(missing_ok=True)
+    write_json_atomic(path, config.to_dict())
+    return False
 
 
 def save_checkpoint(path: Path, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer], config: RunConfig,
@@ -73,19 +117,13 @@ def save_checkpoint(path: Path, agent: nn.Module, optimizers: dict[str, torch.op
         "progress": progress,
         "torch_rng_state": torch.get_rng_state(),
     }
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
+    save_torch_atomic(path, payload)
 
 
 def read_checkpoint(path: Path, what: str = "ReSkill") -> dict[str, Any]:
-    """A checkpoint of :func:`save_checkpoint`; ``ValueError`` naming the file if it is unreadable."""
-    if not path.is_file():
-        raise FileNotFoundError(f"no {what} checkpoint at {path}")
-    try:
-        payload = torch.load(path, weights_only=True)
-    except Exception as error:  # truncated zip, foreign pickle: torch raises several types
-        raise ValueError(f"cannot read the {what} checkpoint {path}: {type(error).__name__}: {error}") from error
+    """A checkpoint of :func:`save_checkpoint`, loaded weights-only; ``FileNotFoundError`` without one,
+    ``ValueError`` naming the file if it is unreadable (truncated, pickled objects) or not a checkpoint."""
+    payload = load_weights_only(path, f"{what} checkpoint")
     if not isinstance(payload, dict) or not {"config", "agent", "progress"} <= set(payload):
         raise ValueError(f"{path} is not a {what} checkpoint (no config/agent/progress entries)")
     return payload
@@ -116,7 +154,9 @@ class RunFolder:
 
     Args:
         out: the run folder. config: the recipe's config (:class:`RunConfig`).
-        resume: continue the run in ``out`` (:func:`prepare_run` checks the config).
+        resume: continue the run in ``out`` (:func:`prepare_run` checks the config). A folder
+            without a checkpoint starts from the beginning, ``resume`` or not: read
+            :attr:`resume` (whether a checkpoint is continued) after construction.
         what: the algorithm's name in messages.
         on_checkpoint: called with ``out`` before each checkpoint is written, to save what the
             checkpoint file does not hold (SAC's replay buffer).
@@ -124,11 +164,13 @@ class RunFolder:
 
     def __init__(self, out: str | Path, config: RunConfig, resume: bool, what: str = "ReSkill",
                  on_checkpoint: Callable[[Path], None] | None = None) -> None:
-        self.out, self.config, self.resume, self.what = Path(out), config, resume, what
+        self.out, self.config, self.what = Path(out), config, what
         self.on_checkpoint = on_checkpoint
-        prepare_run(self.out, config, resume, what)
+        check_task_overrides(config)
+        self.resume = prepare_run(self.out, config, resume, what)
         self.progress: dict[str, Any] = {"env_steps": 0, "updates": 0, "wall_time_s": 0.0, "evaluations": [], "next_eval": 0,
-                                         "next_checkpoint": config.checkpoint_every, "commit": source_commit()}
+                                         "next_checkpoint": config.checkpoint_every, "commit": source_commit(),
+                                         "unstable_episodes": 0}
         self.log: RunLogger | None = None
         self._started = time.perf_counter()
 
@@ -150,14 +192,25 @@ class RunFolder:
         return self.config.seed + (self.progress["env_steps"] if self.resume else 0)
 
     def open_log(self, backend: str, exp_name: str) -> RunLogger:
-        """TorchRL's logger and ``metrics.csv``, the rows past the checkpoint dropped (a killed run's)."""
+        """TorchRL's logger and ``metrics.csv``, the rows and scalars past the checkpoint dropped (a
+        killed run's; all of them when starting from the beginning)."""
         self.log = RunLogger(self.out, backend, exp_name=exp_name)
-        self.log.trim("env_steps", self.progress["env_steps"])
+        self.log.trim("env_steps", self.progress["env_steps"] if self.resume else -1)
         return self.log
 
     def start_clock(self) -> None:
         """Count wall time from now, on top of the time the run had taken before a resume."""
         self._started = time.perf_counter() - self.progress["wall_time_s"]
+
+    def count_unstable(self, data) -> int:
+        """The episodes of the collected ``data`` that a simulator blow-up cut short
+        (``("next", "sim_unstable")``, which the task and skill envs report), added to
+        ``progress["unstable_episodes"]`` (the summary's count); returns them, for
+        ``train/unstable_episodes``."""
+        flags = data.get(("next", keys.UNSTABLE), None)
+        unstable = int(flags.sum()) if flags is not None else 0
+        self.progress["unstable_episodes"] = self.progress.get("unstable_episodes", 0) + unstable
+        return unstable
 
     def tick(self, updated: bool = True) -> None:
         """One batch done: count the wall time, and the update if ``updated``."""
@@ -194,7 +247,8 @@ class RunFolder:
                extra_row: Callable[[], dict[str, float]] | None = None, **summary: Any) -> dict[str, Any]:
         """Evaluate at the last step unless done there, checkpoint, close the log and write
         ``summary.json``: ``task``, ``env_steps``, ``final_success_rate``, ``best_success_rate``,
-        ``wall_time_s``, ``updates``, then ``summary``'s entries (``seed``, ...) and ``commit``."""
+        ``wall_time_s``, ``updates``, then ``summary``'s entries (``seed``, ...), ``commit`` and
+        ``unstable_episodes`` (episodes cut by a simulator blow-up, :meth:`count_unstable`)."""
         progress = self.progress
         if progress["evaluations"][-1]["env_steps"] != progress["env_steps"]:
             self.evaluate_if_due(evaluate, extra_row, force=True)
@@ -204,6 +258,7 @@ class RunFolder:
         rates = [row["success_rate"] for row in progress["evaluations"]]
         result = {"task": self.config.task, "env_steps": progress["env_steps"], "final_success_rate": rates[-1],
                   "best_success_rate": max(rates), "wall_time_s": round(progress["wall_time_s"], 2),
-                  "updates": progress["updates"], **summary, "commit": progress.get("commit")}
-        (self.out / SUMMARY).write_text(json.dumps(result, indent=2))
+                  "updates": progress["updates"], **summary, "commit": progress.get("commit"),
+                  "unstable_episodes": progress.get("unstable_episodes", 0)}
+        write_json_atomic(self.out / SUMMARY, result)
         return result
