@@ -308,6 +308,18 @@ def test_rendered_frame_is_not_constant(env_id):
     assert frame.std() > 10
 
 
+@pytest.mark.parametrize("env_id", ["reskill/SlipperyPush-v0", "reskill/TableCleanup-v0"])
+def test_frames_show_the_block_and_goal_from_close_by(env_id):
+    # the red block and the red goal marker: gymnasium-robotics' default camera (2.5 m away,
+    # the whole robot in view) showed the Slippery Push pair as 37 red pixels at 320 px
+    env = gym.make(env_id, render_mode="rgb_array", width=320, height=320)
+    env.reset(seed=0)
+    frame = env.render().astype(int)
+    env.close()
+    red = (frame[..., 0] > 120) & (frame[..., 1] < 60) & (frame[..., 2] < 60)
+    assert red.sum() > 150
+
+
 def test_make_env_from_pixels():
     env = make_env("reskill/SlipperyPush-v0", seed=0, from_pixels=True)
     td = env.rollout(2)

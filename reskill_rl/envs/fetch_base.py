@@ -16,13 +16,17 @@ from typing import Any, ClassVar
 import mujoco
 import numpy as np
 from gymnasium_robotics.envs.fetch import MujocoFetchEnv
-from gymnasium_robotics.envs.fetch.fetch_env import DEFAULT_CAMERA_CONFIG
 from gymnasium_robotics.utils import rotations
 
 from reskill_rl import keys
 from reskill_rl.envs.layout import BLOCK_LAYOUT, StateLayout
 from reskill_rl.envs.params import Param, resolve
 from reskill_rl.envs.scene import fetch_asset_path
+
+TABLE_CAMERA = {"distance": 1.1, "azimuth": 180.0, "elevation": -40.0, "lookat": np.array([1.3, 0.75, 0.42])}
+"""The free camera of ``render()``: from the far side of the table, close enough that a 5 cm block
+is about 25 px wide in a 480 px frame (gymnasium-robotics' Fetch default, 2.5 m away with the whole
+robot in view, left it a few pixels wide)."""
 
 FINGER_JOINTS = ("robot0:r_gripper_finger_joint", "robot0:l_gripper_finger_joint")
 FINGER_GEOMS = ("robot0:r_gripper_finger_link", "robot0:l_gripper_finger_link")
@@ -55,6 +59,8 @@ class FetchTaskEnv(MujocoFetchEnv):
     params: ClassVar[dict[str, Param]] = {
         "n_substeps": Param(20, 1, 200, integer=True, doc="MuJoCo steps of 2 ms per env step"),
     }
+    camera: ClassVar[dict[str, Any]] = TABLE_CAMERA
+    """``render()``'s free camera (MuJoCo ``distance`` m, ``azimuth``/``elevation`` deg, ``lookat``)."""
     extra_joints: ClassVar[dict[str, list[float]]] = {}
     """Initial qpos of the scene's free joints besides the block's (name -> 7 values)."""
 
@@ -85,7 +91,7 @@ class FetchTaskEnv(MujocoFetchEnv):
             render_mode=render_mode,
             width=width,
             height=height,
-            default_camera_config=DEFAULT_CAMERA_CONFIG,
+            default_camera_config=self.camera,
         )
 
     # ---- scene -------------------------------------------------------------------------------

@@ -11,7 +11,6 @@ from typing import ClassVar
 
 import mujoco
 import numpy as np
-from gymnasium_robotics.envs.fetch.fetch_env import DEFAULT_CAMERA_CONFIG
 
 from reskill_rl.envs import procedural
 from reskill_rl.envs.fetch_base import FetchTaskEnv
@@ -282,6 +281,8 @@ class HookEnv(FetchTaskEnv):
     horizon = 100
     params = {**FetchTaskEnv.params, "distance_threshold": success_radius(0.05, "success radius (m), in xy")}
     hook = Hook()
+    camera = {"distance": 1.5, "azimuth": 180.0, "elevation": -45.0, "lookat": np.array([1.5, 0.6, 0.42])}
+    """Wider than the block tasks': the hook, the object and the goal span 0.8 m of the table."""
     GOAL_XY = (1.65, 0.75)
     extra_joints = {"hook:joint": [1.35, 0.35, TABLE_TOP_Z + 0.015, 1.0, 0.0, 0.0, 0.0]}
 
@@ -384,7 +385,7 @@ class ComplexHookEnv(HookEnv):
             from gymnasium.envs.mujoco.mujoco_rendering import MujocoRenderer
 
             self.mujoco_renderer.close()
-            self.mujoco_renderer = MujocoRenderer(self.model, self.data, DEFAULT_CAMERA_CONFIG, self.width, self.height)
+            self.mujoco_renderer = MujocoRenderer(self.model, self.data, self.camera, self.width, self.height)
         return super()._reset_sim()
 
     def _object_rest_z(self) -> float:

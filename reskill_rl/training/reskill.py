@@ -138,7 +138,7 @@ def evaluate(env: SkillEnv, policy: ReSkillPolicy, episodes: int, seed: int) -> 
 
 
 @torch.no_grad()
-def record_episode(agent: Agent, skill_model: SkillModel, config: ReSkillConfig, seed: int, frame_size: int = 240):
+def record_episode(agent: Agent, skill_model: SkillModel, config: ReSkillConfig, seed: int, frame_size: int = 320):
     """Frames (uint8 ``[frame_size, frame_size, 3]``) of one deterministic episode seeded ``seed``,
     and whether it succeeded."""
     env = make_skill_env(config, skill_model, agent.residual, seed, num_envs=1, record_frames=True, frame_size=frame_size)
