@@ -143,6 +143,18 @@ class ResidualPolicy(nn.Module):
         return delta, log_prob
 
 
+    def act(
+        self, state: Tensor, z: Tensor, decoded_action: Tensor, weight: float, deterministic: bool, noise: Tensor | None
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+        """One inner step of a skill: ``(action, delta, log_prob, noise)``, where ``action =
+        clip(a'_t + w * delta_t, -1, 1) [..., A]``, ``delta`` and ``log_prob`` as :meth:`sample`
+        gives them, and ``noise`` the step's draw (``None`` when ``deterministic``), to pass back
+        as ``noise`` for the next step of the same skill (:meth:`next_noise`)."""
+        noise = None if deterministic else self.next_noise(noise, decoded_action)
+        delta, log_prob = self.sample(state, z, decoded_action, deterministic, noise)
+        return (decoded_action + weight * delta).clamp(-1.0, 1.0), delta, log_prob, noise
+
+
 def gaussian_actor(module: nn.Module, in_keys: Sequence[str], action_key: str, log_prob_key: str) -> ProbabilisticActor:
     """``in_keys -> action_key ~ IndependentNormal(loc, scale)`` with ``log_prob_key``, where
     ``module(*in_keys)`` returns ``(loc, scale)`` (a :class:`GaussianHead` or a :class:`ResidualPolicy`)."""

@@ -210,9 +210,7 @@ class SkillEnv(EnvBase):
         noise = None
         for _ in range(h_max):
             if residual is not None:
-                noise = None if deterministic else residual.next_noise(noise, decoded)
-                delta, log_prob = residual.sample(state, z, decoded, deterministic, noise)
-                action = (decoded + weight * delta).clamp(-1.0, 1.0)
+                action, delta, log_prob, noise = residual.act(state, z, decoded, weight, deterministic, noise)
                 deltas.append(delta)
                 log_probs.append(log_prob)
             else:
