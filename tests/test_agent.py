@@ -1,16 +1,19 @@
 """The ReSkill agent: skill env, gate, the two batches, weight sync, resume, and learning."""
 
+import functools
 import json
 import math
 
 import pytest
 import torch
+from torchrl.collectors import MultiSyncCollector
 from torchrl.envs.utils import ExplorationType, check_env_specs, set_exploration_type
 
 from reskill_rl import keys
 from reskill_rl.agent.batches import high_level_batch, low_level_batch, valid_steps
 from reskill_rl.agent.gate import ResidualGate
 from reskill_rl.agent.skill_env import SkillEnv
+from reskill_rl.agent.skill_transform import skill_transform_env
 from reskill_rl.shipped import load_shipped_skills
 from reskill_rl.training.reskill import Agent, make_collector, read_checkpoint, train_reskill
 from reskill_rl.training.reskill_config import ReSkillConfig
@@ -165,10 +168,16 @@ def test_both_batches_have_the_documented_keys_and_shapes(block_skills):
     torch.testing.assert_close(ll["next", "reward"].sum(), hl["next", "reward"].sum())
 
 
-def test_residual_weights_reach_the_collector_workers(block_skills):
+@pytest.mark.parametrize("path", ["skill_env", "skill_transform"])
+def test_residual_weights_reach_the_collector_workers(block_skills, path):
     config = tiny_config(workers=2, skills_per_batch=8)
     agent = Agent(block_skills, config)
-    collector = make_collector(config, block_skills, agent, total_skills=24)
+    if path == "skill_env":
+        collector = make_collector(config, block_skills, agent, total_skills=24)
+    else:  # the workers' envs hold no residual of their own: they must read the synced policy's
+        factory = functools.partial(skill_transform_env, PUSH, block_skills, None, seed=0, horizon=50)
+        collector = MultiSyncCollector([factory] * 2, agent.policy, frames_per_batch=8, total_frames=24,
+                                       auto_register_policy_transforms=False)
     batches = iter(collector)
     try:
         before = next(batches)["next", keys.INNER, keys.RESIDUAL]

@@ -8,6 +8,7 @@ from reskill_rl.agent.gate import ResidualGate
 from reskill_rl.agent.networks import GaussianHead, ResidualPolicy, StateMLP, high_level_actor, residual_actor
 from reskill_rl.agent.policy import ReSkillPolicy
 from reskill_rl.agent.skill_env import SkillEnv
+from reskill_rl.agent.skill_transform import SkillTransform, skill_transform_env
 
 __all__ = [
     "GaussianHead",
@@ -15,11 +16,13 @@ __all__ = [
     "ResidualGate",
     "ResidualPolicy",
     "SkillEnv",
+    "SkillTransform",
     "StateMLP",
     "finished_episodes",
     "high_level_actor",
     "high_level_batch",
     "low_level_batch",
     "residual_actor",
+    "skill_transform_env",
     "valid_steps",
 ]

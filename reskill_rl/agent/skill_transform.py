@@ -41,15 +41,17 @@ or use collector workers.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
-from torchrl.envs import Transform
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import Transform, TransformedEnv
 from torchrl.envs.utils import ExplorationType, exploration_type
 
 from reskill_rl import keys
 from reskill_rl.agent.networks import ResidualPolicy
+from reskill_rl.envs import make_env
 from reskill_rl.modules import SkillModel, check_state_size
 
 _DETERMINISTIC = (ExplorationType.DETERMINISTIC, ExplorationType.MODE, ExplorationType.MEAN)
@@ -304,3 +306,19 @@ def _read_flag(tensordict: TensorDictBase, key: str, batch: torch.Size) -> torch
     if value is None:
         return torch.zeros((*batch, 1), dtype=torch.bool, device=tensordict.device)
     return value.reshape(*batch, 1).bool()
+
+
+def skill_transform_env(
+    env_id: str,
+    skill_model: SkillModel,
+    residual: ResidualPolicy | None = None,
+    *,
+    seed: int | None = None,
+    use_prior: bool = True,
+    **overrides: Any,
+) -> TransformedEnv:
+    """:func:`reskill_rl.envs.make_env` with a :class:`SkillTransform` appended: a registered task's
+    skill env on the general path (``overrides`` as for ``make_env``). A module-level function, so
+    ``functools.partial(skill_transform_env, ...)`` can be a collector worker's env factory."""
+    return make_env(env_id, seed=seed, **overrides).append_transform(
+        SkillTransform(skill_model, residual, use_prior=use_prior))

@@ -1,0 +1,112 @@
+"""SkillTransform (skills on any TorchRL env) and SkillEnv over any gymnasium env."""
+
+import functools
+
+import pytest
+import torch
+from torchrl.collectors import Collector
+from torchrl.envs import SerialEnv, TransformedEnv
+from torchrl.envs.utils import check_env_specs
+
+from reskill_rl import keys
+from reskill_rl.agent.batches import high_level_batch, low_level_batch, valid_steps
+from reskill_rl.agent.skill_env import SkillEnv
+from reskill_rl.agent.skill_transform import SkillTransform, skill_transform_env
+from reskill_rl.envs import make_env
+from reskill_rl.shipped import load_shipped_skills
+from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
+from reskill_rl.training.reskill import Agent
+from reskill_rl.training.reskill_config import ReSkillConfig
+
+PUSH = "reskill/SlipperyPush-v0"
+
+
+@pytest.fixture(scope="module")
+def block_skills():
+    return load_shipped_skills("block")[0]
+
+
+def agent_for(model, **overrides):
+    return Agent(model, ReSkillConfig.for_task("slippery_push", **overrides))
+
+
+def run_skills(env, gs, **reset_kwargs):
+    """Step ``env`` through the skills ``gs [K, Z]`` (the same for every sub-env), resetting after a
+    done skill; the ``K`` stacked transitions."""
+    torch.manual_seed(0)  # the residual's draws
+    td, steps = env.reset(**reset_kwargs), []
+    for g in gs:
+        td.set(keys.HL_ACTION, g.expand(*env.batch_size, -1).clone())
+        td = env.step(td)
+        steps.append(td.clone())
+        td = env.step_mdp(td)
+        if td["done"].any():
+            td = env.reset()
+    return torch.stack(steps)
+
+
+def test_the_transform_repeats_skill_env_on_the_same_seeds_and_actions(block_skills):
+    residual = agent_for(block_skills, gate_center=0.0).residual  # w ~ 1: the residual acts
+    gs = torch.randn(5, block_skills.z_dim, generator=torch.Generator().manual_seed(1))
+    # horizon 15: the second skill ends with the episode after 5 steps
+    transform = run_skills(skill_transform_env(PUSH, block_skills, residual, horizon=15), gs, seed=0)
+    fast = run_skills(SkillEnv(PUSH, block_skills, residual, num_envs=1, seed=0, horizon=15), gs)[:, 0]
+    assert transform["next", keys.SKILL_LEN].flatten().tolist() == [10, 5, 10, 5, 10]
+    inner, fast_inner = transform["next", keys.INNER], fast["next", keys.INNER]
+    assert inner.batch_size == fast_inner.batch_size == torch.Size([5, 10])
+    assert set(inner.keys()) == set(fast_inner.keys())
+    for key in inner.keys():
+        torch.testing.assert_close(inner[key], fast_inner[key], msg=key)
+    for key in ("reward", "done", "terminated", "truncated", keys.STATE, keys.SKILL_LEN, keys.SUCCESS,
+                keys.EPISODE_REWARD):
+        torch.testing.assert_close(transform["next", key], fast["next", key], msg=key)
+
+
+def test_the_transformed_env_passes_check_env_specs_and_skips_ended_sub_envs(block_skills):
+    check_env_specs(skill_transform_env(PUSH, block_skills, agent_for(block_skills).residual, seed=0))
+    # two sub-envs whose episodes end at different inner steps of the same skill
+    factories = [functools.partial(make_env, PUSH, horizon=h) for h in (13, 15)]
+    env = TransformedEnv(SerialEnv(2, factories), SkillTransform(block_skills))
+    check_env_specs(env)
+    rollout = env.rollout(4, break_when_any_done=False)
+    assert rollout["next", keys.SKILL_LEN].squeeze(-1).tolist() == [[10, 3, 10, 3], [10, 5, 10, 5]]
+    assert rollout["next", "done"].squeeze(-1).tolist() == [[False, True, False, True]] * 2
+    assert rollout["next", keys.STEP_COUNT].squeeze(-1).tolist() == [[10, 13, 10, 13], [10, 15, 10, 15]]
+    inner = rollout["next", keys.INNER]
+    assert inner[keys.VALID][:, 1].squeeze(-1).sum(-1).tolist() == [3, 5]
+    assert inner["done"][0, 1, 2:].all() and not inner["done"][1, 1, :4].any()
+    last = rollout["next", keys.SKILL_LEN][:, 1, 0].long() - 1
+    torch.testing.assert_close(rollout["next", keys.STATE][:, 1], inner[keys.NEXT_STATE][[0, 1], 1, last])
+
+
+def test_a_state_of_the_wrong_size_or_a_missing_state_is_a_clear_error(block_skills):
+    with pytest.raises(ValueError, match=r"states of size 22, but the env's 'state' gives states of size 43"):
+        make_env("reskill/ComplexHook-v0").append_transform(SkillTransform(block_skills)).reset()
+    with pytest.raises(KeyError, match="'skill_state'"):
+        make_env(PUSH).append_transform(SkillTransform(block_skills, state_key="skill_state")).reset()
+
+
+def test_a_ppo_update_runs_on_batches_from_the_transform_path(block_skills):
+    torch.manual_seed(0)
+    config = ReSkillConfig.for_task("slippery_push", gate_center=0.0, env={"horizon": 20})
+    agent = Agent(block_skills, config)
+    collector = Collector(skill_transform_env(PUSH, block_skills, agent.residual, seed=0, horizon=20), agent.policy,
+                          frames_per_batch=6, total_frames=6, auto_register_policy_transforms=False)
+    data = next(iter(collector)).unsqueeze(0)  # [1 env, 6 skills]
+    collector.shutdown()
+    for level, batch, action, log_prob, actor, critic, steps in (
+        ("hl", high_level_batch(data), keys.HL_ACTION, keys.HL_ACTION_LOG_PROB, agent.hl_actor, agent.hl_critic,
+         ("next", keys.SKILL_LEN)),
+        ("ll", low_level_batch(data), keys.RESIDUAL, keys.RESIDUAL_LOG_PROB, agent.ll_actor, agent.ll_critic, None),
+    ):
+        cfg = getattr(config, level)
+        loss, gae = make_loss(actor, critic, cfg, action, log_prob, steps)
+        with torch.no_grad():
+            gae(batch)
+        if level == "ll":
+            batch = valid_steps(batch)
+            assert batch.batch_size == torch.Size([60])
+        before = [p.clone() for p in actor.parameters()]
+        out = ppo_update(loss, make_optimizer(actor, critic, cfg), batch, cfg)
+        assert all(torch.isfinite(torch.tensor(v)) for v in out.values())
+        assert any((p - b).abs().sum() > 0 for p, b in zip(actor.parameters(), before)), level
