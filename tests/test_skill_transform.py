@@ -110,3 +110,31 @@ def test_a_ppo_update_runs_on_batches_from_the_transform_path(block_skills):
         out = ppo_update(loss, make_optimizer(actor, critic, cfg), batch, cfg)
         assert all(torch.isfinite(torch.tensor(v)) for v in out.values())
         assert any((p - b).abs().sum() > 0 for p, b in zip(actor.parameters(), before)), level
+
+
+def test_skill_env_over_any_gymnasium_env_with_a_state_function(block_skills):
+    import gymnasium as gym
+    import gymnasium_robotics
+
+    from reskill_rl.envs.layout import fetch_block_state
+
+    gym.register_envs(gymnasium_robotics)
+    env = SkillEnv("FetchPush-v4", block_skills, state_fn=fetch_block_state, num_envs=2, seed=0)
+    check_env_specs(env)
+    rollout = env.rollout(5)
+    assert env.episode_steps == 50 and rollout["next", "done"][:, -1].all()  # FetchPush's own 50-step limit
+    assert rollout["next", keys.INNER, keys.STATE].shape == (2, 5, 10, 22)
+    factory = functools.partial(gym.make, "FetchPush-v4")  # a factory works as an id does
+    assert SkillEnv(factory, block_skills, state_fn=fetch_block_state).state_dim == 22
+    with pytest.raises(ValueError, match=r"states of size 22, but FetchPush-v4 gives states of size 28"):
+        SkillEnv("FetchPush-v4", block_skills)  # the default state: observation [25] + desired_goal [3]
+
+
+def test_the_fetch_push_example_in_the_docs_runs(capsys):
+    from pathlib import Path
+
+    text = (Path(__file__).parents[1] / "docs" / "skills_anywhere.md").read_text()
+    example = text.split("```python\n", 1)[1].split("```", 1)[0]
+    exec(compile(example, "docs/skills_anywhere.md", "exec"), {})
+    printed = capsys.readouterr().out
+    assert "torch.Size([5, 10, 4])" in printed and "tensor([10, 20, 30, 40, 50])" in printed

@@ -28,6 +28,7 @@ ended inside a skill have ``valid = False``, zero reward and ``done = True``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -49,32 +50,48 @@ _BOOL_KEYS = (keys.VALID, "done", "terminated", "truncated", keys.SUCCESS)
 
 
 class SkillEnv(EnvBase):
-    """``num_envs`` copies of a reskill task, stepped one skill at a time.
+    """``num_envs`` copies of a gymnasium env (a reskill task by default), stepped one skill at a time.
 
     Args:
-        env_id: a registered task id, e.g. ``"reskill/SlipperyPush-v0"``.
-        skill_model: a trained :class:`~reskill_rl.modules.SkillModel` of the task's state size;
+        env: a registered task id, e.g. ``"reskill/SlipperyPush-v0"``; or any gymnasium env id
+            (``gymnasium.make(env, **overrides)``), or a factory called as ``gymnasium.make``
+            would be (``env(**overrides)``, plus ``render_mode``/``width``/``height`` when recording
+            frames) that returns a gymnasium env.
+        skill_model: a trained :class:`~reskill_rl.modules.SkillModel` of the env's state size;
             it is put in eval mode and frozen.
         residual: the low-level policy; ``None`` executes the decoded actions unchanged. When the
             env is registered with a collector whose policy has a ``residual`` attribute (see
             :class:`~reskill_rl.agent.policy.ReSkillPolicy`), that one is used, so a worker
             always runs the weights the collector last synced. ``w`` is read from its
             :class:`~reskill_rl.agent.gate.ResidualGate` once per skill.
+        state_fn: the skill model's state ``[S]`` (float32 numpy) from a gymnasium observation;
+            default :func:`flat_state`, this project's layout (``observation`` then
+            ``desired_goal``, :mod:`reskill_rl.envs.layout`). Its size is checked against the
+            skill model's on an observation sampled from the env's observation space.
         num_envs: sub-envs, stepped in turn in this process; decoder and residual run batched.
         use_prior: ``False`` takes the action ``g`` as the skill latent ``z`` itself, without the
             flow (the "ReSkill, no prior" ablation: the high level explores the latent space).
         seed: sub-env ``i`` is reset with ``seed + i`` the first time, then draws from its own RNG.
         record_frames: render sub-env 0 after every inner step into :attr:`frames` (uint8
             ``[frame_size, frame_size, 3]``).
-        **overrides: ``horizon`` and the task's parameters, as for :func:`reskill_rl.envs.make_env`.
+        **overrides: ``horizon`` (the episode length: gymnasium's ``max_episode_steps``) and, for a
+            registered task, its parameters, as for :func:`reskill_rl.envs.make_env`; for other
+            envs, keyword arguments of ``gymnasium.make`` or of the factory.
+
+    Raises:
+        ValueError: the state ``state_fn`` gives or the env's action is not of the skill model's
+            size (the message names both sizes), or a task parameter is out of its range.
+
+    :attr:`episode_steps` is the episode length (``None`` when the env declares none).
     """
 
     def __init__(
         self,
-        env_id: str,
+        env: str | Callable[..., gym.Env],
         skill_model: SkillModel,
         residual: ResidualPolicy | None = None,
         *,
+        state_fn: Callable[[dict[str, np.ndarray]], np.ndarray] | None = None,
         num_envs: int = 1,
         use_prior: bool = True,
         seed: int | None = None,
@@ -86,24 +103,41 @@ class SkillEnv(EnvBase):
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
         super().__init__(batch_size=torch.Size([num_envs]), device="cpu")
         register_envs()
-        task = env_class(env_id)
+        name = env if isinstance(env, str) else getattr(env, "__name__", repr(env))
         horizon = overrides.pop("horizon", None)
-        horizon = TASKS[env_id][1] if horizon is None else HORIZON.validate("horizon", horizon)
-        resolve(task.params, overrides, env_id)
-        check_state_size(skill_model, task.layout.state_dim, env_id)
-        self.env_id, self.episode_steps, self.num_envs = env_id, horizon, num_envs
+        if horizon is not None:
+            horizon = HORIZON.validate("horizon", horizon)
+        task = env_class(env) if isinstance(env, str) and env in TASKS else None
+        if task is not None:
+            horizon = TASKS[env][1] if horizon is None else horizon
+            resolve(task.params, overrides, env)
+        if horizon is not None:
+            overrides["max_episode_steps"] = horizon
+        self._state_fn = flat_state if state_fn is None else state_fn
+        source = name if state_fn is None else f"{name} through {getattr(state_fn, '__name__', 'its state_fn')}"
+        if task is not None and state_fn is None:  # known before any env is made
+            check_state_size(skill_model, task.layout.state_dim, source)
+        render = dict(render_mode="rgb_array", width=frame_size, height=frame_size) if record_frames else {}
+        if isinstance(env, str):
+            self.envs = [gym.make(env, disable_env_checker=True, **render, **overrides) for _ in range(num_envs)]
+        else:
+            self.envs = [env(**render, **overrides) for _ in range(num_envs)]
+        state_dim = len(np.asarray(self._state_fn(self.envs[0].observation_space.sample())).reshape(-1))
+        check_state_size(skill_model, state_dim, source)
+        action_shape = tuple(getattr(self.envs[0].action_space, "shape", None) or ())
+        if action_shape != (int(skill_model.action_dim),):
+            raise ValueError(f"skill model decodes actions of size {skill_model.action_dim}, but {name} takes actions "
+                             f"of shape {action_shape}")
+        spec = self.envs[0].spec
+        self.env_id, self.num_envs = name, num_envs
+        self.episode_steps = horizon if horizon is not None else getattr(spec, "max_episode_steps", None)
         self.skill_model = skill_model.eval().requires_grad_(False)
         self.horizon = int(skill_model.horizon)
-        self.state_dim, self.z_dim, self.action_dim = task.layout.state_dim, skill_model.z_dim, skill_model.action_dim
+        self.state_dim, self.z_dim, self.action_dim = state_dim, skill_model.z_dim, skill_model.action_dim
         self._own_residual = residual
         self.use_prior = bool(use_prior)
         self.record_frames = record_frames
         self.frames: list[np.ndarray] = []
-        render = dict(render_mode="rgb_array", width=frame_size, height=frame_size) if record_frames else {}
-        self.envs = [
-            gym.make(env_id, max_episode_steps=horizon, disable_env_checker=True, **render, **overrides)
-            for _ in range(num_envs)
-        ]
         self.env_steps = 0
         """Inner env steps taken by this env since it was made (all sub-envs)."""
         self._seed = seed
@@ -174,7 +208,7 @@ class SkillEnv(EnvBase):
                 seed = int(self._seed) + i
             self._seeded[i] = True
             obs, _ = self.envs[i].reset(seed=seed)
-            self._state[i] = torch.from_numpy(flat_state(obs))
+            self._state[i] = torch.from_numpy(self._state_fn(obs))
             self._episode_reward[i] = 0.0
             if i == 0 and self.record_frames:
                 self.frames.append(self.envs[0].render())
@@ -220,7 +254,7 @@ class SkillEnv(EnvBase):
             flags_np = np.zeros((n, 3), dtype=bool)  # terminated, truncated, success
             for i in np.flatnonzero(alive):
                 obs, reward, terminated, truncated, info = self.envs[i].step(action_np[i])
-                next_state_np[i] = flat_state(obs)
+                next_state_np[i] = self._state_fn(obs)
                 reward_np[i] = reward
                 flags_np[i] = terminated, truncated, bool(info.get(keys.SUCCESS, False))
                 unstable[i] |= bool(info.get(keys.UNSTABLE, False))

@@ -25,9 +25,10 @@ On the same seeds and actions it gives the same inner actions, rewards and done 
 Cost: every inner step is a full TorchRL step of the parent (its ``inv`` and ``_step``
 transforms, spec-shaped TensorDicts, ``step_mdp``), where ``SkillEnv`` steps gymnasium with
 numpy arrays and writes one TensorDict per skill. ``reskill bench`` (stage ``skill_env``, row
-``skill_transform``) measures both on one env; on this project's 2-core machine the transform
-ran at about a third of ``SkillEnv``'s env-step rate. Use it for envs that are not gymnasium
-envs, or whose state needs TorchRL transforms; use ``SkillEnv`` for gymnasium envs.
+``skill_env[skill_transform]``) measures both on one env: on this project's 2-core machine the
+transform ran 448 env steps/s against ``SkillEnv``'s 674 (ratio 0.65; 917 for ``SkillEnv`` with 8
+envs), ``docs/skills_anywhere.md``. Use it for envs that are not gymnasium envs, or whose state
+needs TorchRL transforms; use ``SkillEnv`` for gymnasium envs.
 
 Collectors: like ``SkillEnv``, the transform runs the residual of the registered collector's
 policy (``collector.policy.residual``, see :class:`~reskill_rl.agent.policy.ReSkillPolicy`) when

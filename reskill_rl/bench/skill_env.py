@@ -4,6 +4,9 @@ Two baselines, both measured in the same rounds: the raw step with random action
 ``env_raw``), and the raw step replaying exactly the actions the skill env executed. Skills push
 the block and make contacts, so the simulator itself is slower on them than on random actions;
 only the second ratio isolates the cost of the decoder, the residual and the bookkeeping.
+
+Row ``skill_env[skill_transform]``: the general path, :class:`~reskill_rl.agent.skill_transform.SkillTransform`
+over ``make_env`` (one env), against ``SkillEnv`` on one env (its ``ratio``), in alternating rounds.
 """
 
 from __future__ import annotations
@@ -82,10 +85,35 @@ def bench_skill_env(budget_s: float, min_rounds: int = 3, num_envs: tuple[int, .
     """Rows ``skill_env`` (the first of ``num_envs``) and ``skill_env[num_envs=n]`` (the others),
     each given an equal share of ``budget_s``."""
     rows = {}
+    share = budget_s / (len(num_envs) + 1)
     for index, n in enumerate(num_envs):
         name = "skill_env" if index == 0 else f"skill_env[num_envs={n}]"
-        rows[name] = measure_skill_env(budget_s / len(num_envs), n, min_rounds)
+        rows[name] = measure_skill_env(share, n, min_rounds)
+    rows["skill_env[skill_transform]"] = measure_skill_transform(share, min_rounds)
     return rows
+
+
+def measure_skill_transform(budget_s: float, min_rounds: int = 3) -> dict:
+    """Rollouts of random ``g`` on ``SkillTransform`` over ``make_env(TASK)`` and on a one-env
+    ``SkillEnv`` (the same skill model and residual), alternating, counted in inner env steps."""
+    from reskill_rl.agent.skill_transform import skill_transform_env
+
+    fast = make_skill_env(1)
+    general = skill_transform_env(TASK, fast.skill_model, fast.residual, seed=SEED)
+    skills = max(1, CHUNK_STEPS // fast.horizon)
+
+    def rollout(env) -> tuple[int, float]:
+        td, seconds = timed(lambda: env.rollout(skills, break_when_any_done=False))
+        return int(td["next", keys.SKILL_LEN].sum()), seconds
+
+    rollout(general), rollout(fast)  # warm-up
+    subject, baseline = Rates(), Rates()
+    for _ in rounds(budget_s, min_rounds):
+        subject.add(*rollout(general))
+        baseline.add(*rollout(fast))
+    general.close()
+    fast.close()
+    return result_row(subject, baseline, "SkillEnv (1 env)", num_envs=1, skills_per_chunk=skills)
 
 
 def measure_skill_env(budget_s: float, num_envs: int, min_rounds: int = 3) -> dict:

@@ -33,6 +33,13 @@ Hook tasks (40-d observation + 3-d goal = 43-d state): the same first 19 entries
 ``goal``                40:43    ``desired_goal``
 ======================  =======  ==============================================
 
+gymnasium-robotics' own Fetch tasks (e.g. ``FetchPush-v4``) have a 25-d ``observation``: ``grip_pos``
+(0:3), ``object_pos`` (3:6), ``object_rel_pos`` (6:9), ``gripper_state`` (9:11, the finger joints),
+``object_rot`` (11:14), ``object_velp`` (14:17, already minus the gripper's), ``object_velr`` (17:20),
+``grip_velp`` (20:23), ``gripper_vel`` (23:25), velocities per env step as here. Its entries
+:data:`FETCH_BLOCK_OBSERVATION` are the block observation, in this layout's order (``object_rot``
+and ``object_velr`` are dropped); :func:`fetch_block_state` builds the 22-d block state from it.
+
 The reference implementation's block state is 25-d: these 22 entries plus three zeros it kept as a
 dummy second goal; they carry no information and are dropped here.
 """
@@ -40,6 +47,8 @@ dummy second goal; they carry no information and are dropped here.
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+import numpy as np
 
 _ROBOT_AND_OBJECT = (
     ("grip_pos", 3),
@@ -103,3 +112,14 @@ class StateLayout:
 
 BLOCK_LAYOUT = StateLayout("block", _ROBOT_AND_OBJECT)
 HOOK_LAYOUT = StateLayout("hook", _ROBOT_AND_OBJECT + _HOOK_EXTRA)
+
+
+FETCH_BLOCK_OBSERVATION = (0, 1, 2, 9, 10, 20, 21, 22, 23, 24, 3, 4, 5, 6, 7, 8, 14, 15, 16)
+"""Indices of a gymnasium-robotics Fetch ``observation`` ``[25]`` giving the block layout's 19
+entries in order: grip_pos, fingers, grip_vel, finger_vel, object_pos, object_rel_pos, object_rel_vel."""
+
+
+def fetch_block_state(obs: dict[str, np.ndarray]) -> np.ndarray:
+    """The block state float32 ``[22]`` of a gymnasium-robotics Fetch observation dict: its
+    :data:`FETCH_BLOCK_OBSERVATION` entries followed by ``desired_goal``."""
+    return np.concatenate([obs["observation"][list(FETCH_BLOCK_OBSERVATION)], obs["desired_goal"]]).astype(np.float32)
