@@ -6,6 +6,8 @@ Fetch simulator step, and a skill makes ``H`` of them. Here the inner loop is pl
 numpy, batched over the ``num_envs`` gymnasium envs the env holds (one decoder and one residual
 pass per inner step for all of them), and one TensorDict is written per skill. TorchRL sees an
 ordinary batched env: collectors, ``rollout`` and ``check_env_specs`` work unchanged.
+That ``Transform``, for any TorchRL env, is :class:`~reskill_rl.agent.skill_transform.SkillTransform`
+(the general path; it writes the same transitions at about two thirds of this env's rate).
 
 One outer step, per sub-env (appendix A.0.2, B; Eq. 4):
 
