@@ -93,7 +93,10 @@ def _collect(args: argparse.Namespace) -> int:
         noise=_noise_from_args(args),
         controller_settings={"pick_place": pick_place} if pick_place else {},
     )
-    manifest = collect(config, args.out, workers=args.workers, resume=args.resume)
+    workers = args.workers
+    if workers is None and args.backend == "local":
+        workers = max(1, os.cpu_count() or 1)
+    manifest = collect(config, args.out, workers=workers, resume=args.resume, backend=args.backend, address=args.address)
     counts = manifest["counts"]
     print(f"wrote {args.out}: {counts['kept']} of {counts['attempted']} trajectories kept, {counts['steps']} steps")
     for name, c in counts["controllers"].items():
@@ -286,7 +289,15 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--controllers", required=True, help="comma-separated: push,pick_place or hook")
     collect.add_argument("--episodes", type=int, default=40_000)
     collect.add_argument("--out", required=True, help="dataset folder")
-    collect.add_argument("--workers", type=int, default=workers_default, help="worker processes (default: all cores)")
+    collect.add_argument("--workers", type=int, default=None,
+                         help="worker processes (default: all cores); with --backend ray, at most this many shards at a "
+                              "time (default: as many as the cluster runs)")
+    collect.add_argument("--backend", choices=("local", "ray"), default="local",
+                         help="local: processes on this machine; ray: one Ray task per shard, on a local Ray sized to "
+                              "this machine or the cluster at --address (docs/scaling.md); the same data either way")
+    collect.add_argument("--address", default=None,
+                         help="with --backend ray: an existing cluster (host:port of `ray start --head`, ray://host:10001 "
+                              "or auto; default $RAY_ADDRESS, else a local Ray)")
     collect.add_argument("--seed", type=int, default=0)
     collect.add_argument("--shard-size", type=int, default=200, help="episodes per shard, the unit of --resume")
     collect.add_argument("--skill-horizon", type=int, default=10, help="trajectories longer than this are kept")
