@@ -145,6 +145,12 @@ def _reskill_config(args: argparse.Namespace):
     from reskill_rl import recipes
 
     overrides = {}
+    if getattr(args, "collectors", None) is not None:
+        if args.workers is not None and args.workers != args.collectors:
+            raise ValueError("--collectors and --workers both set the number of collectors; give one")
+        args.workers = args.collectors
+    if getattr(args, "backend", None) == "ray":
+        overrides["backend"] = "ray"
     for name in ("env_steps", "seed", "skills", "workers"):
         value = getattr(args, name, None)
         if value is not None:
@@ -159,6 +165,13 @@ def _train(args: argparse.Namespace) -> int:
 
     from reskill_rl import recipes
 
+    if args.address is not None:
+        if args.backend != "ray" and not args.resume:
+            raise ValueError("--address names a Ray cluster: give it with --backend ray")
+        from reskill_rl.ray_backend import check_address
+
+        check_address(args.address)
+        os.environ["RAY_ADDRESS"] = args.address  # read by reskill_rl.ray_backend.connect
     if args.resume:
         config, out = recipes.config_from_run(args.resume, args.env_steps), args.resume
     else:
@@ -342,6 +355,12 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--env-steps", type=int, default=None, help="training budget in env steps (default: the recipe's)")
     train.add_argument("--seed", type=int, default=None)
     train.add_argument("--workers", type=int, default=None, help="collector processes (default 1)")
+    train.add_argument("--backend", choices=("local", "ray"), default=None,
+                       help="ray: the collectors are remote actors of TorchRL's RayCollector (ReSkill only; docs/scaling.md)")
+    train.add_argument("--collectors", type=int, default=None, help="number of collectors (the same as --workers)")
+    train.add_argument("--address", default=None,
+                       help="with --backend ray: an existing Ray cluster (host:port, ray://host:10001 or auto; "
+                            "default $RAY_ADDRESS, else a local Ray)")
     train.add_argument("--config", action="append", help="yaml overlay of ReSkillConfig fields (repeatable), "
                        "e.g. reskill_rl/recipes/reference.yaml for the reference code's PPO")
     train.add_argument("--no-residual", action="store_true", help='the "ReSkill, no residual" ablation')

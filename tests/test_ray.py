@@ -107,3 +107,59 @@ def test_unreachable_address_is_named_in_one_line(tmp_path, capsys):
     assert "is not host:port" in capsys.readouterr().err
     assert main(["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "4", "--out", str(tmp_path / "z"),
                  "--address", "127.0.0.1:9"]) == 2  # --address without --backend ray
+
+
+def tiny_ray_config(**changes):
+    from reskill_rl.training.reskill_config import ReSkillConfig
+
+    values = dict(env_steps=160, workers=2, num_envs=2, skills_per_batch=8, backend="ray", eval_every=80,
+                  eval_episodes=2, checkpoint_every=160, seed=3)
+    values.update(changes)
+    return ReSkillConfig.for_task("slippery_push", **values)
+
+
+def test_reskill_on_ray_writes_its_metrics(ray_local, tmp_path):
+    import csv
+
+    from reskill_rl.training.reskill import train_reskill
+
+    summary = train_reskill(tiny_ray_config(), tmp_path / "run", progress_bar=False)
+    assert summary["env_steps"] >= 160 and summary["backend"] == "ray" and summary["updates"] >= 2
+    rows = list(csv.DictReader(open(tmp_path / "run" / "metrics.csv")))
+    assert [int(row["env_steps"]) for row in rows][0] == 0 and int(rows[-1]["env_steps"]) == summary["env_steps"]
+    assert (tmp_path / "run" / "checkpoint.pt").is_file()
+
+
+def test_remote_workers_run_the_synced_residual(ray_local):
+    """The residual each remote worker's skill env calls (``env.residual``, read from the worker's
+    collector policy) gives the trainer's outputs, before and after a weight update."""
+    from reskill_rl.training.reskill import Agent, check_inputs, make_collector
+
+    torch.manual_seed(0)
+    config = tiny_ray_config()
+    skill_model = check_inputs(config)
+    agent = Agent(skill_model, config)
+    collector = make_collector(config, skill_model, agent, total_skills=16)
+    try:
+        generator = torch.Generator().manual_seed(0)
+        inputs = (torch.randn(5, skill_model.state_dim, generator=generator), torch.randn(5, skill_model.z_dim, generator=generator),
+                  torch.randn(5, skill_model.action_dim, generator=generator))
+
+        def outputs(residual):
+            with torch.no_grad():
+                return residual(*inputs)[0]
+
+        next(iter(collector))  # the workers have stepped their envs with the policy they were sent
+        before = [outputs(residual) for residual in collector.get_distant_attr("env.residual")]
+        for remote in before:
+            torch.testing.assert_close(remote, outputs(agent.residual))
+        with torch.no_grad():
+            for parameter in agent.residual.parameters():
+                parameter.add_(0.3)
+        collector.update_policy_weights_()
+        after = [outputs(residual) for residual in collector.get_distant_attr("env.residual")]
+        for old, new in zip(before, after):
+            assert not torch.allclose(old, new)
+            torch.testing.assert_close(new, outputs(agent.residual))
+    finally:
+        collector.shutdown()
