@@ -93,6 +93,11 @@ def test_missing_ray_is_named_in_one_line(monkeypatch, tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and 'pip install -e ".[ray]"' in err
     assert not (tmp_path / "x").exists()  # nothing written
+    assert main(["train", "--task", "slippery_push", "--out", str(tmp_path / "run"), "--backend", "ray", "--collectors", "2",
+                 "--env-steps", "100"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and 'pip install -e ".[ray]"' in err
+    assert not (tmp_path / "run").exists()
 
 
 def test_unreachable_address_is_named_in_one_line(tmp_path, capsys):

@@ -218,6 +218,10 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
     """
     torch.manual_seed(config.seed)  # before the skill model is built (it draws initial weights): the draws are main's
     skill_model = check_inputs(config)
+    if config.backend == "ray":
+        from reskill_rl.ray_backend import import_ray
+
+        import_ray()  # a missing Ray is named before the run folder is written
     run = RunFolder(out, config, resume)
     resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
     agent = Agent(skill_model, config)
