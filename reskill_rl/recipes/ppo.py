@@ -30,7 +30,6 @@ from torchrl.modules import ValueOperator
 from tqdm.auto import tqdm
 
 from reskill_rl import keys
-from reskill_rl.agent.batches import finished_episodes
 from reskill_rl.agent.networks import GaussianHead, StateMLP, gaussian_actor
 from reskill_rl.modules import StateNormalizer
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
@@ -139,11 +138,7 @@ def train(config: PPORecipeConfig, out: str | Path, *, resume: bool = False, log
             scalars = {f"ppo/{k}": v for k, v in ppo_update(loss, optimizers["ppo"], data, config.ppo).items()}
             collector.update_policy_weights_()
             run.tick()
-            scalars["train/unstable_episodes"] = run.count_unstable(data)  # episodes cut by a simulator blow-up
-            ended = finished_episodes(data)
-            if ended["success"].numel():
-                scalars.update({"train/success_rate": float(ended["success"].float().mean()),
-                                "train/episode_return": float(ended["episode_return"].mean())})
+            scalars.update(run.batch_scalars(data))
             log.scalars(scalars, step=progress["env_steps"])
             run.evaluate_if_due(run_evaluation)
             bar.update(data.numel())

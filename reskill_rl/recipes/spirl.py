@@ -39,7 +39,6 @@ from torchrl.objectives import SACLoss, SoftUpdate
 from tqdm.auto import tqdm
 
 from reskill_rl import keys
-from reskill_rl.agent.batches import finished_episodes
 from reskill_rl.agent.networks import StateMLP
 from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.modules import ConditionalRealNVP, SkillModel
@@ -193,11 +192,7 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
                 scalars.update({f"spirl/{k}": v for k, v in result.items()})
                 collector.update_policy_weights_()
             run.tick(updated)
-            scalars["train/unstable_episodes"] = run.count_unstable(data)  # episodes cut by a simulator blow-up
-            ended = finished_episodes(data)
-            if ended["success"].numel():
-                scalars.update({"train/success_rate": float(ended["success"].float().mean()),
-                                "train/episode_return": float(ended["episode_return"].mean())})
+            scalars.update(run.batch_scalars(data))
             log.scalars(scalars, step=progress["env_steps"])
             run.evaluate_if_due(run_evaluation)
             bar.update(steps)

@@ -249,14 +249,9 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
             collector.update_policy_weights_()
             run.tick()
 
-            ended = finished_episodes(data)
             weight = agent.residual.gate.weight()
-            unstable = run.count_unstable(data)  # episodes cut by a simulator blow-up
             scalars.update({"train/residual_weight": weight, "train/skill_reward": float(data.get(("next", "reward")).mean()),
-                            "hl/std": float(hl_data.get("scale").mean()), "train/unstable_episodes": unstable})
-            if ended["success"].numel():
-                scalars.update({"train/success_rate": float(ended["success"].float().mean()),
-                                "train/episode_return": float(ended["episode_return"].mean())})
+                            "hl/std": float(hl_data.get("scale").mean()), **run.batch_scalars(data)})
             log.scalars(scalars, step=progress["env_steps"])
             run.evaluate_if_due(run_evaluation, residual_weight)
             last = progress["evaluations"][-1]

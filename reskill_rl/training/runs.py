@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from reskill_rl import keys
+from reskill_rl.agent.batches import finished_episodes
 from reskill_rl.files import load_weights_only, remove_stale_tmp, save_torch_atomic, write_json_atomic
 from reskill_rl.training.run_logger import RunLogger
 
@@ -202,15 +203,20 @@ class RunFolder:
         """Count wall time from now, on top of the time the run had taken before a resume."""
         self._started = time.perf_counter() - self.progress["wall_time_s"]
 
-    def count_unstable(self, data) -> int:
-        """The episodes of the collected ``data`` that a simulator blow-up cut short
-        (``("next", "sim_unstable")``, which the task and skill envs report), added to
-        ``progress["unstable_episodes"]`` (the summary's count); returns them, for
-        ``train/unstable_episodes``."""
+    def batch_scalars(self, data) -> dict[str, float]:
+        """What every recipe logs of a collected batch ``data``: ``train/unstable_episodes``, the
+        episodes a simulator blow-up cut short (``("next", "sim_unstable")``, which the task and
+        skill envs report; also added to ``progress["unstable_episodes"]``, the summary's count),
+        and ``train/success_rate`` and ``train/episode_return`` of the episodes that ended in it."""
         flags = data.get(("next", keys.UNSTABLE), None)
         unstable = int(flags.sum()) if flags is not None else 0
         self.progress["unstable_episodes"] = self.progress.get("unstable_episodes", 0) + unstable
-        return unstable
+        scalars = {"train/unstable_episodes": float(unstable)}
+        ended = finished_episodes(data)
+        if ended["success"].numel():
+            scalars.update({"train/success_rate": float(ended["success"].float().mean()),
+                            "train/episode_return": float(ended["episode_return"].mean())})
+        return scalars
 
     def tick(self, updated: bool = True) -> None:
         """One batch done: count the wall time, and the update if ``updated``."""
@@ -248,7 +254,7 @@ class RunFolder:
         """Evaluate at the last step unless done there, checkpoint, close the log and write
         ``summary.json``: ``task``, ``env_steps``, ``final_success_rate``, ``best_success_rate``,
         ``wall_time_s``, ``updates``, then ``summary``'s entries (``seed``, ...), ``commit`` and
-        ``unstable_episodes`` (episodes cut by a simulator blow-up, :meth:`count_unstable`)."""
+        ``unstable_episodes`` (episodes cut by a simulator blow-up, :meth:`batch_scalars`)."""
         progress = self.progress
         if progress["evaluations"][-1]["env_steps"] != progress["env_steps"]:
             self.evaluate_if_due(evaluate, extra_row, force=True)
