@@ -96,3 +96,18 @@ NEXT_DECODED_ACTION = "next_decoded_action"
 
 VALID = "valid"
 """Whether the inner step was taken, bool ``[1]`` (False after the episode ended inside the skill)."""
+
+
+# HAC (reskill_rl.agent.hac, reskill_rl.recipes.hac), one entry per env step of a collected rollout:
+SUBGOAL = "subgoal"
+"""The high level's subgoal the low level pursues on this step: a point of the goal space (the
+object's position), float32 ``[G]`` (m, world frame)."""
+
+SUBGOAL_ACTION = "subgoal_action"
+"""The same subgoal as the high level's action, float32 ``[G]`` in ``[-1, 1]`` (its box, scaled)."""
+
+NEW_SUBGOAL = "new_subgoal"
+"""Whether the high level proposed :data:`SUBGOAL` on this step (a segment of the low level starts), bool ``[1]``."""
+
+SUBGOAL_TEST = "subgoal_test"
+"""Whether this step's subgoal is being tested (the low level acts without exploration noise), bool ``[1]``."""

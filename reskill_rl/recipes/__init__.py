@@ -25,6 +25,7 @@ ALGOS: dict[str, tuple[str, dict[str, Any]]] = {
     "sac": ("sac", {}),
     "spirl": ("spirl", {}),
     "behaviour_prior": ("behaviour_prior", {}),
+    "hac": ("hac", {}),
 }
 """Algorithm name -> (its recipe module in this package, the settings the name fixes)."""
 

@@ -1,0 +1,316 @@
+"""Hierarchical Actor-Critic (Levy et al., ICLR 2019), two levels on the task's goals: the paper's HAC baseline (Figure 5).
+
+    python -m reskill_rl.recipes.hac --task table_cleanup --out runs/hac/table_cleanup/seed0
+    reskill train --algo hac --task table_cleanup --out runs/hac/table_cleanup/seed0   # the same
+
+The high level proposes a subgoal, a position of the task's object (the goal space of
+``achieved_goal``/``desired_goal``, ``[3]``, in a box over the table), every up to H = 10 env
+steps; the low level, a goal-conditioned policy on raw actions, tries to reach it (within
+``subgoal_threshold``) in those H steps. Both learn off-policy from HAC's transitions (hindsight
+action and goal transitions, subgoal testing with its ``-H`` penalty;
+:mod:`reskill_rl.agent.hindsight`), with rewards ``-1`` per action until the level's goal is
+reached and ``0`` there (terminal), and Q-values bounded to ``[-H, 0]`` at both levels.
+
+    env        SerialEnv(num_envs) of the task's TorchRL env: state [S] = observation + desired_goal [3]
+    modules    per level a deterministic tanh actor and a critic -H * sigmoid(MLP(s, a)), over one
+               StateNormalizer (the goal slot normalised by the subgoal box); HACPolicy runs both levels
+    collector  Collector(env, HACPolicy, frames_per_batch): the hierarchy's exploration and subgoal tests
+    buffers    per level a TensorDictReplayBuffer(LazyTensorStorage(buffer_size)) of HAC's transitions
+    loss       per level TorchRL's DDPGLoss (target actor and critic, SoftUpdate), its TD(0) target
+               clipped to [-H, 0] (:class:`ClippedTD0Estimator`)
+    loop       per batch: relabel the finished episodes, extend both buffers, ``updates_per_batch``
+               updates per level; evaluate / log / checkpoint when due
+
+Why DDPG: it is what HAC's paper and code use at every level, and HAC's exploration (Gaussian
+noise plus random actions) and subgoal testing (the low level acting greedily) are defined for a
+deterministic actor; SAC's stochastic actor has no "without noise" mode to test subgoals with.
+Written by hand (TorchRL has no HAC): the hindsight relabelling and the subgoal-test bookkeeping
+(:mod:`reskill_rl.agent.hindsight`, :class:`~reskill_rl.agent.hac.HACPolicy`) and the clip of the
+target. Differences from the paper: docs/baselines.md. The replay buffers are saved beside the
+checkpoint (``replay_buffer/low``, ``replay_buffer/high``). Settings: ``reskill_rl/recipes/hac.yaml``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict.nn import TensorDictModule
+from torch import Tensor, nn
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import EnvBase
+from torchrl.modules import ValueOperator
+from torchrl.objectives import DDPGLoss, SoftUpdate
+from torchrl.objectives.value import TD0Estimator
+from tqdm.auto import tqdm
+
+from reskill_rl import keys
+from reskill_rl.agent.hac import HACPolicy, SubgoalBox, TaskGoalTest, within
+from reskill_rl.agent.hindsight import complete_episodes, hac_transitions
+from reskill_rl.agent.networks import StateMLP
+from reskill_rl.modules import StateNormalizer
+from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder
+
+REPLAY_BUFFER = "replay_buffer"
+"""The run folder's sub-folder holding the levels' replay buffers (``low/``, ``high/``) at the last checkpoint."""
+
+LEVELS = ("low", "high")
+
+
+@dataclass
+class HACConfig(FlatConfig):
+    """HAC: :class:`~reskill_rl.training.flat.FlatConfig` plus
+
+    Attributes:
+        horizon: H, the low level's env steps per subgoal; also the penalty ``-H`` and the bound
+            of both levels' Q-values.
+        subgoal_centre, subgoal_half_range: the box of subgoals (m, world frame, ``[3]`` each).
+        subgoal_threshold: the low level reaches a subgoal within this distance (m, 3-D).
+        test_prob: lambda, the probability that a new subgoal is tested.
+        hindsight_goals: hindsight goals per segment (low level) and per episode (high level).
+        noise_high, noise_low: each level's Gaussian exploration std (in ``[-1, 1]`` action units).
+        random_action_prob: each level acts uniformly at random this often while exploring.
+        frames_per_batch: env steps collected between two rounds of updates (over all envs).
+        updates_per_batch: gradient steps per level after each batch. batch_size: transitions
+            per update. buffer_size: each level's replay capacity in transitions.
+        update_after: env steps before the first update.
+        gamma: discount per action of a level. tau: targets' soft-update rate. lr: Adam's (actor
+            and critic). hidden, activation: the four MLPs.
+    """
+
+    ALGO = "hac"
+    algo: str = "hac"
+    num_envs: int = 2
+    horizon: int = 10
+    subgoal_centre: list[float] = field(default_factory=lambda: [1.3, 0.75, 0.55])
+    subgoal_half_range: list[float] = field(default_factory=lambda: [0.45, 0.45, 0.15])
+    subgoal_threshold: float = 0.04
+    test_prob: float = 0.3
+    hindsight_goals: int = 3
+    noise_high: float = 0.1
+    noise_low: float = 0.1
+    random_action_prob: float = 0.2
+    frames_per_batch: int = 100
+    updates_per_batch: int = 40
+    batch_size: int = 1024
+    buffer_size: int = 500_000
+    update_after: int = 1_000
+    gamma: float = 0.98
+    tau: float = 0.05
+    lr: float = 1e-3
+    hidden: list[int] = field(default_factory=lambda: [64, 64, 64])
+    activation: str = "relu"
+
+    def __post_init__(self):
+        super().__post_init__()
+        SubgoalBox(self.subgoal_centre, self.subgoal_half_range)  # a clear error for a bad box
+        if self.frames_per_batch < 1 or self.frames_per_batch % self.num_envs:
+            raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({self.num_envs})")
+        if not (self.horizon >= 1 and self.subgoal_threshold > 0 and 0 <= self.test_prob <= 1 and self.hindsight_goals >= 1
+                and self.noise_high >= 0 and self.noise_low >= 0 and 0 <= self.random_action_prob <= 1):
+            raise ValueError("bad HAC config: horizon, hindsight_goals >= 1; subgoal_threshold > 0; noise_high, noise_low >= 0; "
+                             "test_prob, random_action_prob in [0, 1]")
+        if not (self.updates_per_batch >= 1 and self.batch_size >= 1 and self.buffer_size >= self.batch_size and 0 < self.gamma <= 1
+                and 0 < self.tau <= 1 and self.lr > 0 and self.update_after >= 0):
+            raise ValueError("bad HAC config: updates_per_batch >= 1; buffer_size >= batch_size >= 1; gamma, tau in (0, 1]; "
+                             "lr > 0; update_after >= 0")
+
+
+Config = HACConfig
+"""The recipe's config, by the name :mod:`reskill_rl.recipes` looks up."""
+
+
+class BoundedQ(nn.Module):
+    """``(state [.., S], action [.., A]) -> -bound * sigmoid(MLP) [.., 1]``: a Q-value in ``[-bound, 0]``,
+    as HAC's critics (Levy et al.'s code)."""
+
+    def __init__(self, mlp: StateMLP, bound: float) -> None:
+        super().__init__()
+        self.mlp, self.bound = mlp, float(bound)
+
+    def forward(self, state: Tensor, action: Tensor) -> Tensor:
+        return -self.bound * torch.sigmoid(self.mlp(state, action))
+
+
+class ClippedTD0Estimator(TD0Estimator):
+    """TorchRL's TD(0) target ``r + gamma * (1 - terminal) * Q'(s', pi'(s'))``, clipped to
+    ``[-bound, 0]``: HAC's target bound (the one line TorchRL's estimators do not have)."""
+
+    def __init__(self, *, bound: float, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.bound = float(bound)
+
+    def value_estimate(self, tensordict, target_params=None, next_value=None, **kwargs):
+        return super().value_estimate(tensordict, target_params, next_value, **kwargs).clamp(-self.bound, 0.0)
+
+
+class Level(nn.Module):
+    """One level of HAC: a deterministic actor ``state [S] -> action [A]`` in ``[-1, 1]`` (tanh), a
+    critic ``(state, action) -> state_action_value [1]`` in ``[-H, 0]`` and :attr:`loss`, TorchRL's
+    ``DDPGLoss`` over them with target copies of both (in this module's ``state_dict``)."""
+
+    def __init__(self, normalizer: StateNormalizer, action_dim: int, config: HACConfig) -> None:
+        super().__init__()
+        self.net = nn.Sequential(StateMLP(normalizer, 0, action_dim, config.hidden, config.activation), nn.Tanh())
+        self.actor = TensorDictModule(self.net, in_keys=[keys.STATE], out_keys=["action"])
+        self.qvalue = ValueOperator(BoundedQ(StateMLP(normalizer, action_dim, 1, config.hidden, config.activation), config.horizon),
+                                    in_keys=[keys.STATE, "action"], out_keys=["state_action_value"])
+        self.loss: DDPGLoss | None = None
+
+    def make_loss(self, config: HACConfig) -> DDPGLoss:
+        """The loss (call once the normaliser is fitted: the targets copy its statistics)."""
+        self.loss = DDPGLoss(self.actor, self.qvalue, loss_function="l2", delay_actor=True, delay_value=True)
+        estimator = ClippedTD0Estimator(bound=config.horizon, gamma=config.gamma, value_network=self.loss.actor_critic)
+        estimator.set_keys(value="state_action_value", reward="reward", done="done", terminated="terminated")
+        self.loss._value_estimator = estimator  # what make_value_estimator sets (nn.Module's setattr bypasses the property)
+        return self.loss
+
+    def make_optimizer(self, lr: float) -> torch.optim.Adam:
+        """One Adam over the actor's and the critic's weights (``DDPGLoss``'s actor loss reads the
+        critic detached), not the normaliser's buffers."""
+        params = [p for group in (self.loss.actor_network_params, self.loss.value_network_params)
+                  for p in group.values(True, True) if p.requires_grad]
+        return torch.optim.Adam(params, lr=lr)
+
+
+class HACAgent(nn.Module):
+    """The state normaliser and the two levels: ``low`` (actions ``[A]``, the env's) and ``high``
+    (subgoals ``[G]``, as actions of :attr:`box`)."""
+
+    def __init__(self, state_dim: int, action_dim: int, config: HACConfig) -> None:
+        super().__init__()
+        self.box = SubgoalBox(config.subgoal_centre, config.subgoal_half_range)
+        self.normalizer = StateNormalizer(state_dim)
+        self.low = Level(self.normalizer, action_dim, config)
+        self.high = Level(self.normalizer, self.box.dim, config)
+
+    def fit_normalizer(self, env: EnvBase, steps: int) -> None:
+        """Fit the normaliser on random-action states; its goal slot (the task goal or a subgoal)
+        is normalised by the subgoal box instead, so relabelled goals and subgoals are seen even on
+        a task whose own goal never moves."""
+        fit_normalizer(self.normalizer, env, steps)
+        g = self.box.dim
+        loc, scale, constant = self.normalizer.loc.clone(), self.normalizer.scale.clone(), self.normalizer.constant.clone()
+        loc[-g:], scale[-g:], constant[-g:] = self.box.centre, self.box.half_range, False
+        self.normalizer.set_stats(loc, scale, constant)
+
+    def policy(self, config: HACConfig) -> HACPolicy:
+        """A fresh :class:`HACPolicy` over both actors (each policy keeps its own envs' subgoals)."""
+        return HACPolicy(self.high.net, self.low.net, self.box, config.horizon, config.subgoal_threshold,
+                         (config.noise_high, config.noise_low), config.random_action_prob, config.test_prob)
+
+
+def ddpg_update(loss: DDPGLoss, optimizer: torch.optim.Optimizer, target: SoftUpdate, buffer: TensorDictReplayBuffer,
+                updates: int) -> dict[str, float]:
+    """``updates`` gradient steps on minibatches from ``buffer``, each followed by the targets' soft
+    update; returns the mean ``loss_actor``, ``loss_value`` and ``pred_value`` (the critic's mean Q)."""
+    totals: dict[str, float] = {}
+    for _ in range(updates):
+        out = loss(buffer.sample())
+        optimizer.zero_grad()
+        (out["loss_actor"] + out["loss_value"]).backward()
+        optimizer.step()
+        target.step()
+        for key in ("loss_actor", "loss_value", "pred_value"):
+            totals[key] = totals.get(key, 0.0) + float(out[key].detach().mean())  # pred_value: per transition
+    return {key: value / updates for key, value in totals.items()}
+
+
+def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
+          progress_bar: bool = True) -> dict[str, Any]:
+    """Train HAC per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
+    ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger)
+    ``env_steps``; the episodes unfinished at the checkpoint are dropped (the resumed envs start new ones)."""
+    buffers = {level: TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
+               for level in LEVELS}
+
+    def save_buffers(folder: Path) -> None:
+        (folder / REPLAY_BUFFER).mkdir(exist_ok=True)
+        for level, buffer in buffers.items():
+            buffer.dumps(folder / REPLAY_BUFFER / level)
+
+    run = RunFolder(out, config, resume, what="HAC", on_checkpoint=save_buffers)
+    resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
+    torch.manual_seed(config.seed)
+    env = make_flat_env(config, run.episode_seed, config.num_envs)
+    agent = HACAgent(env.observation_spec[keys.STATE].shape[-1], env.action_spec.shape[-1], config)
+    if not resume:
+        agent.fit_normalizer(env, config.normalizer_steps)
+    losses = {level: getattr(agent, level).make_loss(config) for level in LEVELS}
+    optimizers = {level: getattr(agent, level).make_optimizer(config.lr) for level in LEVELS}
+    if resume:
+        run.restore(agent, optimizers)
+        for level, buffer in buffers.items():
+            buffer.loads(run.out / REPLAY_BUFFER / level)
+    targets = {level: SoftUpdate(loss, tau=config.tau) for level, loss in losses.items()}
+    task_goal = TaskGoalTest(config.env_id, config.env)
+
+    def reached_subgoal(achieved: Tensor, goal: Tensor) -> Tensor:
+        return within(achieved, goal, config.subgoal_threshold)
+
+    progress = run.progress
+    eval_seed = config.seed + EVAL_SEED_OFFSET
+    eval_env = make_flat_env(config, eval_seed, min(config.eval_episodes, config.num_envs))
+    eval_policy = agent.policy(config)
+    log = run.open_log(logger, exp_name=f"hac_{config.task}")
+    remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
+
+    def run_evaluation() -> dict[str, float]:
+        return evaluate_flat(eval_env, eval_policy, config.eval_episodes, eval_seed, config.episode_steps)
+
+    if not resume:
+        run.evaluate_if_due(run_evaluation, force=True)
+    collector = (Collector(env, agent.policy(config), frames_per_batch=config.frames_per_batch, total_frames=remaining,
+                           auto_register_policy_transforms=False) if remaining else None)
+    carry = [None] * config.num_envs
+    bar = tqdm(total=config.env_steps, initial=progress["env_steps"], unit="step", desc=f"hac {config.task}",
+               disable=not progress_bar, dynamic_ncols=True)
+    run.start_clock()
+    try:
+        for data in collector or ():
+            progress["env_steps"] += data.numel()  # data: [num_envs, T]
+            episodes, carry = complete_episodes(data, carry)
+            counts = {"segments": 0, "subgoals_reached": 0, "penalties": 0}
+            for episode in episodes:
+                parts = hac_transitions(episode, agent.box, config.horizon, config.hindsight_goals, reached_subgoal, task_goal)
+                buffers["low"].extend(torch.cat([parts["low"], parts["low_goal"]]))
+                buffers["high"].extend(torch.cat([parts["high_action"], parts["high_penalty"], parts["high_goal"]]))
+                counts["segments"] += parts["high_action"].numel()
+                counts["subgoals_reached"] += int(parts["low"].get(("next", "terminated")).sum())  # a segment ends where it is reached
+                counts["penalties"] += parts["high_penalty"].numel()
+            scalars: dict[str, float] = {}
+            updated = progress["env_steps"] >= config.update_after and all(len(b) >= config.batch_size for b in buffers.values())
+            if updated:
+                for level in LEVELS:
+                    result = ddpg_update(losses[level], optimizers[level], targets[level], buffers[level], config.updates_per_batch)
+                    scalars.update({f"hac/{level}/{k}": v for k, v in result.items()})
+            if counts["segments"]:
+                scalars["hac/subgoals_reached"] = counts["subgoals_reached"] / counts["segments"]
+                scalars["hac/penalties"] = counts["penalties"] / counts["segments"]
+            run.tick(updated)
+            scalars.update(run.batch_scalars(data))
+            log.scalars(scalars, step=progress["env_steps"])
+            run.evaluate_if_due(run_evaluation)
+            bar.update(data.numel())
+            bar.set_postfix(success=f"{progress['evaluations'][-1]['success_rate']:.2f}")
+            run.checkpoint_if_due(agent, optimizers)
+        bar.close()
+        return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
+    finally:
+        bar.close()
+        if collector is not None:
+            collector.shutdown()
+        env.close(raise_if_closed=False)
+        eval_env.close()
+        task_goal.close()
+
+
+if __name__ == "__main__":
+    from reskill_rl.recipes import recipe_main
+
+    raise SystemExit(recipe_main("hac"))
