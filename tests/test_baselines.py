@@ -22,7 +22,9 @@ TINY_ALGO = {"ppo": {"frames_per_batch": 200, "normalizer_steps": 40},
              "behaviour_prior": {"frames_per_batch": 200},
              "sac": {"num_envs": 1, "frames_per_batch": 20, "init_random_frames": 100, "update_after": 100, "batch_size": 32,
                      "buffer_size": 1000, "hidden": [32, 32], "normalizer_steps": 40},
-             "spirl": {"frames_per_batch": 4, "update_after": 100, "batch_size": 16, "buffer_size": 1000, "hidden": [32, 32]}}
+             "spirl": {"frames_per_batch": 4, "update_after": 100, "batch_size": 16, "buffer_size": 1000, "hidden": [32, 32]},
+             "hac": {"frames_per_batch": 20, "update_after": 100, "batch_size": 32, "buffer_size": 1000, "updates_per_batch": 5,
+                     "hidden": [32, 32], "normalizer_steps": 40}}
 
 class PointReach(EnvBase):
     """A dense-reward sanity task: a point in the plane moves by ``0.1 * action`` toward a fixed goal,
@@ -92,7 +94,7 @@ def test_a_baseline_runs_end_to_end_and_resumes(tmp_path, capsys, algo):
     state = {k: v for k, v in resumed["agent"].items() if k.startswith("normalizer.")}
     for name, value in state.items():
         torch.testing.assert_close(value, payload["agent"][name])
-    actor = [k for k in payload["agent"] if k.startswith("actor.") and "normalizer" not in k]
+    actor = [k for k in payload["agent"] if k.startswith(("actor.", "low.actor.", "high.actor.")) and "normalizer" not in k]
     assert any(not torch.equal(payload["agent"][k], resumed["agent"][k]) for k in actor)
 
 

@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torch import Tensor, nn
 from torchrl.collectors import Collector
@@ -50,7 +51,7 @@ from tqdm.auto import tqdm
 
 from reskill_rl import keys
 from reskill_rl.agent.hac import HACPolicy, SubgoalBox, TaskGoalTest, within
-from reskill_rl.agent.hindsight import complete_episodes, hac_transitions
+from reskill_rl.agent.hindsight import GoalTest, complete_episodes, hac_transitions
 from reskill_rl.agent.networks import StateMLP
 from reskill_rl.modules import StateNormalizer
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
@@ -221,6 +222,32 @@ def ddpg_update(loss: DDPGLoss, optimizer: torch.optim.Optimizer, target: SoftUp
     return {key: value / updates for key, value in totals.items()}
 
 
+def update_levels(losses: dict[str, DDPGLoss], optimizers: dict[str, torch.optim.Optimizer], targets: dict[str, SoftUpdate],
+                  buffers: dict[str, TensorDictReplayBuffer], updates: int) -> dict[str, float]:
+    """:func:`ddpg_update` at each level (the dicts' keys, :data:`LEVELS`); returns ``hac/<level>/<loss>``."""
+    scalars = {}
+    for level in losses:
+        result = ddpg_update(losses[level], optimizers[level], targets[level], buffers[level], updates)
+        scalars.update({f"hac/{level}/{k}": v for k, v in result.items()})
+    return scalars
+
+
+def store_episodes(episodes: list[TensorDictBase], buffers: dict[str, TensorDictReplayBuffer], box: SubgoalBox, config: HACConfig,
+                   reached_subgoal: GoalTest, reached_task: GoalTest) -> dict[str, float]:
+    """Add HAC's transitions of the finished ``episodes`` (:func:`~reskill_rl.agent.hindsight.hac_transitions`)
+    to the levels' ``buffers``; returns the fraction of their segments whose subgoal was reached
+    (``hac/subgoals_reached``) and that were penalised (``hac/penalties``), none without episodes."""
+    segments = reached = penalties = 0
+    for episode in episodes:
+        parts = hac_transitions(episode, box, config.horizon, config.hindsight_goals, reached_subgoal, reached_task)
+        buffers["low"].extend(torch.cat([parts["low"], parts["low_goal"]]))
+        buffers["high"].extend(torch.cat([parts["high_action"], parts["high_penalty"], parts["high_goal"]]))
+        segments += parts["high_action"].numel()
+        reached += int(parts["low"].get(("next", "terminated")).sum())  # a segment ends where its subgoal is reached
+        penalties += parts["high_penalty"].numel()
+    return {"hac/subgoals_reached": reached / segments, "hac/penalties": penalties / segments} if segments else {}
+
+
 def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
           progress_bar: bool = True) -> dict[str, Any]:
     """Train HAC per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
@@ -275,23 +302,10 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
         for data in collector or ():
             progress["env_steps"] += data.numel()  # data: [num_envs, T]
             episodes, carry = complete_episodes(data, carry)
-            counts = {"segments": 0, "subgoals_reached": 0, "penalties": 0}
-            for episode in episodes:
-                parts = hac_transitions(episode, agent.box, config.horizon, config.hindsight_goals, reached_subgoal, task_goal)
-                buffers["low"].extend(torch.cat([parts["low"], parts["low_goal"]]))
-                buffers["high"].extend(torch.cat([parts["high_action"], parts["high_penalty"], parts["high_goal"]]))
-                counts["segments"] += parts["high_action"].numel()
-                counts["subgoals_reached"] += int(parts["low"].get(("next", "terminated")).sum())  # a segment ends where it is reached
-                counts["penalties"] += parts["high_penalty"].numel()
-            scalars: dict[str, float] = {}
+            scalars = store_episodes(episodes, buffers, agent.box, config, reached_subgoal, task_goal)
             updated = progress["env_steps"] >= config.update_after and all(len(b) >= config.batch_size for b in buffers.values())
             if updated:
-                for level in LEVELS:
-                    result = ddpg_update(losses[level], optimizers[level], targets[level], buffers[level], config.updates_per_batch)
-                    scalars.update({f"hac/{level}/{k}": v for k, v in result.items()})
-            if counts["segments"]:
-                scalars["hac/subgoals_reached"] = counts["subgoals_reached"] / counts["segments"]
-                scalars["hac/penalties"] = counts["penalties"] / counts["segments"]
+                scalars.update(update_levels(losses, optimizers, targets, buffers, config.updates_per_batch))
             run.tick(updated)
             scalars.update(run.batch_scalars(data))
             log.scalars(scalars, step=progress["env_steps"])
