@@ -8,9 +8,9 @@
 #   TASKS=slippery_push ALGOS="ppo sac" SEEDS=0 bash recipes/reproduce_figure5.sh
 #   DRY_RUN=1 bash recipes/reproduce_figure5.sh                # list the runs, run nothing
 #
-# Budgets (env steps): the skill-based methods and PPO at 1M, SAC at 300k (one gradient step per
-# env step makes it the slowest per env step on CPU); the issue's plan (issue 12). Speeds measured
-# so far: docs/baselines.md. HAC, the paper's last baseline, is not built yet: it is not listed.
+# Budgets (env steps): the skill-based methods and PPO at 1M, SAC and HAC at 300k (one gradient
+# step per env step makes SAC the slowest per env step on CPU; HAC makes 0.8, at two levels); the
+# issue's plan (issue 12). Speeds measured so far: docs/baselines.md.
 # behaviour_prior needs a behaviour prior of the task's family; only the block one is shipped
 # (behaviour_block), so it does not run on complex_hook.
 set -euo pipefail
@@ -18,13 +18,13 @@ cd "$(dirname "$0")/.."
 
 ROOT=${ROOT:-runs/figure5}
 TASKS=${TASKS:-"slippery_push table_cleanup pyramid_stack complex_hook"}
-ALGOS=${ALGOS:-"reskill reskill_no_residual reskill_no_prior spirl behaviour_prior ppo sac"}
+ALGOS=${ALGOS:-"reskill reskill_no_residual reskill_no_prior spirl behaviour_prior ppo sac hac"}
 SEEDS=${SEEDS:-"0 1 2"}
 RESKILL=${RESKILL:-"python -m reskill_rl.cli"}   # or: reskill (the installed command)
 
 budget() {
   case "$1" in
-    sac) echo 300000 ;;
+    sac|hac) echo 300000 ;;
     *) echo 1000000 ;;
   esac
 }

@@ -1,4 +1,5 @@
-"""The ReSkill agent's pieces: the skill env, the residual gate, policies and critics, the batches.
+"""The ReSkill agent's pieces: the skill env, the residual gate, policies and critics, the batches
+(and HAC's two-level policy and hindsight transitions: :mod:`reskill_rl.agent.hac`, :mod:`reskill_rl.agent.hindsight`).
 
 The training loop that composes them is :mod:`reskill_rl.training.reskill`; see ``docs/agent.md``.
 """

@@ -88,8 +88,8 @@ class HACConfig(FlatConfig):
     algo: str = "hac"
     num_envs: int = 2
     horizon: int = 10
-    subgoal_centre: list[float] = field(default_factory=lambda: [1.3, 0.75, 0.55])
-    subgoal_half_range: list[float] = field(default_factory=lambda: [0.45, 0.45, 0.15])
+    subgoal_centre: list[float] = field(default_factory=lambda: [1.35, 0.75, 0.55])
+    subgoal_half_range: list[float] = field(default_factory=lambda: [0.5, 0.45, 0.15])
     subgoal_threshold: float = 0.04
     test_prob: float = 0.3
     hindsight_goals: int = 3
@@ -265,6 +265,9 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
     resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
     torch.manual_seed(config.seed)
     env = make_flat_env(config, run.episode_seed, config.num_envs)
+    goal_dim = env.observation_spec[keys.ACHIEVED_GOAL].shape[-1]
+    if len(config.subgoal_centre) != goal_dim:
+        raise ValueError(f"the subgoal box has {len(config.subgoal_centre)} dimensions, {config.task}'s goals {goal_dim}")
     agent = HACAgent(env.observation_spec[keys.STATE].shape[-1], env.action_spec.shape[-1], config)
     if not resume:
         agent.fit_normalizer(env, config.normalizer_steps)
