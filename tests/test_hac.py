@@ -209,7 +209,8 @@ def reach_rate(low: nn.Module, starts, subgoals, threshold):
 
 def test_hac_learns_to_reach_subgoals_on_a_tiny_goal_reaching_problem():
     """Seeded: HAC's own collection, relabelling and DDPG updates (the recipe's functions) for 3000
-    env steps teach the low level to reach subgoals up to 0.5 away within H steps."""
+    env steps teach the low level to reach subgoals up to 0.5 away within H steps (seeds 0-2:
+    0.25-0.30 -> 0.95-1.00)."""
     torch.manual_seed(0)
     config = hac.Config.for_task("slippery_push", num_envs=2, subgoal_centre=[0.0, 0.0], subgoal_half_range=[1.0, 1.0],
                                  subgoal_threshold=0.1, frames_per_batch=100, updates_per_batch=40, batch_size=128,
@@ -217,9 +218,8 @@ def test_hac_learns_to_reach_subgoals_on_a_tiny_goal_reaching_problem():
     env = TransformedEnv(PointGoal(), InitTracker())
     agent = hac.HACAgent(4, 2, config)
     agent.fit_normalizer(env, 200)
-    losses = {level: getattr(agent, level).make_loss(config) for level in hac.LEVELS}
-    optimizers = {level: getattr(agent, level).make_optimizer(config.lr) for level in hac.LEVELS}
-    targets = {level: hac.SoftUpdate(loss, tau=config.tau) for level, loss in losses.items()}
+    loss = agent.low.make_loss(config)  # only the low level learns here (the high level's subgoals stay random): half the time
+    low, optimizer, target = {"low": loss}, {"low": agent.low.make_optimizer(config.lr)}, {"low": hac.SoftUpdate(loss, tau=config.tau)}
     buffers = {level: TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
                for level in hac.LEVELS}
     starts = torch.rand(200, 2) * 1.4 - 0.7
@@ -234,7 +234,7 @@ def test_hac_learns_to_reach_subgoals_on_a_tiny_goal_reaching_problem():
         episodes, carry = complete_episodes(data, carry)
         reached.append(hac.store_episodes(episodes, buffers, agent.box, config, near, near)["hac/subgoals_reached"])
         if len(buffers["low"]) >= config.batch_size:
-            hac.update_levels(losses, optimizers, targets, buffers, config.updates_per_batch)
+            hac.update_levels(low, optimizer, target, buffers, config.updates_per_batch)
     after = reach_rate(agent.low.net, starts, subgoals, 0.1)
     print(f"reach rate {before:.2f} -> {after:.2f}; subgoals reached in training {reached[0]:.2f} -> {reached[-1]:.2f}")
     assert after > max(0.6, before + 0.3)
