@@ -3,6 +3,8 @@
 The recipe's end-to-end run and resume are tests/test_baselines.py's (``hac`` in ``TINY_ALGO``).
 """
 
+import json
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -132,7 +134,7 @@ def test_a_tested_subgoal_is_pursued_without_noise(test_prob):
 
 
 def test_q_targets_are_clipped_to_minus_h_and_zero():
-    config = hac.Config.for_task("slippery_push", hidden=[8], horizon=10, gamma=0.98)
+    config = hac.Config.for_task("slippery_push", hidden=[8], subgoal_horizon=10, gamma=0.98)
     level = hac.Level(hac.StateNormalizer(4), 2, config)
     with torch.no_grad():
         level.qvalue.module.mlp.net[-1].bias.fill_(20.0)  # Q = -10 sigmoid(20) ~ -10 everywhere
@@ -238,3 +240,15 @@ def test_hac_learns_to_reach_subgoals_on_a_tiny_goal_reaching_problem():
     after = reach_rate(agent.low.net, starts, subgoals, 0.1)
     print(f"reach rate {before:.2f} -> {after:.2f}; subgoals reached in training {reached[0]:.2f} -> {reached[-1]:.2f}")
     assert after > max(0.6, before + 0.3)
+
+
+@pytest.mark.parametrize("box, message", [({"subgoal_centre": [1.0, 0.5], "subgoal_half_range": [0.5, 0.5]}, "must be 3-d"),
+                                          ({"subgoal_half_range": [0.5, 0.0, 0.1]}, "positive half range")])
+def test_a_bad_subgoal_box_is_refused_before_anything_is_written(tmp_path, capsys, box, message):
+    from reskill_rl.cli import main
+
+    config = tmp_path / "box.yaml"
+    config.write_text(json.dumps(box))  # json is yaml
+    run = tmp_path / "run"
+    assert main(["train", "--algo", "hac", "--task", "slippery_push", "--out", str(run), "--config", str(config)]) == 2
+    assert message in capsys.readouterr().err and not run.exists()

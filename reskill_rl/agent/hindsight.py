@@ -120,7 +120,8 @@ def hac_transitions(episode: TensorDictBase, box: SubgoalBox, horizon: int, goal
             "high_goal": high_goal}
 
 
-def complete_episodes(data: TensorDictBase, carry: list[TensorDictBase | None]) -> tuple[list[TensorDictBase], list[TensorDictBase | None]]:
+def complete_episodes(data: TensorDictBase,
+                      carry: list[TensorDictBase | None]) -> tuple[list[TensorDictBase], list[TensorDictBase | None]]:
     """The episodes that ended in a collected batch ``data [N, T]`` (:data:`EPISODE_KEYS`), each
     ``[T_e]``, with their beginnings from earlier batches (``carry``, per env); returns them and
     the new carry (each env's unfinished episode so far, or ``None``)."""

@@ -21,9 +21,10 @@ reached and ``0`` there (terminal), and Q-values bounded to ``[-H, 0]`` at both 
     loop       per batch: relabel the finished episodes, extend both buffers, ``updates_per_batch``
                updates per level; evaluate / log / checkpoint when due
 
-Why DDPG: it is what HAC's paper and code use at every level, and HAC's exploration (Gaussian
-noise plus random actions) and subgoal testing (the low level acting greedily) are defined for a
-deterministic actor; SAC's stochastic actor has no "without noise" mode to test subgoals with.
+Why DDPG: HAC's paper and code use it at every level, with HAC's exploration (Gaussian noise
+plus random actions on a deterministic actor) and subgoal testing (the same actor without them);
+SAC's entropy bonus would add to the values that HAC's rewards, penalty and [-H, 0] bound are
+scaled for.
 Written by hand (TorchRL has no HAC): the hindsight relabelling and the subgoal-test bookkeeping
 (:mod:`reskill_rl.agent.hindsight`, :class:`~reskill_rl.agent.hac.HACPolicy`) and the clip of the
 target. Differences from the paper: docs/baselines.md. The replay buffers are saved beside the
@@ -54,13 +55,15 @@ from reskill_rl.agent.hac import HACPolicy, SubgoalBox, TaskGoalTest, within
 from reskill_rl.agent.hindsight import GoalTest, complete_episodes, hac_transitions
 from reskill_rl.agent.networks import StateMLP
 from reskill_rl.modules import StateNormalizer
+from reskill_rl.recipes.sac import REPLAY_BUFFER  # the levels' buffers go in its low/ and high/
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
 from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder
 
-REPLAY_BUFFER = "replay_buffer"
-"""The run folder's sub-folder holding the levels' replay buffers (``low/``, ``high/``) at the last checkpoint."""
-
 LEVELS = ("low", "high")
+"""HAC's two levels, the keys of the recipe's losses, optimisers and buffers."""
+
+GOAL_DIM = 3
+"""Every task's goal space: the object's position (``achieved_goal``, :data:`reskill_rl.keys.ACHIEVED_GOAL`)."""
 
 
 @dataclass
@@ -68,7 +71,7 @@ class HACConfig(FlatConfig):
     """HAC: :class:`~reskill_rl.training.flat.FlatConfig` plus
 
     Attributes:
-        horizon: H, the low level's env steps per subgoal; also the penalty ``-H`` and the bound
+        subgoal_horizon: H, the low level's env steps per subgoal; also the penalty ``-H`` and the bound
             of both levels' Q-values.
         subgoal_centre, subgoal_half_range: the box of subgoals (m, world frame, ``[3]`` each).
         subgoal_threshold: the low level reaches a subgoal within this distance (m, 3-D).
@@ -87,7 +90,7 @@ class HACConfig(FlatConfig):
     ALGO = "hac"
     algo: str = "hac"
     num_envs: int = 2
-    horizon: int = 10
+    subgoal_horizon: int = 10
     subgoal_centre: list[float] = field(default_factory=lambda: [1.35, 0.75, 0.55])
     subgoal_half_range: list[float] = field(default_factory=lambda: [0.5, 0.45, 0.15])
     subgoal_threshold: float = 0.04
@@ -109,12 +112,12 @@ class HACConfig(FlatConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        SubgoalBox(self.subgoal_centre, self.subgoal_half_range)  # a clear error for a bad box
+        SubgoalBox(self.subgoal_centre, self.subgoal_half_range)  # a clear error for a bad box (of any size: tests use 2-d)
         if self.frames_per_batch < 1 or self.frames_per_batch % self.num_envs:
             raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({self.num_envs})")
-        if not (self.horizon >= 1 and self.subgoal_threshold > 0 and 0 <= self.test_prob <= 1 and self.hindsight_goals >= 1
-                and self.noise_high >= 0 and self.noise_low >= 0 and 0 <= self.random_action_prob <= 1):
-            raise ValueError("bad HAC config: horizon, hindsight_goals >= 1; subgoal_threshold > 0; noise_high, noise_low >= 0; "
+        if not (self.subgoal_horizon >= 1 and self.subgoal_threshold > 0 and 0 <= self.test_prob <= 1
+                and self.hindsight_goals >= 1 and self.noise_high >= 0 and self.noise_low >= 0 and 0 <= self.random_action_prob <= 1):
+            raise ValueError("bad HAC config: subgoal_horizon, hindsight_goals >= 1; subgoal_threshold > 0; noise_high, noise_low >= 0; "
                              "test_prob, random_action_prob in [0, 1]")
         if not (self.updates_per_batch >= 1 and self.batch_size >= 1 and self.buffer_size >= self.batch_size and 0 < self.gamma <= 1
                 and 0 < self.tau <= 1 and self.lr > 0 and self.update_after >= 0):
@@ -159,14 +162,14 @@ class Level(nn.Module):
         super().__init__()
         self.net = nn.Sequential(StateMLP(normalizer, 0, action_dim, config.hidden, config.activation), nn.Tanh())
         self.actor = TensorDictModule(self.net, in_keys=[keys.STATE], out_keys=["action"])
-        self.qvalue = ValueOperator(BoundedQ(StateMLP(normalizer, action_dim, 1, config.hidden, config.activation), config.horizon),
-                                    in_keys=[keys.STATE, "action"], out_keys=["state_action_value"])
+        critic = BoundedQ(StateMLP(normalizer, action_dim, 1, config.hidden, config.activation), config.subgoal_horizon)
+        self.qvalue = ValueOperator(critic, in_keys=[keys.STATE, "action"], out_keys=["state_action_value"])
         self.loss: DDPGLoss | None = None
 
     def make_loss(self, config: HACConfig) -> DDPGLoss:
         """The loss (call once the normaliser is fitted: the targets copy its statistics)."""
         self.loss = DDPGLoss(self.actor, self.qvalue, loss_function="l2", delay_actor=True, delay_value=True)
-        estimator = ClippedTD0Estimator(bound=config.horizon, gamma=config.gamma, value_network=self.loss.actor_critic)
+        estimator = ClippedTD0Estimator(bound=config.subgoal_horizon, gamma=config.gamma, value_network=self.loss.actor_critic)
         estimator.set_keys(value="state_action_value", reward="reward", done="done", terminated="terminated")
         self.loss._value_estimator = estimator  # what make_value_estimator sets (nn.Module's setattr bypasses the property)
         return self.loss
@@ -202,7 +205,7 @@ class HACAgent(nn.Module):
 
     def policy(self, config: HACConfig) -> HACPolicy:
         """A fresh :class:`HACPolicy` over both actors (each policy keeps its own envs' subgoals)."""
-        return HACPolicy(self.high.net, self.low.net, self.box, config.horizon, config.subgoal_threshold,
+        return HACPolicy(self.high.net, self.low.net, self.box, config.subgoal_horizon, config.subgoal_threshold,
                          (config.noise_high, config.noise_low), config.random_action_prob, config.test_prob)
 
 
@@ -239,7 +242,7 @@ def store_episodes(episodes: list[TensorDictBase], buffers: dict[str, TensorDict
     (``hac/subgoals_reached``) and that were penalised (``hac/penalties``), none without episodes."""
     segments = reached = penalties = 0
     for episode in episodes:
-        parts = hac_transitions(episode, box, config.horizon, config.hindsight_goals, reached_subgoal, reached_task)
+        parts = hac_transitions(episode, box, config.subgoal_horizon, config.hindsight_goals, reached_subgoal, reached_task)
         buffers["low"].extend(torch.cat([parts["low"], parts["low_goal"]]))
         buffers["high"].extend(torch.cat([parts["high_action"], parts["high_penalty"], parts["high_goal"]]))
         segments += parts["high_action"].numel()
@@ -253,6 +256,8 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
     """Train HAC per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
     ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger)
     ``env_steps``; the episodes unfinished at the checkpoint are dropped (the resumed envs start new ones)."""
+    if len(config.subgoal_centre) != GOAL_DIM:  # before the run folder is written
+        raise ValueError(f"the subgoal box must be {GOAL_DIM}-d, a position like every task's goal; got {config.subgoal_centre}")
     buffers = {level: TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
                for level in LEVELS}
 
@@ -265,9 +270,6 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
     resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
     torch.manual_seed(config.seed)
     env = make_flat_env(config, run.episode_seed, config.num_envs)
-    goal_dim = env.observation_spec[keys.ACHIEVED_GOAL].shape[-1]
-    if len(config.subgoal_centre) != goal_dim:
-        raise ValueError(f"the subgoal box has {len(config.subgoal_centre)} dimensions, {config.task}'s goals {goal_dim}")
     agent = HACAgent(env.observation_spec[keys.STATE].shape[-1], env.action_spec.shape[-1], config)
     if not resume:
         agent.fit_normalizer(env, config.normalizer_steps)

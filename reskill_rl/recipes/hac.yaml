@@ -2,7 +2,7 @@
 # Keys are HACConfig fields (reskill_rl/recipes/hac.py); Levy et al.'s settings where they have one.
 env_steps: 300000
 num_envs: 2
-horizon: 10                           # H: env steps per subgoal, the -H penalty, Q in [-H, 0] (ReSkill's skill length)
+subgoal_horizon: 10                   # H: env steps per subgoal, the -H penalty, Q in [-H, 0] (ReSkill's skill length)
 subgoal_centre: [1.35, 0.75, 0.55]    # the subgoal box (m): x 0.85-1.85, y 0.3-1.2, z 0.4-0.7, the table of all
 subgoal_half_range: [0.5, 0.45, 0.15]  #   four tasks (Complex Hook's object starts at x 1.8, the tray is at y 1.06)
 subgoal_threshold: 0.04               # m, the block tasks' success radius
