@@ -14,8 +14,7 @@ from reskill_rl import keys
 from reskill_rl.envs import BLOCK_LAYOUT, HOOK_LAYOUT, TASKS, make_env
 from reskill_rl.envs.scene import TABLE_TOP_Z
 
-ALL_IDS = list(TASKS)
-EXPECTED = {  # id -> (observation size, state size, horizon): the documented values
+EXPECTED = {  # id -> (observation size, state size, horizon) of the Fetch tasks: the documented values
     "reskill/FetchBlockSkills-v0": (19, 22, 50),
     "reskill/FetchHookSkills-v0": (40, 43, 100),
     "reskill/SlipperyPush-v0": (19, 22, 100),
@@ -23,6 +22,7 @@ EXPECTED = {  # id -> (observation size, state size, horizon): the documented va
     "reskill/PyramidStack-v0": (19, 22, 50),
     "reskill/ComplexHook-v0": (40, 43, 100),
 }
+ALL_IDS = list(EXPECTED)  # Franka Kitchen has its own tests (tests/test_kitchen.py)
 
 
 def geom(model, name):
@@ -35,7 +35,7 @@ def body_geoms(model, name):
 
 
 def test_every_task_is_registered_under_the_reskill_namespace():
-    assert set(EXPECTED) == set(TASKS)
+    assert set(EXPECTED) | {"reskill/FrankaKitchen-v0"} == set(TASKS)
     for env_id in TASKS:
         assert gym.spec(env_id).namespace == "reskill"
 

@@ -19,7 +19,7 @@ CHUNK_STEPS = 500
 
 
 class RawStepper:
-    """One ``gymnasium.make(env_id)`` env stepped with seeded uniform random actions in ``[-1, 1]^4``
+    """One ``gymnasium.make(env_id)`` env stepped with seeded uniform random actions in ``[-1, 1]^A``
     and reset at its time limit (resets included, as in real use)."""
 
     def __init__(self, env_id: str, seed: int = 0) -> None:
@@ -35,7 +35,7 @@ class RawStepper:
 
     def __call__(self, steps: int = CHUNK_STEPS) -> float:
         """Take ``steps`` steps; returns the seconds they took (drawing the actions excluded)."""
-        actions = self.rng.uniform(-1.0, 1.0, size=(steps, 4)).astype(np.float32)
+        actions = self.rng.uniform(-1.0, 1.0, size=(steps, *self.env.action_space.shape)).astype(np.float32)
         _, seconds = timed(lambda: self._run(actions))
         return seconds
 

@@ -4,16 +4,18 @@ Importing :mod:`reskill_rl` registers these gymnasium ids (see ``reskill envs``)
 
 - ``reskill/FetchBlockSkills-v0``, ``reskill/FetchHookSkills-v0``: data-collection scenes;
 - ``reskill/SlipperyPush-v0``, ``reskill/TableCleanup-v0``, ``reskill/PyramidStack-v0``,
-  ``reskill/ComplexHook-v0``: the downstream tasks of the paper.
+  ``reskill/ComplexHook-v0``: the downstream tasks of the paper;
+- ``reskill/FrankaKitchen-v0``: Franka Kitchen's four sub-tasks in order (appendix D, :mod:`reskill_rl.envs.kitchen`).
 """
 
-from reskill_rl.envs.layout import BLOCK_LAYOUT, HOOK_LAYOUT, StateLayout
+from reskill_rl.envs.layout import BLOCK_LAYOUT, HOOK_LAYOUT, KITCHEN_LAYOUT, StateLayout
 from reskill_rl.envs.registration import DOWNSTREAM_TASKS, TASKS, env_class, register_envs
 from reskill_rl.envs.torchrl_env import make_env
 
 __all__ = [
     "BLOCK_LAYOUT",
     "HOOK_LAYOUT",
+    "KITCHEN_LAYOUT",
     "StateLayout",
     "DOWNSTREAM_TASKS",
     "TASKS",

@@ -40,6 +40,16 @@ gymnasium-robotics' own Fetch tasks (e.g. ``FetchPush-v4``) have a 25-d ``observ
 :data:`FETCH_BLOCK_OBSERVATION` are the block observation, in this layout's order (``object_rot``
 and ``object_velr`` are dropped); :func:`fetch_block_state` builds the 22-d block state from it.
 
+Franka Kitchen (59-d observation, no goal: 59-d state; ``reskill/FrankaKitchen-v0``), gymnasium-robotics'
+``FrankaKitchen-v1`` observation, velocities in rad/s or m/s as MuJoCo's ``qvel``:
+
+======================  =======  ==============================================
+``robot_qpos``          0:9      the 7 arm joint angles and the 2 finger joints
+``robot_qvel``          9:18     their velocities
+``object_qpos``         18:39    burner knobs and burners, light, cabinets, microwave, kettle pose
+``object_qvel``         39:59    their velocities (the kettle's free joint has 6)
+======================  =======  ==============================================
+
 The reference implementation's block state is 25-d: these 22 entries plus three zeros it kept as a
 dummy second goal; they carry no information and are dropped here.
 """
@@ -84,6 +94,8 @@ class StateLayout:
 
     name: str
     fields: tuple[tuple[str, int], ...]
+    goal_dim: int = GOAL_DIM
+    """Size of the trailing ``desired_goal`` (0: the state is the observation alone)."""
 
     @property
     def obs_dim(self) -> int:
@@ -93,25 +105,29 @@ class StateLayout:
     @property
     def state_dim(self) -> int:
         """Size of the flat policy state (observation plus goal)."""
-        return self.obs_dim + GOAL_DIM
+        return self.obs_dim + self.goal_dim
 
     def slice(self, field: str) -> slice:
         """The slice of ``field`` in the flat state; ``"goal"`` is the trailing goal."""
         start = 0
-        for name, size in self.fields + (("goal", GOAL_DIM),):
+        for name, size in self._all_fields():
             if name == field:
                 return slice(start, start + size)
             start += size
-        names = [name for name, _ in self.fields] + ["goal"]
-        raise KeyError(f"{self.name} layout has no field {field!r}; fields: {names}")
+        raise KeyError(f"{self.name} layout has no field {field!r}; fields: {self.names()}")
 
     def names(self) -> list[str]:
-        """All field names in order, ending with ``"goal"``."""
-        return [name for name, _ in self.fields] + ["goal"]
+        """All field names in order, ending with ``"goal"`` when the layout has one."""
+        return [name for name, _ in self._all_fields()]
+
+    def _all_fields(self) -> tuple[tuple[str, int], ...]:
+        return self.fields + ((("goal", self.goal_dim),) if self.goal_dim else ())
 
 
 BLOCK_LAYOUT = StateLayout("block", _ROBOT_AND_OBJECT)
 HOOK_LAYOUT = StateLayout("hook", _ROBOT_AND_OBJECT + _HOOK_EXTRA)
+KITCHEN_LAYOUT = StateLayout("kitchen", (("robot_qpos", 9), ("robot_qvel", 9), ("object_qpos", 21), ("object_qvel", 20)),
+                             goal_dim=0)
 
 
 FETCH_BLOCK_OBSERVATION = (0, 1, 2, 9, 10, 20, 21, 22, 23, 24, 3, 4, 5, 6, 7, 8, 14, 15, 16)
