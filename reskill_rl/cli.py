@@ -79,6 +79,10 @@ def _pick_place_settings(args: argparse.Namespace) -> dict:
 def _collect(args: argparse.Namespace) -> int:
     from reskill_rl.data.collect import CollectConfig, collect
 
+    if args.from_minari:
+        return _collect_from_minari(args)
+    if args.env is None or args.controllers is None or args.out is None:
+        raise ValueError("give --env, --controllers and --out (scripted demonstrations) or --from-minari ID")
     controllers = tuple(name.strip() for name in args.controllers.split(",") if name.strip())
     pick_place = _pick_place_settings(args)
     if pick_place and "pick_place" not in controllers:
@@ -98,6 +102,20 @@ def _collect(args: argparse.Namespace) -> int:
     print(f"wrote {args.out}: {counts['kept']} of {counts['attempted']} trajectories kept, {counts['steps']} steps")
     for name, c in counts["controllers"].items():
         print(f"  {name}: {c['attempted']} episodes, {c['successes']} successes, {c['kept']} kept")
+    return 0
+
+
+def _collect_from_minari(args: argparse.Namespace) -> int:
+    from reskill_rl.data.from_minari import collect_from_minari
+
+    if args.controllers is not None or args.resume:
+        raise ValueError("--from-minari reads recorded episodes: drop --controllers and --resume")
+    out = args.out or os.path.join("data", *args.from_minari.split("/"))
+    manifest = collect_from_minari(args.from_minari, out, env_id=args.env, min_length=args.skill_horizon + 1,
+                                   shard_size=args.shard_size)
+    counts = manifest["counts"]
+    print(f"wrote {out} for {manifest['config']['env_id']}: {counts['kept']} of {counts['attempted']} episodes of "
+          f"{args.from_minari} kept, {counts['steps']} steps")
     return 0
 
 
@@ -281,11 +299,14 @@ def build_parser() -> argparse.ArgumentParser:
     envs.set_defaults(run=_envs)
 
     workers_default = max(1, os.cpu_count() or 1)
-    collect = commands.add_parser("collect", help="collect scripted demonstrations into a sharded dataset")
-    collect.add_argument("--env", required=True, help="data-collection env id, e.g. reskill/FetchBlockSkills-v0")
-    collect.add_argument("--controllers", required=True, help="comma-separated: push,pick_place or hook")
+    collect = commands.add_parser("collect", help="collect scripted demonstrations (or read a Minari dataset's) into a sharded dataset")
+    collect.add_argument("--env", help="data-collection env id, e.g. reskill/FetchBlockSkills-v0 (with --from-minari: "
+                                       "default the dataset's, e.g. reskill/FrankaKitchen-v0 for FrankaKitchen-v1)")
+    collect.add_argument("--controllers", help="comma-separated: push,pick_place or hook")
+    collect.add_argument("--from-minari", metavar="ID", help="read the episodes of a downloaded Minari dataset instead, "
+                         "e.g. D4RL/kitchen/mixed-v2 (get it with `minari download ID`)")
     collect.add_argument("--episodes", type=int, default=40_000)
-    collect.add_argument("--out", required=True, help="dataset folder")
+    collect.add_argument("--out", help="dataset folder (with --from-minari default data/ID)")
     collect.add_argument("--workers", type=int, default=workers_default, help="worker processes (default: all cores)")
     collect.add_argument("--seed", type=int, default=0)
     collect.add_argument("--shard-size", type=int, default=200, help="episodes per shard, the unit of --resume")

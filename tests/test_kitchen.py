@@ -56,3 +56,92 @@ def test_kitchen_credits_sub_tasks_in_order_once_each():
     _, reward, terminated, _, info = env.step(still)
     assert (reward, terminated, info[keys.SUCCESS], info["tasks_completed"]) == (2.0, True, True, len(KITCHEN_TASKS))
     env.close()
+
+
+# -- demonstrations from Minari -----------------------------------------------------------------
+MINARI_ID = "test/kitchen-tiny-v0"
+EPISODE_LENGTHS = (40, 40, 30, 8)  # the last is shorter than H + 1 and is dropped
+
+
+def _stack(items: list):
+    """A list of (nested dict) observations as one (nested dict) of stacked arrays."""
+    if isinstance(items[0], dict):
+        return {key: _stack([item[key] for item in items]) for key in items[0]}
+    return np.stack(items)
+
+
+@pytest.fixture(scope="module")
+def minari_root(tmp_path_factory):
+    """A tiny Minari dataset of FrankaKitchen-v1 (as D4RL/kitchen/mixed-v2 is recorded: its four
+    sub-tasks), smooth random joint velocities, written by Minari's own writer into a fresh
+    ``MINARI_DATASETS_PATH``, which the tests of this module read."""
+    import gymnasium_robotics
+    import minari
+    from minari.data_collector import EpisodeBuffer
+
+    root = tmp_path_factory.mktemp("minari")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("MINARI_DATASETS_PATH", str(root))
+        gym.register_envs(gymnasium_robotics)
+        env = gym.make("FrankaKitchen-v1", tasks_to_complete=list(KITCHEN_TASKS), max_episode_steps=max(EPISODE_LENGTHS))
+        rng = np.random.default_rng(0)
+        buffers = []
+        for episode, length in enumerate(EPISODE_LENGTHS):
+            obs, _ = env.reset(seed=episode)
+            observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
+            velocity = np.zeros(9)
+            for _ in range(length):
+                velocity = 0.8 * velocity + 0.2 * rng.uniform(-1, 1, 9)  # correlated, as a teleoperator's
+                actions.append(velocity.astype(np.float32))
+                obs, reward, terminated, truncated, _ = env.step(actions[-1])
+                observations.append(obs)
+                rewards.append(reward)
+                terminations.append(terminated)
+                truncations.append(truncated)
+            buffers.append(EpisodeBuffer(id=episode, seed=episode, observations=_stack(observations), actions=np.stack(actions),
+                                         rewards=rewards, terminations=terminations, truncations=truncations, infos={}))
+        minari.create_dataset_from_buffers(MINARI_ID, buffers, env=env, algorithm_name="smooth random joint velocities")
+        env.close()
+        yield root
+
+
+@pytest.fixture(scope="module")
+def kitchen_data(minari_root, tmp_path_factory):
+    """``reskill collect --from-minari`` of the tiny dataset: the dataset folder."""
+    from reskill_rl.cli import main
+
+    out = tmp_path_factory.mktemp("data") / "kitchen"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("MINARI_DATASETS_PATH", str(minari_root))
+        assert main(["collect", "--from-minari", MINARI_ID, "--out", str(out), "--shard-size", "2"]) == 0
+    return out
+
+
+def test_collect_from_minari_writes_skill_windows_of_the_episodes(minari_root, kitchen_data):
+    import minari
+
+    from reskill_rl.data import SkillDataset, load_steps
+
+    manifest, steps, trajectories = load_steps(kitchen_data)
+    assert manifest["config"]["env_id"] == KITCHEN and manifest["action_dim"] == 9 and manifest["complete"]
+    assert manifest["shards"] == [0, 1] and manifest["counts"]["attempted"] == len(EPISODE_LENGTHS)
+    assert trajectories["length"].tolist() == list(EPISODE_LENGTHS[:3])
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("MINARI_DATASETS_PATH", str(minari_root))
+        episodes = list(minari.load_dataset(MINARI_ID).iterate_episodes())
+    for row, episode in zip(range(3), episodes):  # states are the observations before each action
+        start, length = int(trajectories["start"][row]), int(trajectories["length"][row])
+        np.testing.assert_allclose(steps["states"][start:start + length].numpy(), episode.observations["observation"][:-1], rtol=1e-6)
+        np.testing.assert_allclose(steps["actions"][start:start + length].numpy(), episode.actions)
+    data = SkillDataset(kitchen_data, horizon=10, split="train", val_fraction=0.34)
+    batch = data.sample(5, torch.Generator().manual_seed(0))
+    assert batch["states"].shape == (5, 10, 59) and batch["actions"].shape == (5, 10, 9)
+
+
+def test_collect_from_minari_says_how_to_get_a_missing_dataset(tmp_path, monkeypatch, capsys):
+    from reskill_rl.cli import main
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    assert main(["collect", "--from-minari", "D4RL/kitchen/mixed-v2", "--out", str(tmp_path / "data")]) == 2
+    assert "`minari download D4RL/kitchen/mixed-v2`" in capsys.readouterr().err
+    assert not (tmp_path / "data").exists()

@@ -212,9 +212,16 @@ def _only_leftovers(out: Path) -> bool:
 
 
 def _manifest(config: CollectConfig, shards: list[dict]) -> dict:
-    layout = env_class(config.env_id).layout
+    return build_manifest(config.to_dict(), config.env_id, 4, config.controllers, shards, config.num_shards)
+
+
+def build_manifest(config: dict, env_id: str, action_dim: int, controllers, shards: list[dict], num_shards: int) -> dict:
+    """A dataset's manifest: ``config`` (what made the data; its ``env_id`` names the state layout),
+    the layout of ``env_id``, the counts summed over the written ``shards`` (their metadata) per
+    source in ``controllers``, and whether all ``num_shards`` are written."""
+    layout = env_class(env_id).layout
     totals = {"attempted": 0, "kept": 0, "steps": 0, "env_steps": 0, "unstable": 0, "seconds": 0.0}
-    per_controller = {name: {"attempted": 0, "kept": 0, "successes": 0} for name in config.controllers}
+    per_controller = {name: {"attempted": 0, "kept": 0, "successes": 0} for name in controllers}
     for meta in shards:
         for key in totals:
             totals[key] += meta.get(key, 0)  # "unstable": shards written before it was counted
@@ -223,10 +230,10 @@ def _manifest(config: CollectConfig, shards: list[dict]) -> dict:
                 per_controller[name][key] += value
     return {
         "format_version": FORMAT_VERSION,
-        "config": config.to_dict(),
+        "config": config,
         "layout": {"name": layout.name, "state_dim": layout.state_dim, "fields": layout.names()},
-        "action_dim": 4,
-        "complete": len(shards) == config.num_shards,
+        "action_dim": action_dim,
+        "complete": len(shards) == num_shards,
         "shards": [meta["index"] for meta in shards],
         "counts": {**totals, "controllers": per_controller},
         # "env_steps" counts dropped trajectories too; "unstable" the episodes cut by a simulator
@@ -289,11 +296,13 @@ def collect_shard(config_dict: dict, out: str, index: int) -> dict:
         "seconds": time.perf_counter() - started,
         "controllers": counts,
     }
-    _write_shard(Path(out), index, kept, meta, env_class(config.env_id).layout.state_dim)
+    write_shard(Path(out), index, kept, meta, env_class(config.env_id).layout.state_dim, 4)
     return meta
 
 
-def _write_shard(out: Path, index: int, kept: list, meta: dict, state_dim: int) -> None:
+def write_shard(out: Path, index: int, kept: list, meta: dict, state_dim: int, action_dim: int) -> None:
+    """Write shard ``index`` of the dataset at ``out`` atomically (a temporary folder renamed when
+    whole): ``kept`` is ``(episode index, source index, Episode)`` per trajectory, ``meta`` its counts."""
     import torch
     from tensordict import TensorDict
 
@@ -306,7 +315,8 @@ def _write_shard(out: Path, index: int, kept: list, meta: dict, state_dim: int) 
         return torch.from_numpy(np.concatenate([getattr(episode, attribute) for _, _, episode in kept]))
 
     steps = TensorDict(
-        states=stacked("states", state_dim), actions=stacked("actions", 4), raw_actions=stacked("raw_actions", 4), batch_size=[int(lengths.sum())]
+        states=stacked("states", state_dim), actions=stacked("actions", action_dim), raw_actions=stacked("raw_actions", action_dim),
+        batch_size=[int(lengths.sum())],
     )
     trajectories = TensorDict(
         start=torch.from_numpy(starts),
