@@ -151,7 +151,9 @@ def _train_skills(args: argparse.Namespace) -> int:
         print(f"wrote {written}: validation NLL {metrics['prior_nll']:.3f} nats per action")
         return 0
     print(f"wrote {written}: validation reconstruction MSE {metrics['loss_reconstruction']:.5f}, prior NLL {metrics['prior_nll']:.3f}")
-    print(f"pictures: {args.out}/reconstruction.png, {args.out}/prior_skills.png")
+    pictures = [path for path in (f"{args.out}/reconstruction.png", f"{args.out}/prior_skills.png") if os.path.isfile(path)]
+    if pictures:  # drawn for states with a gripper position (not Franka Kitchen's joint-space state)
+        print(f"pictures: {', '.join(pictures)}")
     return 0
 
 

@@ -15,8 +15,10 @@ SKILLS_DIR = Path(__file__).parent / "assets" / "skills"
 FAMILIES = {
     "block": ("reskill/FetchBlockSkills-v0", "reskill/SlipperyPush-v0", "reskill/TableCleanup-v0", "reskill/PyramidStack-v0"),
     "hook": ("reskill/FetchHookSkills-v0", "reskill/ComplexHook-v0"),
+    "kitchen": ("reskill/FrankaKitchen-v0",),
 }
-"""Skill family -> the envs whose state layout it reads."""
+"""Skill family -> the envs whose state layout it reads (no kitchen model is shipped: it is made
+from the D4RL demonstrations, docs/kitchen.md)."""
 
 
 def family_of(env_id: str) -> str:
@@ -88,6 +90,9 @@ def _resolve(name: str | None, env_id: str, registry: dict[str, str], shipped_pa
     ``registry`` -> its file (it must serve the env's family), else ``name`` as a path that must exist."""
     family = family_of(env_id)
     if name is None:
+        if family not in registry:
+            raise ValueError(f"no {what} is shipped for the {family} tasks ({env_id}); make one (docs/{family}.md) "
+                             f"and pass its {file}")
         return shipped_path(family)
     if name in registry:
         if registry[name] != family:

@@ -145,3 +145,58 @@ def test_collect_from_minari_says_how_to_get_a_missing_dataset(tmp_path, monkeyp
     assert main(["collect", "--from-minari", "D4RL/kitchen/mixed-v2", "--out", str(tmp_path / "data")]) == 2
     assert "`minari download D4RL/kitchen/mixed-v2`" in capsys.readouterr().err
     assert not (tmp_path / "data").exists()
+
+
+# -- kitchen skills, then ReSkill and SPiRL on the task ------------------------------------------
+TINY_RUN = {"env": {"horizon": 30}, "env_steps": 240, "num_envs": 2, "eval_every": 120, "eval_episodes": 2,
+            "checkpoint_every": 240}
+TINY_ALGO = {"reskill": {"skills_per_batch": 8},
+             "spirl": {"frames_per_batch": 4, "update_after": 60, "batch_size": 8, "buffer_size": 100, "hidden": [32, 32]}}
+
+
+@pytest.fixture(scope="module")
+def kitchen_skills(kitchen_data, tmp_path_factory):
+    """``reskill train-skills`` with recipes/skills_kitchen.yaml, 40 steps: the skills.pt."""
+    from pathlib import Path
+
+    from reskill_rl.cli import main
+
+    out = tmp_path_factory.mktemp("skills") / "kitchen"
+    recipe = Path(__file__).resolve().parents[1] / "recipes" / "skills_kitchen.yaml"
+    assert main(["train-skills", "--data", str(kitchen_data), "--out", str(out), "--config", str(recipe), "--steps", "40"]) == 0
+    return out / "skills.pt"
+
+
+def test_kitchen_skill_model_reads_the_59_d_state_and_decodes_joint_velocities(kitchen_skills):
+    from reskill_rl.modules import load_skill_model
+
+    model, extra = load_skill_model(kitchen_skills)
+    assert (model.state_dim, model.action_dim, model.horizon) == (59, 9, 10)
+    assert extra["steps"] == 40 and np.isfinite(extra["val"]["loss_reconstruction"])
+
+
+@pytest.mark.parametrize("algo", ["reskill", "spirl"])
+def test_reskill_and_spirl_train_on_the_kitchen_from_its_skills(algo, kitchen_skills, tmp_path):
+    import json
+
+    from reskill_rl.cli import main
+
+    overlay = tmp_path / "tiny.yaml"
+    overlay.write_text(json.dumps({**TINY_RUN, **TINY_ALGO[algo]}))  # json is yaml
+    run = tmp_path / algo
+    assert main(["train", "--algo", algo, "--task", "kitchen", "--skills", str(kitchen_skills), "--out", str(run),
+                 "--config", str(overlay), "--seed", "0"]) == 0
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["env_steps"] >= TINY_RUN["env_steps"]
+    config = json.loads((run / "config.json").read_text())
+    assert config["task"] == "kitchen" and config["skills"] == str(kitchen_skills)
+    evaluations = (run / "metrics.csv").read_text().splitlines()[1:]
+    assert len(evaluations) >= 2  # every eval_every env steps, and at the end
+
+
+def test_kitchen_needs_its_skills_named(capsys, tmp_path):
+    from reskill_rl.cli import main
+
+    assert main(["train", "--task", "kitchen", "--out", str(tmp_path / "run")]) == 2
+    assert "no skill model is shipped for the kitchen tasks" in capsys.readouterr().err
+    assert main(["train", "--task", "kitchen", "--skills", "block", "--out", str(tmp_path / "run")]) == 2

@@ -21,6 +21,7 @@ TASK_IDS = {
     "table_cleanup": "reskill/TableCleanup-v0",
     "pyramid_stack": "reskill/PyramidStack-v0",
     "complex_hook": "reskill/ComplexHook-v0",
+    "kitchen": "reskill/FrankaKitchen-v0",
 }
 """Task name of ``reskill train --task`` -> gymnasium id."""
 

@@ -213,7 +213,7 @@ def train_skills(
         save_behaviour_prior(out / BEHAVIOUR_MODEL, model, extra)
         return metrics
     save_skill_model(out / MODEL, model, extra)
-    if plots:
+    if plots and "grip_pos" in env_class(train.manifest["config"]["env_id"]).layout.names():  # the pictures draw gripper paths
         from reskill_rl.analysis.skill_plots import plot_prior_skills, plot_reconstructions
 
         trained, _ = load_skill_model(out / MODEL)
