@@ -12,6 +12,6 @@ val_every: 1000
 checkpoint_every: 2000
 seed: 0
 # The closed-loop check runs the prior's skills on the downstream task, whose success is all four
-# sub-tasks in order: the prior alone scores 0 there, so the check would cost 32 x 280 kitchen
-# steps per round for no signal. ReSkill's own evaluations measure the kitchen.
+# sub-tasks in order, which no demonstration does: the check would cost 32 x 280 kitchen steps per
+# round (about a minute) for a success rate expected to be 0. ReSkill's evaluations measure the kitchen.
 rollout_episodes: 0

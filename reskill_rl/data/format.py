@@ -3,12 +3,13 @@
 A dataset folder holds ``manifest.json`` and ``shards/shard_NNNNN/``, each shard a TensorDict
 memmap (``TensorDict.memmap``) with two sub-TensorDicts:
 
-- ``steps`` ``[N]``: ``states`` float32 ``[N, S]``, ``actions`` float32 ``[N, 4]`` (clipped to what
-  the env executed), ``raw_actions`` float32 ``[N, 4]`` (controller output plus noise);
+- ``steps`` ``[N]``: ``states`` float32 ``[N, S]``, ``actions`` float32 ``[N, A]`` (clipped to what
+  the env executed; ``A`` is the manifest's ``action_dim``, 4 on Fetch, 9 on Franka Kitchen),
+  ``raw_actions`` float32 ``[N, A]`` (controller output plus noise, or the recorded actions);
 - ``trajectories`` ``[E]``: ``start`` and ``length`` (int64, rows of ``steps``), ``controller``
   (int64, index into the manifest's ``controllers``), ``success`` (bool), ``episode`` (int64, the
   global episode index that seeded it), ``reset_seed`` (int64: ``env.reset(seed=...)`` then the
-  ``actions`` replay the trajectory exactly).
+  ``actions`` replay the trajectory exactly; -1 for episodes read from a Minari dataset).
 
 A shard is written to a temporary folder and renamed when complete, so a shard folder on disk is
 always whole. The manifest records the config that made the data and, when done, the counts.
