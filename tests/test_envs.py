@@ -367,6 +367,8 @@ def test_envs_command_lists_every_task(capsys):
     for env_id, (obs_dim, state_dim, horizon) in EXPECTED.items():
         line = next(line for line in out.splitlines() if line.startswith(env_id))
         assert line.split()[1:4] == [str(state_dim), f"{obs_dim}+3", str(horizon)]
+    kitchen = next(line for line in out.splitlines() if line.startswith("reskill/FrankaKitchen-v0"))
+    assert kitchen.split()[1:4] == ["59", "59+0", "280"]
 
 
 def test_importing_the_package_prints_no_third_party_notice():
