@@ -58,6 +58,14 @@ def test_kitchen_credits_sub_tasks_in_order_once_each():
     env.close()
 
 
+def test_kitchen_renders_frames():
+    env = gym.make(KITCHEN, render_mode="rgb_array", width=64, height=64)
+    env.reset(seed=0)
+    frame = env.render()
+    env.close()
+    assert frame.shape == (64, 64, 3) and frame.std() > 10
+
+
 # -- demonstrations from Minari -----------------------------------------------------------------
 MINARI_ID = "test/kitchen-tiny-v0"
 EPISODE_LENGTHS = (40, 40, 30, 8)  # the last is shorter than H + 1 and is dropped
@@ -120,6 +128,7 @@ def kitchen_data(minari_root, tmp_path_factory):
 def test_collect_from_minari_writes_skill_windows_of_the_episodes(minari_root, kitchen_data):
     import minari
 
+    from reskill_rl.cli import main
     from reskill_rl.data import SkillDataset, load_steps
 
     manifest, steps, trajectories = load_steps(kitchen_data)
@@ -133,6 +142,7 @@ def test_collect_from_minari_writes_skill_windows_of_the_episodes(minari_root, k
         start, length = int(trajectories["start"][row]), int(trajectories["length"][row])
         np.testing.assert_allclose(steps["states"][start:start + length].numpy(), episode.observations["observation"][:-1], rtol=1e-6)
         np.testing.assert_allclose(steps["actions"][start:start + length].numpy(), episode.actions)
+    assert main(["collect", "--from-minari", MINARI_ID, "--out", str(kitchen_data)]) == 2  # never into a dataset
     data = SkillDataset(kitchen_data, horizon=10, split="train", val_fraction=0.34)
     batch = data.sample(5, torch.Generator().manual_seed(0))
     assert batch["states"].shape == (5, 10, 59) and batch["actions"].shape == (5, 10, 9)
