@@ -242,13 +242,15 @@ def test_hac_learns_to_reach_subgoals_on_a_tiny_goal_reaching_problem():
     assert after > max(0.6, before + 0.3)
 
 
-@pytest.mark.parametrize("box, message", [({"subgoal_centre": [1.0, 0.5], "subgoal_half_range": [0.5, 0.5]}, "must be 3-d"),
-                                          ({"subgoal_half_range": [0.5, 0.0, 0.1]}, "positive half range")])
-def test_a_bad_subgoal_box_is_refused_before_anything_is_written(tmp_path, capsys, box, message):
+@pytest.mark.parametrize("task, box, message", [
+    ("slippery_push", {"subgoal_centre": [1.0, 0.5], "subgoal_half_range": [0.5, 0.5]}, "must be 3-d"),
+    ("slippery_push", {"subgoal_half_range": [0.5, 0.0, 0.1]}, "positive half range"),
+    ("kitchen", {}, "kitchen has none")])
+def test_a_bad_subgoal_box_or_a_task_without_goals_is_refused_before_anything_is_written(tmp_path, capsys, task, box, message):
     from reskill_rl.cli import main
 
     config = tmp_path / "box.yaml"
     config.write_text(json.dumps(box))  # json is yaml
     run = tmp_path / "run"
-    assert main(["train", "--algo", "hac", "--task", "slippery_push", "--out", str(run), "--config", str(config)]) == 2
+    assert main(["train", "--algo", "hac", "--task", task, "--out", str(run), "--config", str(config)]) == 2
     assert message in capsys.readouterr().err and not run.exists()

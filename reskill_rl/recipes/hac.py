@@ -54,6 +54,8 @@ from reskill_rl import keys
 from reskill_rl.agent.hac import HACPolicy, SubgoalBox, TaskGoalTest, within
 from reskill_rl.agent.hindsight import GoalTest, complete_episodes, hac_transitions
 from reskill_rl.agent.networks import StateMLP
+from reskill_rl.envs.fetch_base import FetchTaskEnv
+from reskill_rl.envs.registration import env_class
 from reskill_rl.modules import StateNormalizer
 from reskill_rl.recipes.sac import REPLAY_BUFFER  # the levels' buffers go in its low/ and high/
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
@@ -63,7 +65,8 @@ LEVELS = ("low", "high")
 """HAC's two levels, the keys of the recipe's losses, optimisers and buffers."""
 
 GOAL_DIM = 3
-"""Every task's goal space: the object's position (``achieved_goal``, :data:`reskill_rl.keys.ACHIEVED_GOAL`)."""
+"""Every Fetch task's goal space: the object's position (``achieved_goal``, :data:`reskill_rl.keys.ACHIEVED_GOAL`);
+Franka Kitchen has no goal space, so no HAC."""
 
 
 @dataclass
@@ -256,7 +259,9 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
     """Train HAC per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
     ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger)
     ``env_steps``; the episodes unfinished at the checkpoint are dropped (the resumed envs start new ones)."""
-    if len(config.subgoal_centre) != GOAL_DIM:  # before the run folder is written
+    if not issubclass(env_class(config.env_id), FetchTaskEnv):  # these checks before the run folder is written
+        raise ValueError(f"HAC needs a task whose goal is an object's position (achieved_goal), a Fetch task; {config.task} has none")
+    if len(config.subgoal_centre) != GOAL_DIM:
         raise ValueError(f"the subgoal box must be {GOAL_DIM}-d, a position like every task's goal; got {config.subgoal_centre}")
     buffers = {level: TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
                for level in LEVELS}
