@@ -38,8 +38,8 @@ class SkillModel(nn.Module):
         action_dim: ``A`` (4). z_dim: ``Z`` (4). horizon: ``H`` (10), recorded for users.
         lstm_hidden, mlp_hidden, activation, scale_mapping: see :class:`SkillEncoder`
             (``mlp_hidden`` and ``activation`` are shared with the decoder).
-        prior_couplings, prior_hidden, prior_separate_nets, prior_log_scale_bound,
-            prior_activation: see :class:`ConditionalRealNVP` (``n_couplings``, ``hidden``, ...).
+        prior_couplings, prior_hidden, prior_separate_nets, prior_log_scale_bound, prior_activation: see
+            :class:`ConditionalRealNVP` (``n_couplings``, ``hidden``, ...).
 
     Attributes: ``normalizer``, ``encoder``, ``decoder``, ``prior``, and ``config`` (the
     constructor arguments, a plain dict: ``SkillModel(**model.config)`` rebuilds the architecture).

@@ -1,0 +1,7 @@
+"""
+Your first skills
+=================
+
+Hello.
+"""
+print("hi")
