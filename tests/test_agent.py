@@ -258,3 +258,12 @@ def test_the_commands_train_evaluate_and_quickstart(tmp_path, capsys):
     assert "no ReSkill checkpoint" in capsys.readouterr().err
     assert main(["train", "--task", "slippery_push", "--out", str(run)]) == 2  # refuses to overwrite a run
     assert "already holds a ReSkill run" in capsys.readouterr().err
+
+
+def test_a_partial_residual_section_keeps_the_residual_defaults():
+    """An ``ll:`` override of one setting changes that setting only: the residual keeps its own
+    initial std (0.2, not the high level's 0.61) and std bound."""
+    default = ReSkillConfig.for_task("table_cleanup").ll
+    changed = ReSkillConfig.for_task("table_cleanup", ll={"epochs": 2}).ll
+    assert changed.epochs == 2
+    assert (changed.init_log_std, changed.std_range) == (default.init_log_std, default.std_range) != (-0.5, [0.2, 1.0])

@@ -113,7 +113,7 @@ class ReSkillConfig:
     gate_rate: float = 3e-4
     hl_discount: str = "env_step"
     hl: PPOConfig = field(default_factory=PPOConfig)
-    ll: PPOConfig = field(default_factory=lambda: PPOConfig(init_log_std=RESIDUAL_INIT_LOG_STD, std_range=[0.05, 1.0]))
+    ll: PPOConfig = field(default_factory=lambda: residual_ppo())
     eval_every: int = 20_000
     eval_episodes: int = 20
     checkpoint_every: int = 50_000
@@ -121,8 +121,8 @@ class ReSkillConfig:
     def __post_init__(self):
         if isinstance(self.hl, dict):
             self.hl = _from_dict(PPOConfig, self.hl, "hl")
-        if isinstance(self.ll, dict):
-            self.ll = _from_dict(PPOConfig, self.ll, "ll")
+        if isinstance(self.ll, dict):  # a partial section keeps the residual's defaults (its std), not PPOConfig's
+            self.ll = _from_dict(PPOConfig, {**asdict(residual_ppo()), **self.ll}, "ll")
         if self.task not in TASK_IDS:
             raise ValueError(f"unknown task {self.task!r}; tasks: {', '.join(TASK_IDS)}")
         if not 0.0 <= self.residual_noise_correlation <= 1.0:
@@ -165,6 +165,12 @@ class ReSkillConfig:
         _merge(values, overrides)
         values["task"] = task
         return cls.from_dict(values, source=f"the {task} recipe")
+
+
+def residual_ppo() -> PPOConfig:
+    """The residual level's default PPO: :class:`PPOConfig` with a narrower initial std
+    (:data:`RESIDUAL_INIT_LOG_STD`) and a lower std bound of 0.05."""
+    return PPOConfig(init_log_std=RESIDUAL_INIT_LOG_STD, std_range=[0.05, 1.0])
 
 
 @dataclass
