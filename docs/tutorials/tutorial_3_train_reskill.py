@@ -101,7 +101,7 @@ with torch.no_grad():
     ll_gae(ll_data)
 hl_stats = ppo_update(hl_loss, make_optimizer(agent.hl_actor, agent.hl_critic, config.hl), hl_data, config.hl)
 ll_stats = ppo_update(ll_loss, make_optimizer(agent.ll_actor, agent.ll_critic, config.ll), valid_steps(ll_data), config.ll)
-moved = sum(float((p - b).abs().sum()) for p, b in zip(agent.hl_actor.parameters(), before))
+moved = sum(float((p.detach() - b).abs().sum()) for p, b in zip(agent.hl_actor.parameters(), before))
 print({k: round(v, 4) for k, v in hl_stats.items() if k in ("loss_objective", "loss_critic", "kl_approx", "epochs")})
 print({k: round(v, 4) for k, v in ll_stats.items() if k in ("loss_objective", "loss_critic", "kl_approx", "epochs")})
 print(f"high-level actor moved by {moved:.4f} (sum of absolute parameter changes)")
