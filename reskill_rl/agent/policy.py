@@ -16,8 +16,9 @@ class ReSkillPolicy(TensorDictModuleBase):
     Holding it here puts its weights (and the gate's step count) in this module's
     ``state_dict``, so a collector's ``update_policy_weights_()`` carries them to every worker,
     where the env, registered with the worker's collector, reads ``collector.policy.residual``.
-    TorchRL's weight-sync schemes for modules inside env transforms fail in 0.14.1
-    (``shared/reference/torchrl-map.md`` section 3); this is the workaround that works.
+    TorchRL 0.14.1's weight-sync schemes for a module inside an env fail on collector workers
+    (``weight_sync_schemes={"env.transform[...]": ...}`` raises ``AttributeError`` in
+    ``MultiSyncCollector``; ``docs/agent.md``, "Weights in the workers"); this is the workaround that works.
     """
 
     def __init__(self, high_level: ProbabilisticActor, residual: ResidualPolicy) -> None:

@@ -80,7 +80,7 @@ class PickPlaceController(Controller):
     Args:
         max_lift: how high (m) the carried block's centre rises above the lower of its start and
             the goal. The paper: 0.03 (appendix E.1.2). The reference code carries it about 0.10
-            above the goal (``shared/reference/original-reskill.md`` section 3).
+            above the goal (``docs/reference_differences.md`` section 3).
         release_above_goal: drop the block from ``max_lift`` above the goal, as the reference's
             controller does, instead of lowering it onto the goal.
         release_radius: distance (m) from the drop point within which the gripper opens (the

@@ -140,7 +140,7 @@ class TableCleanupEnv(BlockEnv):
     the rim, and no finger touches the block (it was placed, not held).
 
     Reward: ``reward_style="sparse"`` (default, the paper's) is 1 exactly on success steps.
-    ``"reference"`` is the reference code's (``shared/reference/original-reskill.md`` section 2):
+    ``"reference"`` is the reference code's (``docs/reference_differences.md`` section 2):
     where the block rests on the tray's base, within 10 cm of its centre in x and y, held or not,
     the reward is :func:`lift_away_bonus` of the gripper's height, else 0. The success test, and
     so the evaluation, are the same under both.

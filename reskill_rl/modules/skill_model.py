@@ -2,7 +2,7 @@
 
 A checkpoint is ``torch.save({"config": ..., "state_dict": ..., "format_version": 1, **extra})``:
 only plain containers, numbers, strings and tensors, so it loads with ``weights_only=True`` and
-needs no class paths (the reference pickled whole modules; section 8, item 13). The normaliser's
+needs no class paths (the reference pickled whole modules; ``docs/reference_differences.md`` section 8, item 13). The normaliser's
 statistics are buffers, hence part of ``state_dict``.
 """
 

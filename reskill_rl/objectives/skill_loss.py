@@ -70,7 +70,7 @@ class SkillPriorLoss(LossModule):
         prior_weight: weight of the prior NLL (1, Eq. 3).
         clip_target_actions: clip true actions to ``[-1, 1]`` before the MSE (default ``True``):
             the env clips what it executes, and the tanh decoder cannot reach beyond (the reference
-            trained on unclipped targets, section 8 item 4).
+            trained on unclipped targets, ``docs/reference_differences.md`` section 8 item 4).
 
     Keys (``set_keys``): ``states``, ``actions`` (read); ``z_loc``, ``z_scale``, ``z``,
     ``decoded_actions`` (written into a shallow copy of the input, not the input itself).

@@ -4,7 +4,7 @@ Defaults are the paper's (appendix B): SpinningUp-style PPO at both levels, clip
 3e-4, gamma 0.99, the gate's ``C = 10k`` and ``k = 3e-4``. Each task's recipe is a yaml in
 ``reskill_rl/recipes/`` (shipped with the package, so ``reskill train --task`` works from any
 install); ``reskill_rl/recipes/reference.yaml`` holds the reference code's values
-(``shared/reference/original-reskill.md`` section 6) as an overlay.
+(``docs/reference_differences.md`` section 6) as an overlay.
 """
 
 from __future__ import annotations
