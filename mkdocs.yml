@@ -22,6 +22,9 @@ markdown_extensions:
   - pymdownx.highlight
   - pymdownx.superfences
   - pymdownx.details
+  - pymdownx.snippets:        # docs/benchmarks.md includes benchmarks/README.md
+      base_path: [.]
+      check_paths: true
 
 # Every link, anchor and image in a page must resolve: a broken one fails the strict build.
 validation:
@@ -88,6 +91,7 @@ nav:
       # - Franka Kitchen: kitchen.md     (lands with the kitchen branch: uncomment)
   - Running it:
       - Reliability: reliability.md
+      - Benchmarks: benchmarks.md
       # - Scaling with Ray: scaling.md   (lands with the ray branch: uncomment)
       - Design: design.md
       - What the reference does differently: reference_differences.md

@@ -7,10 +7,10 @@ a data-collection scene, and a skill model learns from them what a 10-step piece
 looks like. This tutorial does that whole pipeline on a tiny budget (a few seconds instead of the
 hours the shipped models took) and looks at the skills it learned:
 
-1. collect a few hundred demonstrations with :mod:`reskill_rl.data`;
-2. cut them into H-step skill windows (:class:`reskill_rl.data.SkillDataset`);
+1. collect a few hundred demonstrations with [`reskill_rl.data`][reskill_rl.data];
+2. cut them into H-step skill windows ([`reskill_rl.data.SkillDataset`][reskill_rl.data.dataset.SkillDataset]);
 3. train a small skill model, the VAE and its state-conditioned prior
-   (:func:`reskill_rl.training.train_skills`, what ``reskill train-skills`` runs);
+   ([`reskill_rl.training.train_skills`][reskill_rl.training.skills.train_skills], what ``reskill train-skills`` runs);
 4. decode skills: reconstruct held-out windows, sample new skills from the prior, and save the
    figures.
 
@@ -21,7 +21,7 @@ The same steps at full size are ``reskill collect`` and ``reskill train-skills``
 # %%
 # Collect demonstrations
 # ----------------------
-# A :class:`~reskill_rl.data.CollectConfig` says what a dataset is made of: the collection env,
+# A [`CollectConfig`][reskill_rl.data.collect.CollectConfig] says what a dataset is made of: the collection env,
 # the scripted controllers (each episode picks one), the number of episodes and the seed. Two
 # runs with the same config make the same data. The shipped block model was trained on 40,000
 # episodes; 300 are enough to see the pipeline work.
@@ -51,7 +51,7 @@ print({name: c["successes"] for name, c in counts["controllers"].items()}, "succ
 # %%
 # Skill windows
 # -------------
-# A skill is ``H = 10`` consecutive steps of a demonstration. :class:`~reskill_rl.data.SkillDataset`
+# A skill is ``H = 10`` consecutive steps of a demonstration. [`SkillDataset`][reskill_rl.data.dataset.SkillDataset]
 # samples such windows uniformly from one split of the trajectories (a few are held out for
 # validation). A batch is a TensorDict: ``states [B, H, S]`` and ``actions [B, H, A]``, with
 # ``S = 22`` for the block scene (gripper, fingers, block, goal: ``reskill_rl.envs.layout``) and
@@ -64,9 +64,9 @@ print(batch)
 # %%
 # Train a skill model
 # -------------------
-# :func:`~reskill_rl.training.train_skills` is the loop of ``reskill train-skills``: the skill
+# [`train_skills`][reskill_rl.training.skills.train_skills] is the loop of ``reskill train-skills``: the skill
 # VAE (LSTM encoder ``q(z | s, a)``, closed-loop decoder ``p(a_t | z, s_t)``) and its real NVP
-# prior ``p(z | s_0)``, trained jointly with :class:`~reskill_rl.objectives.SkillPriorLoss`. The
+# prior ``p(z | s_0)``, trained jointly with [`SkillPriorLoss`][reskill_rl.objectives.skill_loss.SkillPriorLoss]. The
 # paper trains 20,000 steps at learning rate 1e-4; here 400 steps at 1e-3 on batches of 64 give
 # a rough model in seconds. ``rollout_episodes`` runs the prior's skills closed loop in the
 # collection env at the end and records their success (an untrained-looking 0 is expected at
@@ -95,7 +95,7 @@ assert last < first, "the skill model did not learn"
 # %%
 # Decoded skills
 # --------------
-# Load the model back (:func:`~reskill_rl.modules.load_skill_model`, eval mode) and decode by
+# Load the model back ([`load_skill_model`][reskill_rl.modules.skill_model.load_skill_model], eval mode) and decode by
 # hand: encode a held-out window to its posterior mean ``z``, decode ``z`` closed loop on the
 # window's states, and compare with the demonstrated actions; then sample new skills from the
 # prior at the window's first state, ``z = f^-1(g, s_0)`` with ``g ~ N(0, I)``, and decode them on
@@ -125,7 +125,7 @@ fig.suptitle("One held-out window: demonstrated, reconstructed, and 5 prior skil
 fig.tight_layout()
 
 # %%
-# ``train_skills`` also drew the two pictures of :mod:`reskill_rl.analysis.skill_plots` into the
+# ``train_skills`` also drew the two pictures of [`reskill_rl.analysis.skill_plots`][reskill_rl.analysis.skill_plots] into the
 # run folder: held-out windows as gripper paths (demonstrated vs decoded), and prior skills run
 # closed loop in the env from four start states. Good skills head for the block and differ from
 # each other; compare with the shipped model's ([Skill models](../../skills.md)).

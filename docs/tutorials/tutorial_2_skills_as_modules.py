@@ -9,8 +9,8 @@ A skill model is three TorchRL-style modules over one state normaliser: the enco
 1. sample skills from the prior at a state of a task, and decode them;
 2. run the decoder as the policy of an ordinary TorchRL env, one skill for H steps;
 3. give your own TorchRL env and policy skills as actions, with
-   :class:`~reskill_rl.agent.SkillTransform` (the general path) or
-   :class:`~reskill_rl.agent.SkillEnv` (the fast path that training uses).
+   [`SkillTransform`][reskill_rl.agent.skill_transform.SkillTransform] (the general path) or
+   [`SkillEnv`][reskill_rl.agent.skill_env.SkillEnv] (the fast path that training uses).
 
 No training here: everything runs in seconds. See [Skills on any env](../../skills_anywhere.md)
 for the same on gymnasium-robotics' own ``FetchPush-v4``.
@@ -19,7 +19,7 @@ for the same on gymnasium-robotics' own ``FetchPush-v4``.
 # %%
 # The shipped model
 # -----------------
-# :func:`~reskill_rl.shipped.load_shipped_skills` returns the model (eval mode: the decoder's
+# [`load_shipped_skills`][reskill_rl.shipped.load_shipped_skills] returns the model (eval mode: the decoder's
 # BatchNorm uses its running statistics, so any batch size works) and its checkpoint extras
 # (what it was trained on and its held-out scores).
 import matplotlib.pyplot as plt
@@ -41,7 +41,7 @@ print("held-out scores of the shipped model:", {k: round(v, 4) for k, v in extra
 # ---------------------------------------
 # The block model serves every block task: Slippery Push, Table Cleanup and Pyramid Stack share
 # the 22-d state layout of the collection scene (``reskill_rl.envs.layout``). Take the first state
-# of a Slippery Push episode from its TorchRL env (:func:`~reskill_rl.envs.make_env`) and draw 8
+# of a Slippery Push episode from its TorchRL env ([`make_env`][reskill_rl.envs.torchrl_env.make_env]) and draw 8
 # skills from the prior there. ``prior.sample`` draws ``g ~ N(0, I)`` and maps it through the
 # flow's inverse, ``z = f^-1(g, s)``; the high-level policy of ReSkill picks ``g`` instead of
 # drawing it.
@@ -56,7 +56,7 @@ print("their log-density under the prior:", log_prob.numpy().round(2))
 # %%
 # Decode them as a TensorDict module
 # ----------------------------------
-# ``model.decoder_module()`` is a :class:`~tensordict.nn.TensorDictModule` reading ``"z"`` and
+# ``model.decoder_module()`` is a `TensorDictModule` reading ``"z"`` and
 # ``"states"`` and writing ``"decoded_actions"``; keyword arguments rename the keys. Given one
 # state per skill it decodes one step (``[N, A]``); given ``[N, H, S]`` states it decodes windows.
 decoder = model.decoder_module()
@@ -97,11 +97,11 @@ fig.tight_layout()
 # %%
 # Skills as the action of your own env and policy
 # -----------------------------------------------
-# :class:`~reskill_rl.agent.SkillTransform` turns any TorchRL env whose observation holds the
+# [`SkillTransform`][reskill_rl.agent.skill_transform.SkillTransform] turns any TorchRL env whose observation holds the
 # state into an env whose action is ``g`` ``[Z]``: one step of it runs a whole skill (prior
 # inverse at the skill's first state, decoder for H steps) and returns the summed reward, with
 # the H inner steps nested under ``("next", "inner")``. Your policy then only has to write
-# ``"g"``: here a small, untrained MLP over the state, a plain :class:`~tensordict.nn.TensorDictModule`.
+# ``"g"``: here a small, untrained MLP over the state, a plain `TensorDictModule`.
 from reskill_rl.agent import SkillEnv, SkillTransform
 
 skill_env = make_env("reskill/SlipperyPush-v0", seed=0, horizon=50)   # any TorchRL env with a "state" entry
@@ -117,7 +117,7 @@ print("executed actions, nested per skill:", tuple(rollout["next", keys.INNER, k
 print("env steps after each skill:", rollout["next", "step_count"].flatten().tolist())
 
 # %%
-# :class:`~reskill_rl.agent.SkillEnv` writes the same transitions, running the gymnasium envs
+# [`SkillEnv`][reskill_rl.agent.skill_env.SkillEnv] writes the same transitions, running the gymnasium envs
 # underneath on numpy (no TorchRL step per inner step) and batched over ``num_envs``: what
 # ``reskill train`` collects with. The same policy runs on it unchanged.
 fast_env = SkillEnv("reskill/SlipperyPush-v0", model, num_envs=4, seed=0, horizon=50)

@@ -13,14 +13,14 @@ one TorchRL collector and two PPO losses. This tutorial takes the recipe apart o
 4. the residual gate that fades the residual in;
 5. the whole recipe in one call, and reading its ``metrics.csv`` and scalars.
 
-The loop itself is :func:`reskill_rl.training.reskill.train_reskill`; see
+The loop itself is [`reskill_rl.training.reskill.train_reskill`][reskill_rl.training.reskill.train_reskill]; see
 [The agent](../../agent.md) for what each piece does and why.
 """
 
 # %%
 # The config
 # ----------
-# :meth:`ReSkillConfig.for_task <reskill_rl.training.reskill_config.ReSkillConfig.for_task>`
+# [`ReSkillConfig.for_task`][reskill_rl.training.reskill_config.ReSkillConfig.for_task]
 # reads the task's shipped yaml (``reskill_rl/recipes/table_cleanup.yaml``: the paper's settings)
 # and applies overrides. Here: 4 envs, 40 skills (400 env steps) per batch, short PPO epochs,
 # and a gate centred at 1,500 env steps instead of the paper's 10,000, so that the residual
@@ -48,9 +48,9 @@ print(f"high level: lr {config.hl.lr}, gamma {config.hl.gamma} per env step; res
 # %%
 # The pieces
 # ----------
-# :func:`~reskill_rl.training.reskill.check_inputs` loads the skill model the config names (the
+# [`check_inputs`][reskill_rl.training.reskill.check_inputs] loads the skill model the config names (the
 # shipped ``block`` model by default) after checking it fits the task's state.
-# :class:`~reskill_rl.training.reskill.Agent` holds the trainable parts: the high-level actor
+# [`Agent`][reskill_rl.training.reskill.Agent] holds the trainable parts: the high-level actor
 # (a Gaussian over ``g``, the prior's base space) and critic, and the residual policy with its
 # gate and critic. ``agent.policy`` is what the collector runs: it writes ``g``, and the skill
 # env runs decoder and residual inside each skill.
@@ -66,11 +66,11 @@ print(data)
 # The two batches
 # ---------------
 # One batch is ``[num_envs, T]`` skills; under ``("next", "inner")`` each skill carries its
-# ``H = 10`` inner steps. :func:`~reskill_rl.agent.high_level_batch` drops the inner steps: one
+# ``H = 10`` inner steps. [`high_level_batch`][reskill_rl.agent.batches.high_level_batch] drops the inner steps: one
 # row per skill, rewarded with the sum of its inner rewards and discounted by
 # ``gamma ** skill_len`` (GAE reads ``skill_len`` as ``steps_to_next_obs``).
-# :func:`~reskill_rl.agent.low_level_batch` flattens the inner steps to ``[num_envs, T * H]``
-# residual transitions, time contiguous per env; :func:`~reskill_rl.agent.valid_steps` drops the
+# [`low_level_batch`][reskill_rl.agent.batches.low_level_batch] flattens the inner steps to ``[num_envs, T * H]``
+# residual transitions, time contiguous per env; [`valid_steps`][reskill_rl.agent.batches.valid_steps] drops the
 # steps never taken after an episode ended inside a skill. So the two levels learn at two rates:
 # one high-level row per ten residual rows.
 from reskill_rl import keys
@@ -87,8 +87,8 @@ print("skill lengths:", hl_data["next", keys.SKILL_LEN].unique().tolist())
 # One PPO update per level
 # ------------------------
 # Both levels use TorchRL's ``ClipPPOLoss`` with ``GAE``
-# (:func:`reskill_rl.training.ppo.make_loss`) and the same minibatch epochs
-# (:func:`~reskill_rl.training.ppo.ppo_update`). The high level's GAE discounts per env step;
+# ([`reskill_rl.training.ppo.make_loss`][reskill_rl.training.ppo.make_loss]) and the same minibatch epochs
+# ([`ppo_update`][reskill_rl.training.ppo.ppo_update]). The high level's GAE discounts per env step;
 # the residual's reads the inner-step rows. After the update, the high-level actor has moved.
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 
@@ -112,7 +112,7 @@ collector.shutdown()
 # The gate
 # --------
 # The residual's correction is scaled by ``w = 1 / (1 + exp(-k (x - C)))``, ``x`` the env steps
-# taken so far (:class:`~reskill_rl.agent.ResidualGate`, Eq. 4): the agent first explores with
+# taken so far ([`ResidualGate`][reskill_rl.agent.gate.ResidualGate], Eq. 4): the agent first explores with
 # the prior's skills alone and the residual fades in once the high level has found useful
 # skills. The gate's count is a buffer of the residual policy, so a collector's weight update
 # carries it to every worker.
@@ -131,7 +131,7 @@ fig.tight_layout()
 # %%
 # The whole recipe
 # ----------------
-# :func:`reskill_rl.recipes.train` runs the loop above (collect, GAE, both PPO updates, gate,
+# [`reskill_rl.recipes.train`][reskill_rl.recipes.train] runs the loop above (collect, GAE, both PPO updates, gate,
 # weight sync) with evaluations of the deterministic policy on the same seeded episodes,
 # checkpoints and logs; it is what ``reskill train`` calls. ``resume=True`` would continue the
 # run from its checkpoint.

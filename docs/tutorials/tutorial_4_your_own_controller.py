@@ -7,7 +7,7 @@ the robot a new behaviour, write a scripted controller for it, collect with it, 
 run ReSkill with them. This tutorial does so for a small new task, *lift the block 10 cm off the
 table and hold it*, on the block collection scene:
 
-1. a :class:`~reskill_rl.controllers.Controller` for the new task, and its own success test;
+1. a [`Controller`][reskill_rl.controllers.base.Controller] for the new task, and its own success test;
 2. its success rate, clean and with the Perlin noise that collection adds;
 3. collection with it (``reskill collect --controllers lift`` once it is registered);
 4. a skill model trained on its demonstrations; does the prior lift?
@@ -21,8 +21,8 @@ Everything runs on a tiny budget; the shipped models used 40,000 episodes and 20
 # A controller
 # ------------
 # A controller is a reactive map from the flat state (numpy ``[S]``, laid out as
-# :data:`reskill_rl.envs.BLOCK_LAYOUT` says) to an unclipped action ``[dx, dy, dz, gripper]``,
-# one position unit being 5 cm. :class:`~reskill_rl.controllers.Controller` gives ``part``
+# [`reskill_rl.envs.BLOCK_LAYOUT`][reskill_rl.envs.layout.BLOCK_LAYOUT] says) to an unclipped action ``[dx, dy, dz, gripper]``,
+# one position unit being 5 cm. [`Controller`][reskill_rl.controllers.base.Controller] gives ``part``
 # (a named slice of the state) and ``move_to`` (a proportional step towards a target).
 # Controllers keep no memory, so one object serves any number of episodes.
 import tempfile
@@ -73,8 +73,8 @@ def lifted(state: np.ndarray) -> bool:
 # %%
 # How good is it?
 # ---------------
-# :func:`~reskill_rl.data.run_episode` runs a controller for one episode (the block scene's 50
-# steps), optionally with :class:`~reskill_rl.controllers.PerlinNoise` on the position actions:
+# [`run_episode`][reskill_rl.data.episodes.run_episode] runs a controller for one episode (the block scene's 50
+# steps), optionally with [`PerlinNoise`][reskill_rl.controllers.noise.PerlinNoise] on the position actions:
 # the smooth noise collection adds so that demonstrations cover more than one way of doing the
 # task. Measure the controller clean and noisy before collecting with it.
 from reskill_rl.controllers import PerlinNoise, PerlinNoiseConfig
@@ -97,8 +97,8 @@ assert rates["clean"] >= 0.8, "the controller should lift the block"
 # %%
 # Collect with it
 # ---------------
-# :data:`reskill_rl.controllers.CONTROLLERS` is the registry that ``reskill collect`` and
-# :class:`~reskill_rl.data.CollectConfig` read controllers from; a controller registered there
+# [`reskill_rl.controllers.CONTROLLERS`][reskill_rl.controllers.CONTROLLERS] is the registry that ``reskill collect`` and
+# [`CollectConfig`][reskill_rl.data.collect.CollectConfig] read controllers from; a controller registered there
 # is collected like the shipped ones, with the same seeding, shards and resume (to use it from
 # the ``reskill`` command, add it to the registry in ``reskill_rl/controllers/__init__.py``).
 # ``workers=1`` collects in this process, which is where the registration lives.
@@ -115,8 +115,8 @@ print({k: manifest["counts"][k] for k in ("attempted", "kept", "steps")})
 # The same loop as in the first tutorial. Then run the prior's skills closed loop from fresh
 # start states, each episode five skills chained, ``z = f^-1(g, s)`` with ``g ~ N(0, I)``:
 # the share of episodes that end with the block lifted says whether the new behaviour made it
-# into the skills. :class:`~reskill_rl.agent.SkillEnv` runs the skills; its policy here is
-# :class:`~reskill_rl.agent.skill_check.PriorLatentPolicy` (``g`` drawn from ``N(0, I)``).
+# into the skills. [`SkillEnv`][reskill_rl.agent.skill_env.SkillEnv] runs the skills; its policy here is
+# [`PriorLatentPolicy`][reskill_rl.agent.skill_check.PriorLatentPolicy] (``g`` drawn from ``N(0, I)``).
 from reskill_rl.agent import SkillEnv
 from reskill_rl.agent.skill_check import PriorLatentPolicy
 from reskill_rl.modules import load_skill_model

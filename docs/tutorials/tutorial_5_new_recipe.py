@@ -4,12 +4,12 @@ A new algorithm as a recipe
 
 Every algorithm of ``reskill train --algo`` is one recipe file in ``reskill_rl/recipes/``: a
 ``Config`` dataclass and a ``train()`` loop composed of TorchRL pieces, sharing the run folder,
-evaluations and checkpoints of :mod:`reskill_rl.training.runs`. A variant of an algorithm is a
+evaluations and checkpoints of [`reskill_rl.training.runs`][reskill_rl.training.runs]. A variant of an algorithm is a
 copy of its file with the change in it. This tutorial:
 
 1. copies the flat PPO recipe (``reskill_rl/recipes/ppo.py``) to a new recipe, ``ppo_huber``,
    whose critic loss is TorchRL's smooth L1 (Huber) instead of the squared error;
-2. registers it, as an entry of :data:`reskill_rl.recipes.ALGOS`;
+2. registers it, as an entry of [`reskill_rl.recipes.ALGOS`][reskill_rl.recipes.ALGOS];
 3. runs both recipes on a tiny budget;
 4. compares them with ``reskill compare``: success against env steps, and a table.
 
@@ -60,7 +60,7 @@ recipes_dir.mkdir()
 # %%
 # Register it
 # -----------
-# :data:`~reskill_rl.recipes.ALGOS` maps an algorithm's name to its recipe module in
+# [`ALGOS`][reskill_rl.recipes.ALGOS] maps an algorithm's name to its recipe module in
 # ``reskill_rl.recipes`` and the settings the name fixes. Adding the temporary folder to the
 # package's ``__path__`` makes ``reskill_rl.recipes.ppo_huber`` importable as if the file were
 # in the package.

@@ -111,7 +111,11 @@ class StateLayout:
 
 
 BLOCK_LAYOUT = StateLayout("block", _ROBOT_AND_OBJECT)
+"""The 22-d state of the block tasks (collection scene, Slippery Push, Table Cleanup, Pyramid Stack)."""
 HOOK_LAYOUT = StateLayout("hook", _ROBOT_AND_OBJECT + _HOOK_EXTRA)
+"""The 43-d state of the hook tasks (collection scene, Complex Hook): the block layout's fields, then
+the block's rotation and angular velocity and the hook's position, rotation, velocities and
+relative position."""
 
 
 FETCH_BLOCK_OBSERVATION = (0, 1, 2, 9, 10, 20, 21, 22, 23, 24, 3, 4, 5, 6, 7, 8, 14, 15, 16)
