@@ -91,7 +91,7 @@ ax.set_aspect("equal", adjustable="datalim")
 ax.set_xlabel("x (m)")
 ax.set_ylabel("y (m)")
 ax.legend(fontsize=7)
-ax.set_title("8 prior skills, decoded closed loop in Slippery Push")
+ax.set_title("8 prior skills, closed loop", fontsize=10)
 fig.tight_layout()
 
 # %%
