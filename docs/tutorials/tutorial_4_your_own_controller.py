@@ -160,3 +160,4 @@ summary = train(config, workdir / "reskill", progress_bar=False)
 print({k: summary[k] for k in ("task", "env_steps", "updates", "final_success_rate", "best_success_rate")})
 print((workdir / "reskill" / "metrics.csv").read_text())
 env.close()
+del CONTROLLERS["lift"]  # leave the registry as it was
