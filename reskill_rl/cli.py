@@ -274,6 +274,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``reskill`` command's parser: one subcommand per job, each with its ``run`` function."""
     parser = argparse.ArgumentParser(prog="reskill", description="Residual Skill Policies on TorchRL and MuJoCo.")
     commands = parser.add_subparsers(dest="command", required=True)
     envs = commands.add_parser("envs", help="list the registered tasks: state size, horizon, what changes")

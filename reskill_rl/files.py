@@ -40,14 +40,17 @@ def write_atomic(path: str | os.PathLike, write: Callable[[Path], Any]) -> Path:
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` to ``path`` through :func:`write_atomic`."""
     return write_atomic(path, lambda tmp: tmp.write_text(text))
 
 
 def write_json_atomic(path: str | os.PathLike, payload: Any) -> Path:
+    """Write ``payload`` as indented, key-sorted JSON through :func:`write_atomic`."""
     return write_text_atomic(path, json.dumps(payload, indent=2, sort_keys=True))
 
 
 def save_torch_atomic(path: str | os.PathLike, payload: Any) -> Path:
+    """``torch.save`` ``payload`` to ``path`` through :func:`write_atomic`."""
     import torch
 
     return write_atomic(path, lambda tmp: torch.save(payload, tmp))

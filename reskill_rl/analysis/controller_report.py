@@ -32,6 +32,9 @@ VARIANTS: dict[str, tuple[str, dict]] = {"pick_place_reference": ("pick_place", 
 
 @dataclass(frozen=True)
 class ReportRow:
+    """One row of ``reskill controllers``: a controller's success rate on one env, clean and with
+    noise, over ``episodes`` episodes."""
+
     controller: str
     env_id: str
     success_clean: float

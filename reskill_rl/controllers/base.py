@@ -55,5 +55,6 @@ class Controller:
 
 
 def unit(vector: np.ndarray) -> np.ndarray:
+    """``vector`` scaled to length 1, or zeros for a (near) zero vector."""
     norm = np.linalg.norm(vector)
     return vector / norm if norm > 1e-9 else np.zeros_like(vector)

@@ -45,6 +45,7 @@ def episode_rng(seed: int, episode: int) -> np.random.Generator:
 
 
 def flat_state(obs: dict) -> np.ndarray:
+    """The flat state ``[S]`` of a gymnasium observation dict: ``observation`` then ``desired_goal``."""
     return np.concatenate([obs["observation"], obs["desired_goal"]])
 
 

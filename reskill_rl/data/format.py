@@ -28,6 +28,7 @@ SHARD_META = "shard.json"
 
 
 def shard_dir(root: str | os.PathLike, index: int) -> Path:
+    """The folder of shard ``index`` in the dataset ``root``."""
     return Path(root) / SHARDS / f"shard_{index:05d}"
 
 

@@ -32,6 +32,7 @@ BLOCK_REST_Z = TABLE_TOP_Z + BLOCK_HALF
 
 
 def success_radius(default: float, doc: str = "success radius (m), 3-D") -> Param:
+    """A task parameter for a success radius in metres, in (0, 0.5]."""
     return Param(default, 0.0, 0.5, low_open=True, doc=doc)
 
 

@@ -26,6 +26,7 @@ def make_loss(actor, value, cfg: PPOConfig, action_key: str, log_prob_key: str, 
 
 
 def make_optimizer(actor, value, cfg: PPOConfig) -> torch.optim.Adam:
+    """One Adam over actor and critic, at ``cfg.lr`` and ``cfg.critic_lr``."""
     return torch.optim.Adam([{"params": actor.parameters(), "lr": cfg.lr},
                              {"params": value.parameters(), "lr": cfg.critic_lr}])
 
