@@ -4,7 +4,7 @@ Defaults are the paper's (appendix B): SpinningUp-style PPO at both levels, clip
 3e-4, gamma 0.99, the gate's ``C = 10k`` and ``k = 3e-4``. Each task's recipe is a yaml in
 ``reskill_rl/recipes/`` (shipped with the package, so ``reskill train --task`` works from any
 install); ``reskill_rl/recipes/reference.yaml`` holds the reference code's values
-(``shared/reference/original-reskill.md`` section 6) as an overlay.
+(``docs/reference_differences.md`` section 6) as an overlay.
 """
 
 from __future__ import annotations
@@ -114,7 +114,7 @@ class ReSkillConfig:
     gate_rate: float = 3e-4
     hl_discount: str = "env_step"
     hl: PPOConfig = field(default_factory=PPOConfig)
-    ll: PPOConfig = field(default_factory=lambda: PPOConfig(init_log_std=RESIDUAL_INIT_LOG_STD, std_range=[0.05, 1.0]))
+    ll: PPOConfig = field(default_factory=lambda: residual_ppo())
     eval_every: int = 20_000
     eval_episodes: int = 20
     checkpoint_every: int = 50_000
@@ -122,8 +122,8 @@ class ReSkillConfig:
     def __post_init__(self):
         if isinstance(self.hl, dict):
             self.hl = _from_dict(PPOConfig, self.hl, "hl")
-        if isinstance(self.ll, dict):
-            self.ll = _from_dict(PPOConfig, self.ll, "ll")
+        if isinstance(self.ll, dict):  # a partial section keeps the residual's defaults (its std), not PPOConfig's
+            self.ll = _from_dict(PPOConfig, {**asdict(residual_ppo()), **self.ll}, "ll")
         if self.task not in TASK_IDS:
             raise ValueError(f"unknown task {self.task!r}; tasks: {', '.join(TASK_IDS)}")
         if not 0.0 <= self.residual_noise_correlation <= 1.0:
@@ -166,6 +166,12 @@ class ReSkillConfig:
         _merge(values, overrides)
         values["task"] = task
         return cls.from_dict(values, source=f"the {task} recipe")
+
+
+def residual_ppo() -> PPOConfig:
+    """The residual level's default PPO: :class:`PPOConfig` with a narrower initial std
+    (:data:`RESIDUAL_INIT_LOG_STD`) and a lower std bound of 0.05."""
+    return PPOConfig(init_log_std=RESIDUAL_INIT_LOG_STD, std_range=[0.05, 1.0])
 
 
 @dataclass
