@@ -88,7 +88,7 @@ nav:
   - Studies:
       - Baselines: baselines.md
       - Exploration: exploration.md
-      # - Franka Kitchen: kitchen.md     (lands with the kitchen branch: uncomment)
+      - Franka Kitchen: kitchen.md
   - Running it:
       - Reliability: reliability.md
       - Benchmarks: benchmarks.md

@@ -108,10 +108,16 @@ def anchors(path: Path) -> set[str]:
     return found
 
 
+GENERATED = "generated/"
+"""Links into the pages mkdocs-gallery writes at build time (``docs/generated/``) are left to the
+strict build, which checks them once they exist: on a clean checkout they do not yet."""
+
+
 def broken_links(path: Path) -> list[str]:
     """Relative links and images of a Markdown file that point at nothing: a missing file, or a
     heading anchor missing from the target (``page.md#section``, ``#section``). Links with a
-    scheme (``https:``, ``mailto:``) and links inside code are not checked."""
+    scheme (``https:``, ``mailto:``), links into :data:`GENERATED` and links inside code are not
+    checked."""
     problems, fenced = [], False
     for number, line in enumerate(path.read_text().splitlines(), 1):
         if FENCE.match(line):
@@ -119,7 +125,7 @@ def broken_links(path: Path) -> list[str]:
         if fenced:
             continue
         for target in LINK.findall(re.sub(r"`[^`]*`", "", line)):
-            if re.match(r"^[a-z][a-z0-9+.-]*:", target) or target.startswith("/"):
+            if re.match(r"^[a-z][a-z0-9+.-]*:", target) or target.startswith("/") or target.startswith(GENERATED):
                 continue
             file_part, _, anchor = target.partition("#")
             destination = (path.parent / file_part).resolve() if file_part else path
