@@ -4,6 +4,7 @@ import functools
 import json
 import math
 
+import numpy as np
 import pytest
 import torch
 from torchrl.collectors import MultiSyncCollector
@@ -125,6 +126,77 @@ def test_the_fast_residual_sample_has_the_loss_actors_log_prob(block_skills):
     td = TensorDict({keys.STATE: state, keys.SKILL_Z: z, keys.DECODED_ACTION: decoded}, batch_size=[5])
     dist = residual_actor(residual).get_dist(td)
     torch.testing.assert_close(log_prob, dist.log_prob(delta))
+
+
+def test_the_inner_step_matches_the_torch_modules_run_step_by_step(block_skills):
+    """The skill env's numpy inner step (numpy_step.py) against a plain loop of the torch modules,
+    from the same seeds: one skill, sub-envs seeded as the env seeds them. Over more skills the two
+    drift apart from float32 rounding, amplified by the contacts, so one skill is what can match."""
+    import gymnasium as gym
+
+    from reskill_rl.agent.skill_env import flat_state
+
+    residual = residual_policy(block_skills, center=0.0)  # w = 0.95: the residual moves the arm
+    env = SkillEnv(PUSH, block_skills, residual, num_envs=2, seed=5)
+    td = env.reset()
+    td[keys.HL_ACTION] = g = torch.randn(2, 4, generator=torch.Generator().manual_seed(7))
+    torch.manual_seed(11)
+    inner = env.step(td)["next", keys.INNER]
+
+    torch.manual_seed(11)
+    envs = [gym.make(PUSH, disable_env_checker=True) for _ in range(2)]
+    step = lambda actions: torch.stack([torch.from_numpy(flat_state(e.step(a)[0])) for e, a in zip(envs, actions)])  # noqa: E731
+    state = torch.stack([torch.from_numpy(flat_state(e.reset(seed=5 + i)[0])) for i, e in enumerate(envs)])
+    close = functools.partial(torch.testing.assert_close, atol=1e-4, rtol=1e-4)
+    with torch.no_grad():
+        z = block_skills.prior.inverse(g, state)
+        close(inner[keys.SKILL_Z], z.unsqueeze(1).expand(2, 10, 4))
+        noise = None
+        for t in range(block_skills.horizon):
+            decoded = block_skills.decoder(z, state)
+            action, delta, log_prob, noise = residual.act(state, z, decoded, residual.gate.weight(), False, noise)
+            close(inner[keys.STATE][:, t], state)
+            close(inner[keys.DECODED_ACTION][:, t], decoded)
+            close(inner[keys.RESIDUAL][:, t], delta)
+            close(inner[keys.RESIDUAL_LOG_PROB][:, t], log_prob)
+            close(inner[keys.ACTION][:, t], action)
+            state = step(action.numpy())
+            close(inner[keys.NEXT_STATE][:, t], state)
+    close(inner[keys.NEXT_DECODED_ACTION][:, -1], block_skills.decoder(z, state))
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu", "elu"])
+def test_the_numpy_passes_match_the_modules(activation):
+    from reskill_rl.agent.numpy_step import NumpyDecoder, NumpyResidual
+    from reskill_rl.modules import SkillModel
+
+    torch.manual_seed(0)
+    model = SkillModel.reference(22)  # leaky ReLU
+    model.normalizer.fit(torch.randn(100, 22) * 3 + 1)
+    for norm in (m for m in model.decoder.net if isinstance(m, torch.nn.BatchNorm1d)):
+        norm.running_mean.normal_()
+        norm.running_var.uniform_(0.1, 2.0)
+        norm.weight.data.normal_()
+        norm.bias.data.normal_()
+    model.eval()
+    config = ReSkillConfig.for_task("slippery_push", ll={"activation": activation}, residual_noise_correlation=0.5)
+    residual = Agent(model, config).residual
+    with torch.no_grad():
+        residual.head.mean.net[-1].weight.normal_()  # a trained residual, not the fresh near-zero one
+    state, z = torch.randn(6, 22) * 3, torch.randn(6, 4)
+    with torch.no_grad():
+        decoded = model.decoder(z, state)
+        torch.testing.assert_close(torch.from_numpy(NumpyDecoder(model.decoder)(z.numpy(), state.numpy())), decoded)
+        fast = NumpyResidual(residual)
+        for deterministic in (False, True):
+            torch.manual_seed(1)
+            expected = residual.act(state, z, decoded, 0.7, deterministic, None)
+            expected = expected[:3] + residual.act(state, z, decoded, 0.7, deterministic, expected[3])[:3]
+            torch.manual_seed(1)
+            got = fast.act(state.numpy(), z.numpy(), decoded.numpy(), 0.7, deterministic, None)
+            got = got[:3] + fast.act(state.numpy(), z.numpy(), decoded.numpy(), 0.7, deterministic, got[3])[:3]
+            for value, want in zip(got, expected):
+                torch.testing.assert_close(torch.from_numpy(np.asarray(value, dtype=np.float32)), want)
 
 
 def test_skill_env_rejects_a_wrong_state_size_and_action_shape(block_skills):

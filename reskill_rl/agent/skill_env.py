@@ -5,7 +5,9 @@ TorchRL step round trip (TensorDict build, spec checks, ``step_mdp``) costs abou
 Fetch simulator step, and a skill makes ``H`` of them. Here the inner loop is plain tensors and
 numpy, batched over the ``num_envs`` gymnasium envs the env holds (one decoder and one residual
 pass per inner step for all of them), and one TensorDict is written per skill. TorchRL sees an
-ordinary batched env: collectors, ``rollout`` and ``check_env_specs`` work unchanged.
+ordinary batched env: collectors, ``rollout`` and ``check_env_specs`` work unchanged. Between
+simulator steps the decoder and the residual run as numpy passes (:mod:`reskill_rl.agent.numpy_step`
+says why) into numpy buffers preallocated for the skill.
 That ``Transform``, for any TorchRL env, is :class:`~reskill_rl.agent.skill_transform.SkillTransform`
 (the general path; it writes the same transitions at about two thirds of this env's rate).
 
@@ -43,6 +45,7 @@ from torchrl.envs.utils import ExplorationType, exploration_type
 
 from reskill_rl import keys
 from reskill_rl.agent.networks import ResidualPolicy
+from reskill_rl.agent.numpy_step import NumpyDecoder, NumpyResidual
 from reskill_rl.envs.params import HORIZON, resolve
 from reskill_rl.envs.registration import TASKS, env_class, register_envs
 from reskill_rl.modules import SkillModel, check_state_size
@@ -134,6 +137,7 @@ class SkillEnv(EnvBase):
         self.env_id, self.num_envs = name, num_envs
         self.episode_steps = horizon if horizon is not None else getattr(spec, "max_episode_steps", None)
         self.skill_model = skill_model.eval().requires_grad_(False)
+        self._decoder = NumpyDecoder(self.skill_model.decoder)  # the frozen decoder's weights, copied now
         self.horizon = int(skill_model.horizon)
         self.state_dim, self.z_dim, self.action_dim = state_dim, skill_model.z_dim, skill_model.action_dim
         self._own_residual = residual
@@ -185,7 +189,6 @@ class SkillEnv(EnvBase):
         # zero-filled outputs to clone: Composite.zero() is ~7x slower than a clone (tensordict 0.14
         # probes for pandas once per field)
         self._reset_template = self.observation_spec.zero().update(self.done_spec.zero())
-        self._inner_template = self._reset_template.get(keys.INNER)
 
     # -- the residual in use -------------------------------------------------------------------
     @property
@@ -228,97 +231,101 @@ class SkillEnv(EnvBase):
         if not torch.isfinite(g).all():
             raise ValueError(f"SkillEnv got a non-finite {keys.HL_ACTION!r} (NaN or inf) for sub-envs "
                              f"{(~torch.isfinite(g)).any(-1).nonzero().flatten().tolist()}: the policy diverged")
-        n, h_max = self.num_envs, self.horizon
+        n, h = self.num_envs, self.horizon
         residual = self.residual
+        act = NumpyResidual(residual) if residual is not None else None
         deterministic = exploration_type() in _DETERMINISTIC
         weight = residual.gate.weight() if residual is not None else 0.0
 
-        state = self._state
-        z = self.skill_model.prior.inverse(g.float(), state) if self.use_prior else g.float()
-        decoded = self.skill_model.decoder(z, state)
-        # per inner step: plain tensors and numpy arrays appended to lists, stacked once per skill.
-        # states[t] / decoded[t] are s_t / a'_t; step t's next state is states[t + 1].
-        states, decodeds, actions, deltas, log_probs = [state], [decoded], [], [], []
-        rewards, flags, valids = [], [], []
-        next_state_np = state.numpy().copy()
+        z = self.skill_model.prior.inverse(g.float(), self._state) if self.use_prior else g.float()
+        z_np = np.ascontiguousarray(z.numpy())
+        # the skill's inner steps, in numpy buffers written in place (numpy_step.py says why numpy):
+        # states[:, t] / decoded[:, t] are s_t / a'_t; step t's next state is states[:, t + 1]. A sub-env
+        # whose episode ended keeps its last state (and its decoder and residual outputs) to the skill's end.
+        states = np.zeros((n, h + 1, self.state_dim), dtype=np.float32)
+        decoded = np.zeros((n, h + 1, self.action_dim), dtype=np.float32)
+        actions, deltas = np.zeros((n, h, self.action_dim), dtype=np.float32), np.zeros((n, h, self.action_dim), dtype=np.float32)
+        log_probs, rewards = np.zeros((n, h), dtype=np.float32), np.zeros((n, h), dtype=np.float32)
+        flags = np.zeros((n, h, 3), dtype=bool)  # terminated, truncated, success
+        valid = np.zeros((n, h), dtype=bool)
+        states[:, 0] = self._state.numpy()
+        decoded[:, 0] = self._decoder(z_np, states[:, 0])
         alive = np.ones(n, dtype=bool)
         unstable = np.zeros(n, dtype=bool)
         noise = None
-        for _ in range(h_max):
-            if residual is not None:
-                action, delta, log_prob, noise = residual.act(state, z, decoded, weight, deterministic, noise)
-                deltas.append(delta)
-                log_probs.append(log_prob)
+        taken = 0
+        while taken < h:
+            t, taken = taken, taken + 1
+            if act is not None:
+                actions[:, t], deltas[:, t], log_probs[:, t], noise = act.act(
+                    states[:, t], z_np, decoded[:, t], weight, deterministic, noise)
             else:
-                action = decoded
-            action_np = action.numpy()
-            reward_np = np.zeros(n, dtype=np.float32)
-            flags_np = np.zeros((n, 3), dtype=bool)  # terminated, truncated, success
+                actions[:, t] = decoded[:, t]
+            states[:, t + 1] = states[:, t]
             for i in np.flatnonzero(alive):
-                obs, reward, terminated, truncated, info = self.envs[i].step(action_np[i])
-                next_state_np[i] = self._state_fn(obs)
-                reward_np[i] = reward
-                flags_np[i] = terminated, truncated, bool(info.get(keys.SUCCESS, False))
+                obs, reward, terminated, truncated, info = self.envs[i].step(actions[i, t])
+                states[i, t + 1] = self._state_fn(obs)
+                rewards[i, t] = reward
+                flags[i, t] = terminated, truncated, bool(info.get(keys.SUCCESS, False))
                 unstable[i] |= bool(info.get(keys.UNSTABLE, False))
                 if i == 0 and self.record_frames:
                     self.frames.append(self.envs[0].render())
-            state = torch.from_numpy(next_state_np.copy())
-            decoded = self.skill_model.decoder(z, state)
-            states.append(state)
-            decodeds.append(decoded)
-            actions.append(action)
-            rewards.append(reward_np)
-            flags.append(flags_np)
-            valids.append(alive.copy())
+            decoded[:, t + 1] = self._decoder(z_np, states[:, t + 1])
+            valid[:, t] = alive
             self.env_steps += int(alive.sum())
-            alive &= ~(flags_np[:, 0] | flags_np[:, 1])
+            alive &= ~(flags[:, t, 0] | flags[:, t, 1])
             if not alive.any():
                 break
-        taken = len(valids)
-        inner = self._inner_template.clone()
-        rec = {key: inner.get(key) for key in inner.keys()}
-        state_stack, decoded_stack = torch.stack(states, dim=1), torch.stack(decodeds, dim=1)
-        rec[keys.STATE][:, :taken] = state_stack[:, :-1]
-        rec[keys.NEXT_STATE][:, :taken] = state_stack[:, 1:]
-        rec[keys.DECODED_ACTION][:, :taken] = decoded_stack[:, :-1]
-        rec[keys.NEXT_DECODED_ACTION][:, :taken] = decoded_stack[:, 1:]
-        rec[keys.ACTION][:, :taken] = torch.stack(actions, dim=1)
-        if residual is not None:
-            rec[keys.RESIDUAL][:, :taken] = torch.stack(deltas, dim=1)
-            rec[keys.RESIDUAL_LOG_PROB][:, :taken] = torch.stack(log_probs, dim=1)
-        rec[keys.SKILL_Z][:] = z.unsqueeze(1)
-        rec[keys.RESIDUAL_WEIGHT].fill_(weight)
-        rec["reward"][:, :taken, 0] = torch.from_numpy(np.stack(rewards, axis=1))
-        valid = torch.from_numpy(np.stack(valids, axis=1))
-        flag = torch.from_numpy(np.stack(flags, axis=1))
-        rec[keys.VALID][:, :taken, 0] = valid
-        rec["terminated"][:, :taken, 0] = flag[..., 0]
-        rec["truncated"][:, :taken, 0] = flag[..., 1]
-        rec[keys.SUCCESS][:, :taken, 0] = flag[..., 2]
-        rec["done"][:, :taken, 0] = flag[..., 0] | flag[..., 1] | ~valid
-        rec["done"][:, taken:] = True  # steps never taken (every sub-env ended early)
 
-        valid = rec[keys.VALID]
-        reward = rec["reward"].sum(1)
-        self._state = state
+        def steps(buffer: np.ndarray, first: int) -> torch.Tensor:  # [n, h, ...] from index `first`, zero after `taken`
+            out = buffer[:, first : first + h].copy()
+            out[:, taken:] = 0
+            return torch.from_numpy(out)
+
+        done = flags[..., 0] | flags[..., 1] | ~valid
+        done[:, taken:] = True  # steps never taken (every sub-env ended early)
+        flag = lambda array: torch.from_numpy(array).unsqueeze(-1)  # noqa: E731
+        inner = TensorDict(
+            {
+                keys.STATE: steps(states, 0),
+                keys.NEXT_STATE: steps(states, 1),
+                keys.SKILL_Z: z.unsqueeze(1).repeat(1, h, 1),
+                keys.DECODED_ACTION: steps(decoded, 0),
+                keys.NEXT_DECODED_ACTION: steps(decoded, 1),
+                keys.RESIDUAL: torch.from_numpy(deltas),
+                keys.RESIDUAL_LOG_PROB: torch.from_numpy(log_probs),
+                keys.RESIDUAL_WEIGHT: torch.full((n, h, 1), weight),
+                keys.ACTION: torch.from_numpy(actions),
+                "reward": flag(rewards),
+                keys.VALID: flag(valid),
+                "done": flag(done),
+                "terminated": flag(flags[..., 0].copy()),
+                "truncated": flag(flags[..., 1].copy()),
+                keys.SUCCESS: flag(flags[..., 2].copy()),
+            },
+            batch_size=(n, h),
+        )
+
+        reward = torch.from_numpy(rewards.sum(1, keepdims=True))
+        self._state = torch.from_numpy(states[:, taken].copy())
         self._episode_reward += reward
-        last = valid.squeeze(-1).sum(1) - 1  # index of each sub-env's last inner step
-        rows = torch.arange(n)
+        length = valid.sum(1)
+        last = flags[np.arange(n), length - 1]  # each sub-env's last inner step
         out = TensorDict(
             {
-                keys.STATE: state.clone(),
+                keys.STATE: self._state.clone(),
                 "reward": reward,
-                "terminated": rec["terminated"][rows, last],
-                "truncated": rec["truncated"][rows, last],
-                keys.SUCCESS: rec[keys.SUCCESS][rows, last],
+                "done": flag(last[:, 0] | last[:, 1]),
+                "terminated": flag(last[:, 0].copy()),
+                "truncated": flag(last[:, 1].copy()),
+                keys.SUCCESS: flag(last[:, 2].copy()),
                 keys.EPISODE_REWARD: self._episode_reward.clone(),
-                keys.SKILL_LEN: valid.sum(1).float(),
-                keys.UNSTABLE: torch.from_numpy(unstable).unsqueeze(-1),
+                keys.SKILL_LEN: torch.from_numpy(length.astype(np.float32)).unsqueeze(-1),
+                keys.UNSTABLE: flag(unstable),
                 keys.INNER: inner,
             },
             batch_size=self.batch_size,
         )
-        out.set("done", out.get("terminated") | out.get("truncated"))
         return out
 
     def close(self, *, raise_if_closed: bool = True) -> None:
