@@ -148,7 +148,24 @@ def _reskill_config(args: argparse.Namespace):
             overrides[name] = value
     if getattr(args, "no_residual", False):
         overrides["residual"] = False
-    return recipes.config_for(args.algo, args.task, overlays=tuple(args.config or ()), **overrides)
+    overlays = tuple(args.config or ())
+    config = recipes.config_for(args.algo, args.task, overlays=overlays, **overrides)
+    from reskill_rl.training.reskill_config import read_yaml
+
+    set_elsewhere = "workers" in overrides or any("workers" in read_yaml(path) for path in overlays)
+    if hasattr(config, "workers") and not set_elsewhere:
+        workers = fastest_workers(config)
+        if workers != config.workers:
+            config = recipes.config_for(args.algo, args.task, overlays=overlays, **overrides, workers=workers)
+    return config
+
+
+def fastest_workers(config, cores: int | None = None) -> int:
+    """The collector processes ``reskill train`` uses when ``--workers`` is not given: one per core
+    (``cores``, default all of this machine's), or the most below that which divide the config's
+    ``skills_per_batch`` into whole ``num_envs`` rows (``ReSkillConfig`` requires it)."""
+    cores = max(1, os.cpu_count() or 1) if cores is None else cores
+    return next(w for w in range(cores, 0, -1) if config.skills_per_batch % (config.num_envs * w) == 0)
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -212,8 +229,10 @@ def _quickstart(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     out = args.out or os.path.join("runs", "quickstart", time.strftime("%Y%m%d-%H%M%S"))
-    config = ReSkillConfig.for_task("slippery_push", env_steps=args.env_steps, seed=args.seed,
-                                    eval_every=max(1, args.env_steps // 15), checkpoint_every=args.env_steps)
+    settings = dict(env_steps=args.env_steps, seed=args.seed, eval_every=max(1, args.env_steps // 15),
+                    checkpoint_every=args.env_steps)
+    workers = args.workers or fastest_workers(ReSkillConfig.for_task("slippery_push", **settings))
+    config = ReSkillConfig.for_task("slippery_push", **settings, workers=workers)
     print(f"ReSkill on Slippery Push from the shipped block skills: {config.env_steps} env steps into {out}")
     summary = train_reskill(config, out)
     curve = plot_learning_curves({"ReSkill": [out]}, os.path.join(out, "learning_curve.png"),
@@ -330,7 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--skills", default=None, help="a shipped skill model (block, block_ref, hook) or a skills.pt path (default: the task family's shipped model: block or hook)")
     train.add_argument("--env-steps", type=int, default=None, help="training budget in env steps (default: the recipe's)")
     train.add_argument("--seed", type=int, default=None)
-    train.add_argument("--workers", type=int, default=None, help="collector processes (default 1)")
+    train.add_argument("--workers", type=int, default=None,
+                       help="collector processes for ReSkill (default: one per core, the fastest; see fastest_workers)")
     train.add_argument("--config", action="append", help="yaml overlay of ReSkillConfig fields (repeatable), "
                        "e.g. reskill_rl/recipes/reference.yaml for the reference code's PPO")
     train.add_argument("--no-residual", action="store_true", help='the "ReSkill, no residual" ablation')
@@ -355,6 +375,7 @@ def build_parser() -> argparse.ArgumentParser:
     quick.add_argument("--env-steps", type=int, default=QUICKSTART_ENV_STEPS)
     quick.add_argument("--seed", type=int, default=0)
     quick.add_argument("--out", default=None, help="run folder (default runs/quickstart/<time>)")
+    quick.add_argument("--workers", type=int, default=None, help="collector processes (default: one per core)")
     quick.set_defaults(run=_quickstart)
 
     explore = commands.add_parser("explore", help="share of exploration steps that manipulate the object, per strategy (Table 1, Figure 7)")

@@ -184,7 +184,7 @@ def test_without_the_prior_the_high_level_action_is_the_skill_latent():
 def test_the_reskill_ablations_are_named_algorithms(tmp_path, algo, switches):
     run = tmp_path / "run"
     tiny = {"env_steps": 200, "num_envs": 2, "skills_per_batch": 20, "eval_every": 200, "eval_episodes": 2,
-            "checkpoint_every": 200, "env": {"horizon": 50}}
+            "checkpoint_every": 200, "env": {"horizon": 50}, "workers": 1}
     path = tmp_path / "tiny.yaml"
     path.write_text(json.dumps(tiny))
     assert main(["train", "--algo", algo, "--task", "slippery_push", "--out", str(run), "--config", str(path)]) == 0

@@ -175,7 +175,8 @@ TINY_RESKILL = ("num_envs: 2\nskills_per_batch: 20\neval_every: 200\neval_episod
 def test_train_killed_resumes_from_its_last_checkpoint(tmp_path, target, when, where, checkpoint):
     (tmp_path / "tiny.yaml").write_text(TINY_RESKILL)
     out = tmp_path / "run"
-    argv = ["train", "--task", "slippery_push", "--env-steps", "600", "--config", tmp_path / "tiny.yaml", "--out", out]
+    argv = ["train", "--task", "slippery_push", "--env-steps", "600", "--workers", "1", "--config", tmp_path / "tiny.yaml",
+            "--out", out]
     killed(target, when, where, argv)
     before = read_checkpoint(out / "checkpoint.pt")["progress"] if checkpoint else None
     assert before is None or before["env_steps"] == 400

@@ -142,7 +142,7 @@ def train(config: PPORecipeConfig, out: str | Path, *, resume: bool = False, log
             log.scalars(scalars, step=progress["env_steps"])
             run.evaluate_if_due(run_evaluation)
             bar.update(data.numel())
-            bar.set_postfix(success=f"{progress['evaluations'][-1]['success_rate']:.2f}")
+            bar.set_postfix(success=f"{progress['evaluations'][-1]['success_rate']:.2f}", steps_per_s=f"{run.env_steps_per_s():.0f}")
             run.checkpoint_if_due(agent, optimizers)
         bar.close()
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)

@@ -196,7 +196,7 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
             log.scalars(scalars, step=progress["env_steps"])
             run.evaluate_if_due(run_evaluation)
             bar.update(steps)
-            bar.set_postfix(success=f"{progress['evaluations'][-1]['success_rate']:.2f}")
+            bar.set_postfix(success=f"{progress['evaluations'][-1]['success_rate']:.2f}", steps_per_s=f"{run.env_steps_per_s():.0f}")
             run.checkpoint_if_due(agent, optimizers)
         bar.close()
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo, skills=config.skills)

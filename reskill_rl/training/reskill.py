@@ -256,7 +256,7 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
             run.evaluate_if_due(run_evaluation, residual_weight)
             last = progress["evaluations"][-1]
             bar.update(steps)
-            bar.set_postfix(success=f"{last['success_rate']:.2f}", w=f"{weight:.2f}",
+            bar.set_postfix(success=f"{last['success_rate']:.2f}", w=f"{weight:.2f}", steps_per_s=f"{run.env_steps_per_s():.0f}",
                             train_success=f"{scalars.get('train/success_rate', float('nan')):.2f}")
             run.checkpoint_if_due(agent, optimizers)
         bar.close()

@@ -202,6 +202,14 @@ class RunFolder:
     def start_clock(self) -> None:
         """Count wall time from now, on top of the time the run had taken before a resume."""
         self._started = time.perf_counter() - self.progress["wall_time_s"]
+        self._clock_start = (self.progress["env_steps"], self.progress["wall_time_s"])
+
+    def env_steps_per_s(self) -> float:
+        """Env steps per wall-clock second since :meth:`start_clock`, updates and evaluations
+        included, as of the last :meth:`tick` (the progress bars show it)."""
+        steps, seconds = self._clock_start
+        elapsed = self.progress["wall_time_s"] - seconds
+        return (self.progress["env_steps"] - steps) / elapsed if elapsed > 0 else 0.0
 
     def batch_scalars(self, data) -> dict[str, float]:
         """What every recipe logs of a collected batch ``data``: ``train/unstable_episodes``, the
