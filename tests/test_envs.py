@@ -62,6 +62,33 @@ def test_torchrl_env_specs_sizes_and_horizon(env_id):
     )
 
 
+def test_make_env_gives_what_torchrls_cast_and_concat_transforms_give():
+    """``make_env`` casts and concatenates in a gymnasium wrapper (Float32State); TorchRL's
+    ``DoubleToFloat`` and ``CatTensors`` over ``GymEnv``, as it was built before, are the reference:
+    the same specs, and the same values for a seeded rollout of seeded random actions."""
+    from tensordict.nn import TensorDictModule
+    from torchrl.envs import CatTensors, Compose, DoubleToFloat, GymEnv, InitTracker, RewardSum, StepCounter, TransformedEnv
+
+    ours = make_env("reskill/SlipperyPush-v0", seed=3, horizon=20)
+    base = GymEnv("reskill/SlipperyPush-v0", max_episode_steps=20)
+    base.set_info_dict_reader(ours.base_env.info_dict_reader[0])
+    reference = TransformedEnv(base, Compose(
+        DoubleToFloat(),
+        CatTensors(in_keys=[keys.OBSERVATION, keys.DESIRED_GOAL], out_key=keys.STATE, del_keys=False, sort=False),
+        StepCounter(), RewardSum(), InitTracker()))
+    reference.set_seed(3)
+    assert ours.observation_spec == reference.observation_spec.to(None)
+    assert ours.full_done_spec == reference.full_done_spec.to(None)
+    rollouts = []
+    for env in (ours, reference):
+        actions = torch.Generator().manual_seed(0)
+        policy = TensorDictModule(lambda s: torch.rand(4, generator=actions) * 2 - 1, in_keys=[keys.STATE], out_keys=["action"])
+        rollouts.append(env.rollout(45, policy, break_when_any_done=False))
+    assert set(rollouts[0].keys(True, True)) == set(rollouts[1].keys(True, True))
+    for key in rollouts[0].keys(True, True):
+        assert rollouts[0][key].dtype == rollouts[1][key].dtype and torch.equal(rollouts[0][key], rollouts[1][key]), key
+
+
 @pytest.mark.parametrize("env_id", ALL_IDS)
 def test_state_is_observation_then_goal(env_id):
     env = make_env(env_id, seed=3)
