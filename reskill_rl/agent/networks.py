@@ -89,8 +89,10 @@ class GaussianHead(nn.Module):
 class ResidualPolicy(nn.Module):
     """The low-level policy ``pi_LL(delta | s_t, z, a'_t)`` and the gate ``w`` that scales it.
 
-    :meth:`sample` is the skill env's per-step fast path (plain tensors, no TensorDict);
-    :func:`residual_actor` wraps the same head for TorchRL's ``ClipPPOLoss``.
+    :meth:`act` is the per-step path of :class:`~reskill_rl.agent.skill_transform.SkillTransform`
+    (plain tensors, no TensorDict; ``SkillEnv`` runs the same in numpy,
+    :class:`~reskill_rl.agent.numpy_step.NumpyResidual`); :func:`residual_actor` wraps the same
+    head for TorchRL's ``ClipPPOLoss``.
 
     Args:
         noise_correlation: ``beta`` in ``[0, 1]``, the correlation of the exploration noise between

@@ -253,9 +253,9 @@ class SkillEnv(EnvBase):
         alive = np.ones(n, dtype=bool)
         unstable = np.zeros(n, dtype=bool)
         noise = None
-        taken = 0
-        while taken < h:
-            t, taken = taken, taken + 1
+        taken = 0  # inner steps taken by the longest-living sub-env
+        for t in range(h):
+            taken = t + 1
             if act is not None:
                 actions[:, t], deltas[:, t], log_probs[:, t], noise = act.act(
                     states[:, t], z_np, decoded[:, t], weight, deterministic, noise)
