@@ -10,7 +10,8 @@ A setting is ``SKILLS[+OVERLAY...]``: a shipped skill model's name (``block``, `
 run differs from its task's recipe in exactly the setting it is filed under.
 
 Every run is a separate ``reskill train`` process (``--parallel`` at a time, one torch thread
-each). A run whose ``summary.json`` already has the budget is skipped and one with a checkpoint
+and one collector process each: ``--workers 1``, since the runs already share the cores; a run
+started with another worker count keeps its own on resume). A run whose ``summary.json`` already has the budget is skipped and one with a checkpoint
 is resumed with the new budget, so a killed sweep continues where it stopped and a finished one
 can be extended (``--env-steps 2000000``). Each run's log is ``<run folder>.log``.
 """
@@ -48,7 +49,8 @@ def run(task: str, setting: str, seed: int, env_steps: int, root: Path) -> dict:
         if (folder / "checkpoint.pt").is_file():
             command = ["--resume", str(folder)]
         else:
-            command = ["--task", task, "--seed", str(seed), "--out", str(folder), *setting_arguments(setting)]
+            command = ["--task", task, "--seed", str(seed), "--out", str(folder), "--workers", "1",
+                       *setting_arguments(setting)]
         folder.parent.mkdir(parents=True, exist_ok=True)
         with open(f"{folder}.log", "a") as log:
             subprocess.run([sys.executable, "-m", "reskill_rl.cli", "train", *command, "--env-steps", str(env_steps)],
