@@ -93,7 +93,10 @@ def _collect(args: argparse.Namespace) -> int:
         noise=_noise_from_args(args),
         controller_settings={"pick_place": pick_place} if pick_place else {},
     )
-    manifest = collect(config, args.out, workers=args.workers, resume=args.resume)
+    workers = args.workers
+    if workers is None and args.backend == "local":
+        workers = max(1, os.cpu_count() or 1)
+    manifest = collect(config, args.out, workers=workers, resume=args.resume, backend=args.backend, address=args.address)
     counts = manifest["counts"]
     print(f"wrote {args.out}: {counts['kept']} of {counts['attempted']} trajectories kept, {counts['steps']} steps")
     for name, c in counts["controllers"].items():
@@ -142,6 +145,12 @@ def _reskill_config(args: argparse.Namespace):
     from reskill_rl import recipes
 
     overrides = {}
+    if getattr(args, "collectors", None) is not None:
+        if args.workers is not None and args.workers != args.collectors:
+            raise ValueError("--collectors and --workers both set the number of collectors; give one")
+        args.workers = args.collectors
+    if getattr(args, "backend", None) == "ray":
+        overrides["backend"] = "ray"
     for name in ("env_steps", "seed", "skills", "workers"):
         value = getattr(args, name, None)
         if value is not None:
@@ -156,6 +165,13 @@ def _train(args: argparse.Namespace) -> int:
 
     from reskill_rl import recipes
 
+    if args.address is not None:
+        if args.backend != "ray" and not args.resume:
+            raise ValueError("--address names a Ray cluster: give it with --backend ray")
+        from reskill_rl.ray_backend import check_address
+
+        check_address(args.address)
+        os.environ["RAY_ADDRESS"] = args.address  # read by reskill_rl.ray_backend.connect
     if args.resume:
         config, out = recipes.config_from_run(args.resume, args.env_steps), args.resume
     else:
@@ -286,7 +302,15 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--controllers", required=True, help="comma-separated: push,pick_place or hook")
     collect.add_argument("--episodes", type=int, default=40_000)
     collect.add_argument("--out", required=True, help="dataset folder")
-    collect.add_argument("--workers", type=int, default=workers_default, help="worker processes (default: all cores)")
+    collect.add_argument("--workers", type=int, default=None,
+                         help="worker processes (default: all cores); with --backend ray, at most this many shards at a "
+                              "time (default: as many as the cluster runs)")
+    collect.add_argument("--backend", choices=("local", "ray"), default="local",
+                         help="local: processes on this machine; ray: one Ray task per shard, on a local Ray sized to "
+                              "this machine or the cluster at --address (docs/scaling.md); the same data either way")
+    collect.add_argument("--address", default=None,
+                         help="with --backend ray: an existing cluster (host:port of `ray start --head`, ray://host:10001 "
+                              "or auto; default $RAY_ADDRESS, else a local Ray)")
     collect.add_argument("--seed", type=int, default=0)
     collect.add_argument("--shard-size", type=int, default=200, help="episodes per shard, the unit of --resume")
     collect.add_argument("--skill-horizon", type=int, default=10, help="trajectories longer than this are kept")
@@ -331,6 +355,12 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--env-steps", type=int, default=None, help="training budget in env steps (default: the recipe's)")
     train.add_argument("--seed", type=int, default=None)
     train.add_argument("--workers", type=int, default=None, help="collector processes (default 1)")
+    train.add_argument("--backend", choices=("local", "ray"), default=None,
+                       help="ray: the collectors are remote actors of TorchRL's RayCollector (ReSkill only; docs/scaling.md)")
+    train.add_argument("--collectors", type=int, default=None, help="number of collectors (the same as --workers)")
+    train.add_argument("--address", default=None,
+                       help="with --backend ray: an existing Ray cluster (host:port, ray://host:10001 or auto; "
+                            "default $RAY_ADDRESS, else a local Ray)")
     train.add_argument("--config", action="append", help="yaml overlay of ReSkillConfig fields (repeatable), "
                        "e.g. reskill_rl/recipes/reference.yaml for the reference code's PPO")
     train.add_argument("--no-residual", action="store_true", help='the "ReSkill, no residual" ablation')

@@ -114,8 +114,16 @@ class CollectConfig:
         return cls(**{**config, "controllers": tuple(config["controllers"]), "noise": PerlinNoiseConfig(**noise) if noise else None})
 
 
-def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bool = False, progress: bool = True) -> dict:
+def collect(config: CollectConfig, out: str | Path, workers: int | None = 1, resume: bool = False, progress: bool = True,
+            backend: str = "local", address: str | None = None) -> dict:
     """Collect the dataset of ``config`` into ``out`` and return its manifest.
+
+    ``backend="local"`` runs ``workers`` processes on this machine (``None``: one). ``"ray"``
+    runs each shard as a Ray task (:func:`run_shard`, one CPU each) on the cluster at ``address``
+    (or a local Ray sized to this machine, :func:`reskill_rl.ray_backend.connect`), at most
+    ``workers`` at a time (``None``: as many as the cluster schedules); the tasks send their
+    episodes back and this process writes the shards, so the nodes need no shared folder. The
+    data for a seed is the same on either backend, whatever the number of workers.
 
     Raises:
         FileExistsError: ``out`` already holds a dataset and ``resume`` is False, or holds files
@@ -127,8 +135,19 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
     A folder holding no finished shard (a run killed before its first) is collected from the
     start, ``resume`` or not, and a line on stderr says so.
     """
-    if not isinstance(workers, int) or workers < 1:
+    if backend not in ("local", "ray"):
+        raise ValueError(f"unknown backend {backend!r}; known: local, ray")
+    if workers is None and backend == "local":
+        workers = 1
+    if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if address is not None and backend != "ray":
+        raise ValueError("--address names a Ray cluster: give it with --backend ray")
+    if backend == "ray":
+        from reskill_rl.ray_backend import check_address, import_ray
+
+        import_ray()  # a missing Ray, or a bad address, is named before anything is written
+        check_address(address)
     out = Path(out)
     _prepare(config, out, resume)
     done = {index: meta for index in range(config.num_shards) if (meta := _read_shard_meta(out, index))}
@@ -141,7 +160,9 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
         disable=not progress,
     )
     with bar:
-        if workers <= 1:
+        if backend == "ray":
+            _collect_on_ray(config, out, todo, done, bar, workers, address)
+        elif workers <= 1:
             for index in todo:
                 done[index] = collect_shard(config.to_dict(), str(out), index)
                 bar.update(done[index]["attempted"])
@@ -162,6 +183,39 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
     manifest = _manifest(config, [done[index] for index in sorted(done)])
     write_json_atomic(out / MANIFEST, manifest)
     return manifest
+
+
+def _ray_shard(config_dict: dict, index: int) -> tuple[list, dict]:
+    """A Ray task: :func:`run_shard` in a worker with one torch thread."""
+    _init_worker()
+    return run_shard(config_dict, index)
+
+
+def _collect_on_ray(config: CollectConfig, out: Path, todo: list[int], done: dict, bar, workers: int | None,
+                    address: str | None) -> None:
+    """Run the shards ``todo`` as Ray tasks, writing each one here as it arrives (into ``done``)."""
+    from reskill_rl.ray_backend import connect
+
+    with connect(address) as ray:
+        task = ray.remote(num_cpus=1, max_retries=2)(_ray_shard)
+        config_dict, pending, queue = config.to_dict(), [], list(todo)
+        try:
+            while queue or pending:
+                while queue and (workers is None or len(pending) < workers):
+                    pending.append(task.remote(config_dict, queue.pop(0)))
+                ready, pending = ray.wait(pending, num_returns=1)
+                kept, meta = ray.get(ready[0])
+                write_shard(config_dict, out, kept, meta)
+                done[meta["index"]] = meta
+                bar.update(meta["attempted"])
+        except (ray.exceptions.RayTaskError, ray.exceptions.RayError) as error:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            raise RuntimeError(
+                f"a Ray collection task failed ({type(error).__name__}: {' '.join(str(error).split())[:300]}); the "
+                f"{len(done)} shards written are kept: finish the dataset by running the same `reskill collect` "
+                "command with --resume"
+            ) from error
 
 
 def _prepare(config: CollectConfig, out: Path, resume: bool) -> None:
@@ -254,6 +308,21 @@ _ENVS: dict = {}
 
 def collect_shard(config_dict: dict, out: str, index: int) -> dict:
     """Collect shard ``index`` and write it to ``out``; returns its metadata (counts)."""
+    kept, meta = run_shard(config_dict, index)
+    write_shard(config_dict, out, kept, meta)
+    return meta
+
+
+def write_shard(config_dict: dict, out: str | Path, kept: list, meta: dict) -> None:
+    """Write the shard that :func:`run_shard` returned (``kept``, ``meta``) into ``out``, atomically."""
+    env_id = config_dict["env_id"]
+    _write_shard(Path(out), meta["index"], kept, meta, env_class(env_id).layout.state_dim)
+
+
+def run_shard(config_dict: dict, index: int) -> tuple[list, dict]:
+    """The episodes of shard ``index``, without writing them: ``(kept, meta)``, where ``kept``
+    lists ``(episode_index, controller_choice, Episode)`` of the trajectories kept and ``meta``
+    the shard's counts. Plain numpy and ints, so it travels back from a remote worker (Ray)."""
     import gymnasium as gym
 
     import reskill_rl  # noqa: F401  (registers the ids in a fresh worker)
@@ -289,8 +358,7 @@ def collect_shard(config_dict: dict, out: str, index: int) -> dict:
         "seconds": time.perf_counter() - started,
         "controllers": counts,
     }
-    _write_shard(Path(out), index, kept, meta, env_class(config.env_id).layout.state_dim)
-    return meta
+    return kept, meta
 
 
 def _write_shard(out: Path, index: int, kept: list, meta: dict, state_dim: int) -> None:

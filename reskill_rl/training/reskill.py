@@ -18,6 +18,7 @@ and RNG states; loads with ``weights_only=True``), ``metrics.csv`` (one row per 
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import functools
 import math
@@ -100,6 +101,8 @@ def make_skill_env(config: ReSkillConfig, skill_model: SkillModel, residual: Res
 def make_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent, total_skills: int):
     """One collector over the skill env; ``workers > 1`` runs TorchRL's ``MultiSyncCollector``, whose
     workers read the residual from the synced policy (:class:`~reskill_rl.agent.policy.ReSkillPolicy`)."""
+    if config.backend == "ray":
+        return _ray_collector(config, skill_model, agent, total_skills)
     common = dict(frames_per_batch=config.skills_per_batch, total_frames=total_skills, auto_register_policy_transforms=False)
     if config.workers == 1:
         env = make_skill_env(config, skill_model, agent.residual, config.seed)
@@ -108,6 +111,25 @@ def make_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent,
         functools.partial(_worker_env, config, skill_model, config.seed + 1000 * rank) for rank in range(config.workers)
     ]
     return MultiSyncCollector(factories, agent.policy, **common)
+
+
+def _ray_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent, total_skills: int):
+    """TorchRL's ``RayCollector``: ``workers`` remote ``Collector`` actors (one CPU each), each over
+    a skill env seeded as the local workers' are; synchronous (each batch holds every worker's
+    share, gathered after the same weights); ``update_policy_weights_()`` sends the policy's
+    weights (high-level actor and residual) through TorchRL's ``RayWeightSyncScheme``. Ray must be
+    connected (:func:`reskill_rl.ray_backend.connect`)."""
+    from torchrl.collectors.distributed import RayCollector
+
+    factories = [
+        functools.partial(_worker_env, config, skill_model, config.seed + 1000 * rank) for rank in range(config.workers)
+    ]
+    collector = RayCollector(factories, agent.policy, frames_per_batch=config.skills_per_batch, total_frames=total_skills,
+                             sync=True, num_collectors=config.workers, collector_class=Collector,
+                             collector_kwargs=[{"auto_register_policy_transforms": False} for _ in factories],
+                             remote_configs={"num_cpus": 1})
+    collector.update_policy_weights_()  # starts TorchRL's weight sync (a resumed run's weights reach the workers)
+    return collector
 
 
 def _worker_env(config: ReSkillConfig, skill_model: SkillModel, seed: int) -> SkillEnv:
@@ -196,6 +218,10 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
     """
     torch.manual_seed(config.seed)  # before the skill model is built (it draws initial weights): the draws are main's
     skill_model = check_inputs(config)
+    if config.backend == "ray":
+        from reskill_rl.ray_backend import import_ray
+
+        import_ray()  # a missing Ray is named before the run folder is written
     run = RunFolder(out, config, resume)
     resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
     agent = Agent(skill_model, config)
@@ -226,10 +252,21 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
         run.evaluate_if_due(run_evaluation, residual_weight, force=True)  # the untrained policy: the prior's skills, residual nearly off
     bar = tqdm(total=config.env_steps, initial=progress["env_steps"], unit="step", desc=f"reskill {config.task}",
                disable=not progress_bar, dynamic_ncols=True)
-    collector = make_collector(run_config, skill_model, agent, remaining_skills) if remaining_skills else None
+    ray_session = contextlib.ExitStack()
+    if config.backend == "ray" and remaining_skills:
+        from reskill_rl.ray_backend import connect
+
+        ray_session.enter_context(connect())  # RAY_ADDRESS (reskill train --address), else a local Ray
+    collector = None
+    try:
+        collector = make_collector(run_config, skill_model, agent, remaining_skills) if remaining_skills else None
+    except BaseException:
+        ray_session.close()
+        eval_env.close()
+        raise
     run.start_clock()
     try:
-        for data in collector or ():
+        for data in (collector if collector is not None else ()):  # not `or`: RayCollector has no len()
             data = data.reshape(-1, data.shape[-1])  # [workers * num_envs, T]: one row per env
             steps = int(data.get(("next", keys.SKILL_LEN)).sum())
             progress["env_steps"] += steps
@@ -261,9 +298,10 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
             run.checkpoint_if_due(agent, optimizers)
         bar.close()
         return run.finish(agent, optimizers, run_evaluation, residual_weight,
-                          workers=config.workers, seed=config.seed, skills=config.skills)
+                          workers=config.workers, backend=config.backend, seed=config.seed, skills=config.skills)
     finally:
         bar.close()
         if collector is not None:
             collector.shutdown()
+        ray_session.close()
         eval_env.close()

@@ -81,6 +81,9 @@ class ReSkillConfig:
         env_steps: training budget in env (inner) steps. seed: seeds torch and the envs.
         num_envs: sub-envs of the skill env (stepped in one process, decoded in one batch).
         workers: collector processes; 1 collects in the training process.
+        backend: ``"local"`` (the collectors' processes on this machine) or ``"ray"``: ``workers``
+            remote collectors through TorchRL's ``RayCollector``, synchronous, on a local Ray or
+            the cluster of ``RAY_ADDRESS`` (docs/scaling.md).
         skills_per_batch: skills per collection batch over all envs (x H env steps).
         residual: ``False`` is the "ReSkill, no residual" ablation (gate at 0, no residual PPO).
         prior: ``False`` is the "ReSkill, no prior" ablation: the high level acts in the skill
@@ -105,6 +108,7 @@ class ReSkillConfig:
     seed: int = 0
     num_envs: int = 8
     workers: int = 1
+    backend: str = "local"
     skills_per_batch: int = 400
     residual: bool = True
     prior: bool = True
@@ -127,6 +131,8 @@ class ReSkillConfig:
             raise ValueError(f"unknown task {self.task!r}; tasks: {', '.join(TASK_IDS)}")
         if not 0.0 <= self.residual_noise_correlation <= 1.0:
             raise ValueError(f"residual_noise_correlation must be in [0, 1], got {self.residual_noise_correlation!r}")
+        if self.backend not in ("local", "ray"):
+            raise ValueError(f"backend must be 'local' or 'ray', got {self.backend!r}")
         if self.hl_discount not in ("env_step", "skill"):
             raise ValueError(f"hl_discount must be 'env_step' or 'skill', got {self.hl_discount!r}")
         positive = ("env_steps", "num_envs", "workers", "skills_per_batch", "eval_every", "eval_episodes", "checkpoint_every")

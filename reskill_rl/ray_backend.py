@@ -1,0 +1,79 @@
+"""Ray, the optional backend that runs collection past one machine (``pip install -e ".[ray]"``).
+
+:func:`connect` joins an existing cluster (``address``: ``host:port`` of its head, ``auto``, or
+``ray://host:10001``; ``RAY_ADDRESS`` is read when no address is given and it is set) or starts a
+local Ray sized to this machine, and says in one line what went wrong when Ray is missing or the
+cluster cannot be reached. A Ray that is already initialised in this process (a test fixture, a
+notebook) is used as it is. docs/scaling.md describes clusters.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+from collections.abc import Iterator
+
+INSTALL_HINT = 'pip install -e ".[ray]"'
+
+
+class RayUnavailableError(RuntimeError):
+    """Ray is not installed, or the cluster cannot be reached."""
+
+
+def import_ray():
+    """The ``ray`` module, or :class:`RayUnavailableError` naming the extra to install."""
+    try:
+        import ray
+    except ImportError as error:
+        raise RayUnavailableError(f"--backend ray needs Ray, which is not installed ({error}); install it with "
+                                  f"`{INSTALL_HINT}`") from error
+    return ray
+
+
+def check_address(address: str | None, timeout: float = 5.0) -> None:
+    """A fast, clear error for an ``address`` that is not ``host:port`` (or ``ray://host:port``) or
+    that nobody listens on (ray.init itself retries for a long time before failing); ``None`` and
+    ``auto`` pass."""
+    if address is None or address == "auto":
+        return
+    target = address.removeprefix("ray://")
+    host, _, port = target.rpartition(":")
+    if not host or not port.isdigit():
+        raise RayUnavailableError(f"--address {address!r} is not host:port (e.g. 10.0.0.1:6379, the head node's "
+                                  "`ray start --head` address), ray://host:10001 or auto")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout):
+            pass
+    except OSError as error:
+        raise RayUnavailableError(f"cannot reach the Ray cluster at {address} ({error}); start one there with "
+                                  "`ray start --head`, or drop --address for a local Ray") from error
+
+
+@contextlib.contextmanager
+def connect(address: str | None = None, num_cpus: int | None = None) -> Iterator[object]:
+    """Yield the ``ray`` module connected to a cluster; a Ray this call started is shut down after.
+
+    Args:
+        address: an existing cluster (``host:port``, ``ray://host:port`` or ``auto``); ``None``
+            reads ``RAY_ADDRESS``, and without it starts a local Ray.
+        num_cpus: CPUs of a local Ray (default: all of this machine's); ignored for a cluster.
+    """
+    ray = import_ray()
+    if ray.is_initialized():  # a Ray this process started (a test, a notebook): used as it is
+        check_address(address)
+        yield ray
+        return
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    check_address(address)
+    kwargs = dict(include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
+    if address is None:
+        kwargs["num_cpus"] = num_cpus or os.cpu_count() or 1
+    try:
+        ray.init(address=address, **kwargs)
+    except ConnectionError as error:
+        raise RayUnavailableError(f"cannot connect to the Ray cluster at {address} ({' '.join(str(error).split())})") from error
+    try:
+        yield ray
+    finally:
+        ray.shutdown()

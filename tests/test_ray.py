@@ -1,0 +1,170 @@
+"""The Ray backend (reskill_rl.ray_backend): collection on a local 2-CPU Ray gives the local data.
+
+One local Ray for the module (a start costs seconds); skipped only when Ray is not importable
+(``pip install -e ".[ray]"``; the dev extra installs it, so CI runs these).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+
+import pytest
+import torch
+
+from reskill_rl.data import CollectConfig, SkillDataset, collect
+from reskill_rl.data.format import MANIFEST, shard_dir
+
+BLOCK = "reskill/FetchBlockSkills-v0"
+
+
+def small_config(**changes) -> CollectConfig:
+    values = dict(env_id=BLOCK, controllers=("push", "pick_place"), episodes=48, shard_size=12, seed=11)
+    values.update(changes)
+    return CollectConfig(**values)
+
+
+def timeless(manifest: dict) -> dict:
+    return {**manifest, "counts": {k: v for k, v in manifest["counts"].items() if k != "seconds"}}
+
+
+def same_dataset(a, b) -> None:
+    da, db = SkillDataset(a), SkillDataset(b)
+    for key in ("states", "actions", "raw_actions"):
+        assert torch.equal(da.steps[key], db.steps[key]), key
+    for key in ("start", "length", "controller", "success", "episode", "reset_seed"):
+        assert torch.equal(da.trajectories[key], db.trajectories[key]), key
+
+
+@pytest.fixture(scope="module")
+def ray_local():
+    ray = pytest.importorskip("ray", reason='Ray is not installed: pip install -e ".[ray]"')
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def local_dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("data") / "local"
+    return out, collect(small_config(), out, workers=1, progress=False)
+
+
+@pytest.mark.parametrize("workers", [None, 1])
+def test_ray_collection_gives_the_local_dataset(ray_local, local_dataset, tmp_path, workers):
+    out, manifest = local_dataset
+    on_ray = collect(small_config(), tmp_path / "ray", workers=workers, progress=False, backend="ray")
+    assert timeless(on_ray) == timeless(manifest) and on_ray["complete"]
+    same_dataset(out, tmp_path / "ray")
+
+
+def test_ray_resumes_a_killed_local_run(ray_local, local_dataset, tmp_path):
+    out, manifest = local_dataset
+    killed = tmp_path / "killed"
+    shutil.copytree(out, killed)
+    shutil.rmtree(shard_dir(killed, 2))
+    stale = json.loads((killed / MANIFEST).read_text())
+    stale.update(complete=False, shards=[0, 1, 3])
+    (killed / MANIFEST).write_text(json.dumps(stale))
+    resumed = collect(small_config(), killed, resume=True, progress=False, backend="ray", workers=None)
+    assert timeless(resumed) == timeless(manifest)
+    same_dataset(out, killed)
+
+
+def test_collect_command_on_ray(ray_local, local_dataset, tmp_path, capsys):
+    from reskill_rl.cli import main
+
+    out, _ = local_dataset
+    argv = ["collect", "--env", BLOCK, "--controllers", "push,pick_place", "--episodes", "48", "--shard-size", "12",
+            "--seed", "11", "--out", str(tmp_path / "cli"), "--backend", "ray"]
+    assert main(argv) == 0
+    assert "trajectories kept" in capsys.readouterr().out
+    same_dataset(out, tmp_path / "cli")
+
+
+def test_missing_ray_is_named_in_one_line(monkeypatch, tmp_path, capsys):
+    from reskill_rl.cli import main
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
+    argv = ["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "4", "--out", str(tmp_path / "x"),
+            "--backend", "ray"]
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and 'pip install -e ".[ray]"' in err
+    assert not (tmp_path / "x").exists()  # nothing written
+    assert main(["train", "--task", "slippery_push", "--out", str(tmp_path / "run"), "--backend", "ray", "--collectors", "2",
+                 "--env-steps", "100"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and 'pip install -e ".[ray]"' in err
+    assert not (tmp_path / "run").exists()
+
+
+def test_unreachable_address_is_named_in_one_line(tmp_path, capsys):
+    pytest.importorskip("ray", reason='Ray is not installed: pip install -e ".[ray]"')
+    from reskill_rl.cli import main
+
+    base = ["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "4", "--backend", "ray"]
+    assert main([*base, "--out", str(tmp_path / "x"), "--address", "127.0.0.1:9"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "cannot reach the Ray cluster at 127.0.0.1:9" in err
+    assert main([*base, "--out", str(tmp_path / "y"), "--address", "nonsense"]) == 1
+    assert "is not host:port" in capsys.readouterr().err
+    assert main(["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "4", "--out", str(tmp_path / "z"),
+                 "--address", "127.0.0.1:9"]) == 2  # --address without --backend ray
+
+
+def tiny_ray_config(**changes):
+    from reskill_rl.training.reskill_config import ReSkillConfig
+
+    values = dict(env_steps=160, workers=2, num_envs=2, skills_per_batch=8, backend="ray", eval_every=80,
+                  eval_episodes=2, checkpoint_every=160, seed=3)
+    values.update(changes)
+    return ReSkillConfig.for_task("slippery_push", **values)
+
+
+def test_reskill_on_ray_writes_its_metrics(ray_local, tmp_path):
+    import csv
+
+    from reskill_rl.training.reskill import train_reskill
+
+    summary = train_reskill(tiny_ray_config(), tmp_path / "run", progress_bar=False)
+    assert summary["env_steps"] >= 160 and summary["backend"] == "ray" and summary["updates"] >= 2
+    rows = list(csv.DictReader(open(tmp_path / "run" / "metrics.csv")))
+    assert [int(row["env_steps"]) for row in rows][0] == 0 and int(rows[-1]["env_steps"]) == summary["env_steps"]
+    assert (tmp_path / "run" / "checkpoint.pt").is_file()
+
+
+def test_remote_workers_run_the_synced_residual(ray_local):
+    """The residual each remote worker's skill env calls (``env.residual``, read from the worker's
+    collector policy) gives the trainer's outputs, before and after a weight update."""
+    from reskill_rl.training.reskill import Agent, check_inputs, make_collector
+
+    torch.manual_seed(0)
+    config = tiny_ray_config()
+    skill_model = check_inputs(config)
+    agent = Agent(skill_model, config)
+    collector = make_collector(config, skill_model, agent, total_skills=16)
+    try:
+        generator = torch.Generator().manual_seed(0)
+        inputs = (torch.randn(5, skill_model.state_dim, generator=generator), torch.randn(5, skill_model.z_dim, generator=generator),
+                  torch.randn(5, skill_model.action_dim, generator=generator))
+
+        def outputs(residual):
+            with torch.no_grad():
+                return residual(*inputs)[0]
+
+        next(iter(collector))  # the workers have stepped their envs with the policy they were sent
+        before = [outputs(residual) for residual in collector.get_distant_attr("env.residual")]
+        for remote in before:
+            torch.testing.assert_close(remote, outputs(agent.residual))
+        with torch.no_grad():
+            for parameter in agent.residual.parameters():
+                parameter.add_(0.3)
+        collector.update_policy_weights_()
+        after = [outputs(residual) for residual in collector.get_distant_attr("env.residual")]
+        for old, new in zip(before, after):
+            assert not torch.allclose(old, new)
+            torch.testing.assert_close(new, outputs(agent.residual))
+    finally:
+        collector.shutdown()
