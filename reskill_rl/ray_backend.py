@@ -4,7 +4,8 @@
 ``ray://host:10001``; ``RAY_ADDRESS`` is read when no address is given and it is set) or starts a
 local Ray sized to this machine, and says in one line what went wrong when Ray is missing or the
 cluster cannot be reached. A Ray that is already initialised in this process (a test fixture, a
-notebook) is used as it is. docs/scaling.md describes clusters.
+notebook) is used as it is. :func:`named_failures` turns a dead worker into one line that says how
+to go on. docs/scaling.md describes clusters.
 """
 
 from __future__ import annotations
@@ -12,13 +13,17 @@ from __future__ import annotations
 import contextlib
 import os
 import socket
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 
 INSTALL_HINT = 'pip install -e ".[ray]"'
 
 
 class RayUnavailableError(RuntimeError):
     """Ray is not installed, or the cluster cannot be reached."""
+
+
+class RayWorkerError(RuntimeError):
+    """A Ray worker died (its process killed, its node lost), or what ran on it raised."""
 
 
 def import_ray():
@@ -67,13 +72,35 @@ def connect(address: str | None = None, num_cpus: int | None = None) -> Iterator
     address = address or os.environ.get("RAY_ADDRESS") or None
     check_address(address)
     kwargs = dict(include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
-    if address is None:
-        kwargs["num_cpus"] = num_cpus or os.cpu_count() or 1
+    if address is None:  # "local": a new Ray, never a stray `ray start` cluster found in /tmp/ray
+        kwargs.update(address="local", num_cpus=num_cpus or os.cpu_count() or 1)
+    else:
+        kwargs["address"] = address
     try:
-        ray.init(address=address, **kwargs)
+        ray.init(**kwargs)
     except ConnectionError as error:
         raise RayUnavailableError(f"cannot connect to the Ray cluster at {address} ({' '.join(str(error).split())})") from error
     try:
         yield ray
     finally:
         ray.shutdown()
+
+
+def describe(error: BaseException) -> str:
+    """One line for a Ray failure: the exception a task raised (a ``RayTaskError``'s cause) or the
+    Ray error's own first line (``ActorDiedError: The actor died unexpectedly ...``)."""
+    cause = getattr(error, "cause", None)
+    shown = cause if isinstance(cause, Exception) else error
+    lines = [line.strip() for line in str(shown).splitlines() if line.strip()]
+    return f"{type(shown).__name__}: {lines[0][:200] if lines else '(no message)'}"
+
+
+def named_failures(batches: Iterable, what: str, then: str) -> Iterator:
+    """Yield from ``batches`` (a Ray collector); a Ray failure while producing one (``RayError``:
+    a worker died, a remote call raised) stops it with :class:`RayWorkerError`, one line: ``what``
+    failed, why, and ``then`` (how to go on)."""
+    ray = import_ray()
+    try:
+        yield from batches
+    except ray.exceptions.RayError as error:
+        raise RayWorkerError(f"{what} failed ({describe(error)}); {then}") from error

@@ -194,7 +194,7 @@ def _ray_shard(config_dict: dict, index: int) -> tuple[list, dict]:
 def _collect_on_ray(config: CollectConfig, out: Path, todo: list[int], done: dict, bar, workers: int | None,
                     address: str | None) -> None:
     """Run the shards ``todo`` as Ray tasks, writing each one here as it arrives (into ``done``)."""
-    from reskill_rl.ray_backend import connect
+    from reskill_rl.ray_backend import RayWorkerError, connect, describe
 
     with connect(address) as ray:
         task = ray.remote(num_cpus=1, max_retries=2)(_ray_shard)
@@ -208,13 +208,12 @@ def _collect_on_ray(config: CollectConfig, out: Path, todo: list[int], done: dic
                 write_shard(config_dict, out, kept, meta)
                 done[meta["index"]] = meta
                 bar.update(meta["attempted"])
-        except (ray.exceptions.RayTaskError, ray.exceptions.RayError) as error:
+        except ray.exceptions.RayError as error:  # a task raised, or its worker died past Ray's two retries
             for ref in pending:
                 ray.cancel(ref, force=True)
-            raise RuntimeError(
-                f"a Ray collection task failed ({type(error).__name__}: {' '.join(str(error).split())[:300]}); the "
-                f"{len(done)} shards written are kept: finish the dataset by running the same `reskill collect` "
-                "command with --resume"
+            raise RayWorkerError(
+                f"a Ray collection task failed ({describe(error)}); the {len(done)} shards written are kept: finish "
+                "the dataset by running the same `reskill collect` command with --resume"
             ) from error
 
 

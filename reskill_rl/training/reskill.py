@@ -22,6 +22,7 @@ import contextlib
 import copy
 import functools
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -116,10 +117,18 @@ def make_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent,
 def _ray_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent, total_skills: int):
     """TorchRL's ``RayCollector``: ``workers`` remote ``Collector`` actors (one CPU each), each over
     a skill env seeded as the local workers' are; synchronous (each batch holds every worker's
-    share, gathered after the same weights); ``update_policy_weights_()`` sends the policy's
-    weights (high-level actor and residual) through TorchRL's ``RayWeightSyncScheme``. Ray must be
-    connected (:func:`reskill_rl.ray_backend.connect`)."""
+    share, gathered after the same weights). Ray must be connected (:func:`reskill_rl.ray_backend.connect`).
+
+    Weights travel through TorchRL's ``RayWeightUpdater``: ``update_policy_weights_()`` puts the
+    policy's weights (high-level actor and residual) in Ray's object store once and queues them on
+    every actor, ahead of its next batch. Not RayCollector's default ``RayWeightSyncScheme``: that
+    one opens a torch.distributed (Gloo) group between the trainer and the workers with a fixed
+    60 s rendezvous, which also waits for a fresh Ray worker (its ``ConnectionInfo`` actor) to
+    import torch; on a loaded machine that passes 60 s and the run fails (``DistStoreError: wait
+    timeout``). The updater needs no extra process, port or timeout; TorchRL 0.14 marks it
+    deprecated, and torchrl is pinned (pyproject.toml)."""
     from torchrl.collectors.distributed import RayCollector
+    from torchrl.collectors.weight_update import RayWeightUpdater
 
     factories = [
         functools.partial(_worker_env, config, skill_model, config.seed + 1000 * rank) for rank in range(config.workers)
@@ -127,8 +136,13 @@ def _ray_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent,
     collector = RayCollector(factories, agent.policy, frames_per_batch=config.skills_per_batch, total_frames=total_skills,
                              sync=True, num_collectors=config.workers, collector_class=Collector,
                              collector_kwargs=[{"auto_register_policy_transforms": False} for _ in factories],
-                             remote_configs={"num_cpus": 1})
-    collector.update_policy_weights_()  # starts TorchRL's weight sync (a resumed run's weights reach the workers)
+                             remote_configs={"num_cpus": 1}, weight_sync_schemes={})
+    # the actors exist only now: the updater is set on the built collector (weight_sync_schemes={}: no scheme)
+    collector.weight_updater = RayWeightUpdater(policy_weights=collector.policy_weights,
+                                                remote_collectors=collector.remote_collectors)
+    warnings.filterwarnings("ignore", message="RayCollector iteration started before weight synchronization",
+                            category=UserWarning)  # said of schemes only; the updater has sent the weights below
+    collector.update_policy_weights_()  # a resumed run's weights reach the workers before the first batch
     return collector
 
 
@@ -264,9 +278,15 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
         ray_session.close()
         eval_env.close()
         raise
+    batches = collector if collector is not None else ()  # not `or`: RayCollector has no len()
+    if config.backend == "ray" and collector is not None:
+        from reskill_rl.ray_backend import named_failures
+
+        batches = named_failures(batches, "a Ray collector worker",
+                                 f"the run folder keeps its last checkpoint: continue with `reskill train --resume {out}`")
     run.start_clock()
     try:
-        for data in (collector if collector is not None else ()):  # not `or`: RayCollector has no len()
+        for data in batches:
             data = data.reshape(-1, data.shape[-1])  # [workers * num_envs, T]: one row per env
             steps = int(data.get(("next", keys.SKILL_LEN)).sum())
             progress["env_steps"] += steps
