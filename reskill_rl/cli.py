@@ -150,6 +150,10 @@ def _reskill_config(args: argparse.Namespace):
             raise ValueError("--collectors and --workers both set the number of collectors; give one")
         args.workers = args.collectors
     if getattr(args, "backend", None) == "ray":
+        if recipes.ALGOS[args.algo][0] != "reskill":
+            ray_algos = ", ".join(name for name, (module, _) in recipes.ALGOS.items() if module == "reskill")
+            raise ValueError(f"--backend ray collects for the ReSkill recipes only ({ray_algos}); {args.algo} "
+                             "collects in the training process")
         overrides["backend"] = "ray"
     for name in ("env_steps", "seed", "skills", "workers"):
         value = getattr(args, name, None)

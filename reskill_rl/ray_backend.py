@@ -16,6 +16,10 @@ import socket
 from collections.abc import Iterable, Iterator
 
 INSTALL_HINT = 'pip install -e ".[ray]"'
+LOCAL_SYSTEM_CONFIG = {"worker_niceness": 0}
+"""Ray settings of a local Ray: its workers at this process's priority, as local collector
+processes are. Ray's default lowers them by 15, and on a shared machine they then get a few
+percent of a core against any other work (the Ray tests ran 5-10x slower under load for it)."""
 
 
 class RayUnavailableError(RuntimeError):
@@ -73,7 +77,7 @@ def connect(address: str | None = None, num_cpus: int | None = None) -> Iterator
     check_address(address)
     kwargs = dict(include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
     if address is None:  # "local": a new Ray, never a stray `ray start` cluster found in /tmp/ray
-        kwargs.update(address="local", num_cpus=num_cpus or os.cpu_count() or 1)
+        kwargs.update(address="local", num_cpus=num_cpus or os.cpu_count() or 1, _system_config=LOCAL_SYSTEM_CONFIG)
     else:
         kwargs["address"] = address
     try:

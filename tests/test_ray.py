@@ -45,10 +45,13 @@ def same_dataset(a, b) -> None:
 @pytest.fixture(scope="module")
 def ray_local():
     """A new local Ray of 2 CPUs (``address="local"``: never a cluster that a `ray start` left on
-    the machine, so two copies of this file can run at once), a small object store, no dashboard."""
+    the machine, so two copies of this file can run at once), its workers not niced (as
+    :func:`reskill_rl.ray_backend.connect` starts one), a small object store, no dashboard."""
     ray = pytest.importorskip("ray", reason='Ray is not installed: pip install -e ".[ray]"')
+    from reskill_rl.ray_backend import LOCAL_SYSTEM_CONFIG
+
     ray.init(address="local", num_cpus=2, object_store_memory=128 * 2**20, include_dashboard=False,
-             log_to_driver=False)
+             log_to_driver=False, _system_config=LOCAL_SYSTEM_CONFIG)
     yield ray
     ray.shutdown()
 
@@ -126,6 +129,15 @@ def test_missing_ray_is_named_in_one_line(monkeypatch, tmp_path, capsys):
                  "--env-steps", "100"]) == 1
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and 'pip install -e ".[ray]"' in err
+    assert not (tmp_path / "run").exists()
+
+
+def test_the_baselines_refuse_backend_ray_in_one_line(tmp_path, capsys):
+    from reskill_rl.cli import main
+
+    assert main(["train", "--algo", "ppo", "--task", "slippery_push", "--out", str(tmp_path / "run"), "--backend", "ray"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "ReSkill recipes only (reskill, reskill_no_residual, reskill_no_prior)" in err
     assert not (tmp_path / "run").exists()
 
 
