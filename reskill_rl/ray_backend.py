@@ -19,7 +19,8 @@ INSTALL_HINT = 'pip install -e ".[ray]"'
 LOCAL_SYSTEM_CONFIG = {"worker_niceness": 0}
 """Ray settings of a local Ray: its workers at this process's priority, as local collector
 processes are. Ray's default lowers them by 15, and on a shared machine they then get a few
-percent of a core against any other work (the Ray tests ran 5-10x slower under load for it)."""
+percent of a core against any other work (two copies of tests/test_ray.py beside a busy core:
+6.5 min niced, 2.7 min not, at load average 12 to 14)."""
 
 
 class RayUnavailableError(RuntimeError):
