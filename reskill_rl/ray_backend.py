@@ -66,7 +66,8 @@ def connect(address: str | None = None, num_cpus: int | None = None) -> Iterator
 
     Args:
         address: an existing cluster (``host:port``, ``ray://host:port`` or ``auto``); ``None``
-            reads ``RAY_ADDRESS``, and without it starts a local Ray.
+            reads ``RAY_ADDRESS``, and without it starts a new local Ray (its workers not niced:
+            :data:`LOCAL_SYSTEM_CONFIG`).
         num_cpus: CPUs of a local Ray (default: all of this machine's); ignored for a cluster.
     """
     ray = import_ray()
