@@ -4,7 +4,7 @@ training through TorchRL's RayCollector writes its run and keeps the remote work
 One local Ray for the module (a start costs seconds, each remote collector a process importing
 torch); skipped only when Ray is not importable (``pip install -e ".[ray]"``; the dev extra
 installs it, so CI runs these). Nothing here waits on a clock: the tests that build collectors
-take minutes on a loaded 2-core machine, and only pytest-timeout bounds them.
+take up to a minute each on a heavily loaded 2-core machine, and only pytest-timeout bounds them.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def same_dataset(a, b) -> None:
 @pytest.fixture(scope="module")
 def ray_local():
     """A new local Ray of 2 CPUs (``address="local"``: never a cluster that a `ray start` left on
-    the machine, so two copies of this file can run at once), its workers not niced (as
+    the machine; two copies of this file run at once, each on its own), its workers not niced (as
     :func:`reskill_rl.ray_backend.connect` starts one), a small object store, no dashboard."""
     ray = pytest.importorskip("ray", reason='Ray is not installed: pip install -e ".[ray]"')
     from reskill_rl.ray_backend import LOCAL_SYSTEM_CONFIG
