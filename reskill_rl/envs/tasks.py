@@ -32,6 +32,7 @@ BLOCK_REST_Z = TABLE_TOP_Z + BLOCK_HALF
 
 
 def success_radius(default: float, doc: str = "success radius (m), 3-D") -> Param:
+    """A task parameter for a success radius in metres, in (0, 0.5]."""
     return Param(default, 0.0, 0.5, low_open=True, doc=doc)
 
 
@@ -140,7 +141,7 @@ class TableCleanupEnv(BlockEnv):
     the rim, and no finger touches the block (it was placed, not held).
 
     Reward: ``reward_style="sparse"`` (default, the paper's) is 1 exactly on success steps.
-    ``"reference"`` is the reference code's (``shared/reference/original-reskill.md`` section 2):
+    ``"reference"`` is the reference code's (``docs/reference_differences.md`` section 2):
     where the block rests on the tray's base, within 10 cm of its centre in x and y, held or not,
     the reward is :func:`lift_away_bonus` of the gripper's height, else 0. The success test, and
     so the evaluation, are the same under both.
