@@ -92,7 +92,7 @@ nav:
   - Running it:
       - Reliability: reliability.md
       - Benchmarks: benchmarks.md
-      # - Scaling with Ray: scaling.md   (lands with the ray branch: uncomment)
+      - Scaling with Ray: scaling.md
       - Design: design.md
       - What the reference does differently: reference_differences.md
   - API reference:
