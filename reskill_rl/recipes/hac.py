@@ -294,7 +294,7 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
     eval_seed = config.seed + EVAL_SEED_OFFSET
     eval_env = make_flat_env(config, eval_seed, min(config.eval_episodes, config.num_envs))
     eval_policy = agent.policy(config)
-    log = run.open_log(logger, exp_name=f"hac_{config.task}")
+    run.open_log(logger, exp_name=f"hac_{config.task}")
     remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
 
     def run_evaluation() -> dict[str, float]:
@@ -316,13 +316,7 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
             updated = progress["env_steps"] >= config.update_after and all(len(b) >= config.batch_size for b in buffers.values())
             if updated:
                 scalars.update(update_levels(losses, optimizers, targets, buffers, config.updates_per_batch))
-            run.tick(updated)
-            scalars.update(run.batch_scalars(data))
-            log.scalars(scalars, step=progress["env_steps"])
-            run.evaluate_if_due(run_evaluation)
-            bar.update(data.numel())
-            bar.set_postfix(success=f"{progress['evaluations'][-1]['success_rate']:.2f}")
-            run.checkpoint_if_due(agent, optimizers)
+            run.end_batch(data, scalars, data.numel(), bar, run_evaluation, agent, optimizers, updated)
         bar.close()
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
     finally:

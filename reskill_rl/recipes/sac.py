@@ -166,7 +166,7 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
     progress = run.progress
     eval_seed = config.seed + EVAL_SEED_OFFSET
     eval_env = make_flat_env(config, eval_seed, min(config.eval_episodes, config.num_envs))
-    log = run.open_log(logger, exp_name=f"sac_{config.task}")
+    run.open_log(logger, exp_name=f"sac_{config.task}")
     remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
 
     def run_evaluation() -> dict[str, float]:
@@ -190,13 +190,7 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
                 updates = max(1, round(config.utd_ratio * data.numel()))
                 scalars.update({f"sac/{k}": v for k, v in sac_update(loss, optimizers["sac"], target, buffer, updates).items()})
                 collector.update_policy_weights_()
-            run.tick(updated)
-            scalars.update(run.batch_scalars(data))
-            log.scalars(scalars, step=progress["env_steps"])
-            run.evaluate_if_due(run_evaluation)
-            bar.update(data.numel())
-            bar.set_postfix(success=f"{progress['evaluations'][-1]['success_rate']:.2f}", steps_per_s=f"{run.env_steps_per_s():.0f}")
-            run.checkpoint_if_due(agent, optimizers)
+            run.end_batch(data, scalars, data.numel(), bar, run_evaluation, agent, optimizers, updated)
         bar.close()
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
     finally:

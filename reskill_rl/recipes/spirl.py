@@ -164,7 +164,7 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
     env = skill_env(run.episode_seed, config.num_envs)
     eval_seed = config.seed + EVAL_SEED_OFFSET
     eval_env = skill_env(eval_seed, min(config.eval_episodes, config.num_envs))
-    log = run.open_log(logger, exp_name=f"spirl_{config.task}")
+    run.open_log(logger, exp_name=f"spirl_{config.task}")
     horizon = skill_model.horizon
     remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / horizon / config.frames_per_batch) * config.frames_per_batch
 
@@ -191,13 +191,7 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
                 result["kl"] = -result.pop("entropy")  # SACLoss's "entropy" is -(log pi - log p)
                 scalars.update({f"spirl/{k}": v for k, v in result.items()})
                 collector.update_policy_weights_()
-            run.tick(updated)
-            scalars.update(run.batch_scalars(data))
-            log.scalars(scalars, step=progress["env_steps"])
-            run.evaluate_if_due(run_evaluation)
-            bar.update(steps)
-            bar.set_postfix(success=f"{progress['evaluations'][-1]['success_rate']:.2f}", steps_per_s=f"{run.env_steps_per_s():.0f}")
-            run.checkpoint_if_due(agent, optimizers)
+            run.end_batch(data, scalars, steps, bar, run_evaluation, agent, optimizers, updated)
         bar.close()
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo, skills=config.skills)
     finally:

@@ -247,6 +247,19 @@ class RunFolder:
         self.log.row(row)
         self.log.scalars({f"eval/{k}": v for k, v in result.items()}, step=progress["env_steps"])
 
+    def end_batch(self, data, scalars: dict[str, float], env_steps: int, bar, evaluate: Callable[[], dict[str, float]],
+                  agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer], updated: bool = True) -> None:
+        """What every baseline recipe's loop does after a batch of ``env_steps`` env steps: count it
+        (:meth:`tick`), log ``scalars`` with the batch's own (:meth:`batch_scalars`), evaluate and
+        checkpoint when due, and move the progress bar, showing success and env steps/s."""
+        self.tick(updated)
+        self.log.scalars({**scalars, **self.batch_scalars(data)}, step=self.progress["env_steps"])
+        self.evaluate_if_due(evaluate)
+        bar.update(env_steps)
+        bar.set_postfix(success=f"{self.progress['evaluations'][-1]['success_rate']:.2f}",
+                        steps_per_s=f"{self.env_steps_per_s():.0f}")
+        self.checkpoint_if_due(agent, optimizers)
+
     def checkpoint(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> None:
         if self.on_checkpoint is not None:
             self.on_checkpoint(self.out)
