@@ -77,7 +77,9 @@ def test_the_skill_prior_strategy_executes_what_the_skill_env_executes(factory, 
     expected = out.get(("next", "inner", "action"))[0].numpy()
     skill_env.close()
     run = explore(env, SkillStrategy(factory.skill_model, "prior", torch.Generator().manual_seed(5)), InteractionProbe(), [11], 10)
-    np.testing.assert_allclose(run.actions, expected, atol=1e-6)
+    # SkillEnv's decoder runs as numpy passes (agent/numpy_step.py), the strategy's as the torch
+    # module: equal to float32 rounding, which 8 contact-rich inner steps amplify to about 1e-6.
+    np.testing.assert_allclose(run.actions, expected, atol=1e-5)
 
 
 def test_the_metric_is_one_on_a_scripted_pushs_contact_steps(env):
