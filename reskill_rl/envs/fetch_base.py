@@ -36,8 +36,24 @@ TIMESTEP = 0.002
 INSTABILITY_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
 """MuJoCo's warnings of a simulation gone bad (NaN, inf or > 1e10 in qpos, qvel or qacc); on each,
 MuJoCo resets the state to the model's rest pose and carries on, so the state jumps."""
+_WARNING_SLICE = slice(int(INSTABILITY_WARNINGS[0]), int(INSTABILITY_WARNINGS[-1]) + 1)
+assert [int(w) for w in INSTABILITY_WARNINGS] == list(range(_WARNING_SLICE.start, _WARNING_SLICE.stop))  # one slice reads them
+FIXED_GRIPPER_QUAT = np.array([1.0, 0.0, 1.0, 0.0])
+"""What gymnasium-robotics' Fetch adds to the mocap quaternion each step (it keeps the gripper
+pointing down)."""
 MAX_STATE = 1e3
 """Largest ``|qpos|`` (m, rad) and ``|qvel|`` (m/s, rad/s) a sane scene reaches; beyond, it blew up."""
+
+
+def _weld_mocap_body(model: mujoco.MjModel, eq: int) -> tuple[int, int]:
+    """(mocap id, welded body id) of weld constraint ``eq``, read as gymnasium-robotics'
+    ``reset_mocap2body_xpos`` reads them; ``ValueError`` if neither side is a mocap body."""
+    obj1, obj2 = int(model.eq_obj1id[eq]), int(model.eq_obj2id[eq])
+    if model.body_mocapid[obj1] != -1:
+        return int(model.body_mocapid[obj1]), obj2
+    if model.body_mocapid[obj2] == -1:
+        raise ValueError(f"weld constraint {eq} joins no mocap body; the Fetch action needs the gripper welded to one")
+    return int(model.body_mocapid[obj2]), obj1
 
 
 class FetchTaskEnv(MujocoFetchEnv):
@@ -68,6 +84,7 @@ class FetchTaskEnv(MujocoFetchEnv):
         self.config = resolve(self.params, overrides, type(self).__name__)
         for name, value in self.config.items():
             setattr(self, name, value)
+        self._sparse_reward = self.config.get("reward_style", "sparse") == "sparse"
         if render_mode == "rgb_array":
             os.environ.setdefault("MUJOCO_GL", "egl")  # read when the first offscreen context is made
         n_substeps = self.config["n_substeps"]
@@ -121,6 +138,13 @@ class FetchTaskEnv(MujocoFetchEnv):
         self._finger_dofs = np.array([model.jnt_dofadr[j] for j in joint_ids])
         self._finger_geoms = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in FINGER_GEOMS}
         self._velocity = np.zeros(6)
+        self._dt = model.opt.timestep * self.n_substeps
+        # What gymnasium-robotics' mocap_set_action and ctrl_set_action look up on every step:
+        # (mocap id, welded body id) of each weld, in the model's order, and each actuator's
+        # qpos address where it is a position actuator (bias type not none), else None.
+        self._mocap_welds = [_weld_mocap_body(model, i) for i in range(model.neq) if model.eq_type[i] == mujoco.mjtEq.mjEQ_WELD]
+        self._ctrl_qpos = [None if model.actuator_biastype[i] == 0 else int(model.jnt_qposadr[model.actuator_trnid[i, 0]])
+                           for i in range(model.nu)]
 
     def _site_id(self, name: str) -> int:
         site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name)
@@ -136,7 +160,7 @@ class FetchTaskEnv(MujocoFetchEnv):
     def site_velocity(self, site: int) -> tuple[np.ndarray, np.ndarray]:
         """World-frame (linear, angular) velocity of a site, in m and rad per env step."""
         mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, site, self._velocity, 0)
-        return self._velocity[3:] * self.dt, self._velocity[:3] * self.dt
+        return self._velocity[3:] * self._dt, self._velocity[:3] * self._dt
 
     def site_euler(self, site: int) -> np.ndarray:
         """Orientation of a site as xyz Euler angles (rad)."""
@@ -169,7 +193,7 @@ class FetchTaskEnv(MujocoFetchEnv):
                 grip_pos,
                 self.data.qpos[self._finger_qpos],
                 grip_vel,
-                self.data.qvel[self._finger_dofs] * self.dt,
+                self.data.qvel[self._finger_dofs] * self._dt,
                 object_pos,
                 object_pos - grip_pos,
                 object_vel - grip_vel,
@@ -261,6 +285,13 @@ class FetchTaskEnv(MujocoFetchEnv):
         :data:`MAX_STATE`) truncates the episode: ``info["sim_unstable"]`` is True, the
         observation is the last sane one, the reward 0 and ``is_success`` False, so no NaN or
         teleported state reaches a dataset or a training batch.
+
+        This is gymnasium-robotics' ``BaseRobotEnv.step`` written out for these envs, with the
+        same arithmetic in the same order, so the outputs are bitwise those of the parent's path
+        (``tests/test_lean_step.py`` runs both side by side). What it leaves out is Python work
+        the parent repeats on every step: name lookups in ``_set_action`` and ``_step_callback``
+        (here ids resolved once in :meth:`_use_model`) and a ``compute_reward`` whose value the
+        parent's caller (this method) never used.
         """
         action = np.asarray(action)
         if action.shape != (4,) or not (np.issubdtype(action.dtype, np.floating) or np.issubdtype(action.dtype, np.integer)):
@@ -269,18 +300,54 @@ class FetchTaskEnv(MujocoFetchEnv):
         if not np.isfinite(action).all():
             raise ValueError(f"{type(self).__name__} got a non-finite action {action.tolist()}")
         warnings = self._instability_warnings()
-        obs, _, terminated, truncated, info = super().step(action)
-        state = np.concatenate([self.data.qpos, self.data.qvel])
-        if self._instability_warnings() > warnings or not np.isfinite(state).all() or np.abs(state).max() > MAX_STATE:
-            info = {**info, "is_success": False, keys.UNSTABLE: True}
+        action = np.clip(action, self.action_space.low, self.action_space.high)
+        self._set_action(action)
+        self._mujoco_step(action)
+        self._step_callback()
+        if self.render_mode == "human":
+            self.render()
+        obs = self._get_obs()
+        success = self._is_success(obs["achieved_goal"], self.goal)
+        terminated = self.compute_terminated(obs["achieved_goal"], self.goal, None)
+        truncated = self.compute_truncated(obs["achieved_goal"], self.goal, None)
+        if self._instability_warnings() > warnings or not self._state_sane():
+            info = {"is_success": False, keys.UNSTABLE: True}
             return {name: value.copy() for name, value in self._last_obs.items()}, 0.0, terminated, True, info
         self._last_obs = obs
-        sparse = self.config.get("reward_style", "sparse") == "sparse"
-        reward = float(info["is_success"]) if sparse else self._reference_reward()
-        return obs, reward, terminated, truncated, {**info, keys.UNSTABLE: False}
+        reward = float(success) if self._sparse_reward else self._reference_reward()
+        return obs, reward, terminated, truncated, {"is_success": success, keys.UNSTABLE: False}
+
+    def _set_action(self, action: np.ndarray) -> None:
+        """gymnasium-robotics' Fetch ``_set_action`` (mocap moves 0.05 m per unit, gripper to
+        both fingers, zero when held) with the weld and actuator ids looked up once."""
+        pos_delta = action[:3] * 0.05
+        gripper = 0.0 if self.block_gripper else action[3]
+        data = self.data
+        for i, qpos_adr in enumerate(self._ctrl_qpos):
+            data.ctrl[i] = gripper if qpos_adr is None else data.qpos[qpos_adr] + gripper
+        for mocap, body in self._mocap_welds:
+            data.mocap_pos[mocap] = data.xpos[body]
+            data.mocap_quat[mocap] = data.xquat[body]
+        data.mocap_pos[:] = data.mocap_pos + pos_delta
+        data.mocap_quat[:] = data.mocap_quat + FIXED_GRIPPER_QUAT
+
+    def _step_callback(self) -> None:
+        if self.block_gripper:
+            self._hold_fingers()
+
+    def _hold_fingers(self) -> None:
+        """Shut the fingers (qpos 0) and recompute the derived state, as gymnasium-robotics'
+        Fetch ``_step_callback`` does for a blocked gripper."""
+        self.data.qpos[self._finger_qpos] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def _state_sane(self) -> bool:
+        """Whether ``qpos`` and ``qvel`` are finite and within :data:`MAX_STATE` (NaN fails the
+        ``<=``, so one comparison per array covers both)."""
+        return bool(np.abs(self.data.qpos).max() <= MAX_STATE and np.abs(self.data.qvel).max() <= MAX_STATE)
 
     def _instability_warnings(self) -> int:
-        return sum(int(self.data.warning[warning].number) for warning in INSTABILITY_WARNINGS)
+        return int(self.data.warning.number[_WARNING_SLICE].sum())
 
     def _reference_reward(self) -> float:
         """The reference code's shaped reward of this step, for tasks with a ``reward_style``."""
