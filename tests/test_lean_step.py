@@ -3,7 +3,7 @@
 The lean step (ids resolved at model load, no per-step name lookups, no unused
 ``compute_reward``) must not change a single output. :class:`GymRoboticsPath` restores the path
 the envs took before: gymnasium-robotics' ``BaseRobotEnv.step`` with its Fetch ``_set_action``
-and ``_step_callback``, wrapped in the project's instability check as first written. Both envs
+and ``_step_callback``, one ``mat2euler`` per site, wrapped in the project's instability check as first written. Both envs
 get the same seeds and the same random actions (float32 and float64, some beyond the [-1, 1]
 clip), and each rollout also blows the simulator up twice (a huge velocity, then a NaN) so the
 truncation path is compared too. No stored data: the reference runs in the test.
@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium_robotics.envs.fetch import MujocoFetchEnv
+from gymnasium_robotics.utils import rotations
 
 import reskill_rl  # noqa: F401  (registers the ids)
 from reskill_rl import keys
@@ -54,6 +55,9 @@ class GymRoboticsPath:
 
     def _hold_fingers(self):
         MujocoFetchEnv._step_callback(self)
+
+    def site_eulers(self, sites):
+        return np.stack([rotations.mat2euler(self.data.site_xmat[site].reshape(3, 3)) for site in sites])
 
     def _instability_warnings(self):
         return sum(int(self.data.warning[warning].number) for warning in INSTABILITY_WARNINGS)

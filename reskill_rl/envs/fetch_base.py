@@ -162,9 +162,10 @@ class FetchTaskEnv(MujocoFetchEnv):
         mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, site, self._velocity, 0)
         return self._velocity[3:] * self._dt, self._velocity[:3] * self._dt
 
-    def site_euler(self, site: int) -> np.ndarray:
-        """Orientation of a site as xyz Euler angles (rad)."""
-        return rotations.mat2euler(self.data.site_xmat[site].reshape(3, 3))
+    def site_eulers(self, sites: list[int]) -> np.ndarray:
+        """Orientations of sites as xyz Euler angles ``[len(sites), 3]`` (rad), in one vectorised
+        ``mat2euler`` call (per site, its fixed cost was about 15 us)."""
+        return rotations.mat2euler(self.data.site_xmat[sites].reshape(-1, 3, 3))
 
     def touches_fingers(self, geoms: set[int]) -> bool:
         """Whether any geom in ``geoms`` is in contact with a gripper finger."""

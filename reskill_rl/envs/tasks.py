@@ -294,6 +294,7 @@ class HookEnv(FetchTaskEnv):
         super()._use_model(model)
         self._hook_site = self._site_id("hook")
         self._hook_grasp_site = self._site_id("hook:grasp")
+        self._euler_sites = [self._object_site, self._hook_site]
 
     def _object_rest_z(self) -> float:
         return BLOCK_REST_Z
@@ -311,11 +312,12 @@ class HookEnv(FetchTaskEnv):
     def _extra_observation(self, grip_pos: np.ndarray, object_ang_vel: np.ndarray) -> list[np.ndarray]:
         hook_pos = self.site_pos(self._hook_site)
         hook_vel, hook_ang_vel = self.site_velocity(self._hook_site)
+        object_euler, hook_euler = self.site_eulers(self._euler_sites)
         return [
-            self.site_euler(self._object_site),
+            object_euler,
             object_ang_vel,
             hook_pos,
-            self.site_euler(self._hook_site),
+            hook_euler,
             hook_vel,
             hook_ang_vel,
             hook_pos - grip_pos,
