@@ -96,13 +96,13 @@ def blow_up(env: gym.Env, how: str) -> None:
 
 
 def put_block_on_goal(env: gym.Env) -> None:
-    """Move the block onto the goal (on the blue block in Pyramid Stack), so success and the
-    reference rewards are not all zero."""
+    """Move the block onto the goal (on the blue block in Pyramid Stack), turned about all three
+    axes, so success, the reference rewards and the hook tasks' Euler angles are not all zero."""
     env = env.unwrapped
     pos = np.array(env.goal)
     if isinstance(env, PyramidStackEnv):
         pos[2] += env.BLUE_HALF + BLOCK_HALF
-    env.set_free_joint("object0:joint", pos)
+    env.set_free_joint("object0:joint", pos, np.array([0.9, 0.1, 0.2, 0.3]) / np.linalg.norm([0.9, 0.1, 0.2, 0.3]))
 
 
 @pytest.mark.parametrize("env_id, overrides", CASES, ids=[f"{e.split('/')[1]}{'-' if o else ''}{'-'.join(map(str, o.values()))}" for e, o in CASES])
