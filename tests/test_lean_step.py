@@ -11,6 +11,8 @@ truncation path is compared too. No stored data: the reference runs in the test.
 
 from __future__ import annotations
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -132,3 +134,22 @@ def test_lean_step_matches_gymnasium_robotics_bit_for_bit(env_id, overrides):
         assert t == (5 if blow else gym.spec(env_id).max_episode_steps - 1)
     assert unstable == 2
     assert successes > 0 and len(rewards) > 1, (successes, rewards)
+
+
+@pytest.mark.parametrize("action, words", [
+    (np.zeros(3), "shape (4,)"), (np.zeros((1, 4)), "shape (4,)"), (np.zeros(4, dtype=bool), "of bool"),
+    (np.zeros(4, dtype=complex), "of complex128"), (np.array(["a"] * 4), "<U1"), ([0.0, np.nan, 0.0, 0.0], "non-finite"),
+])
+def test_bad_actions_are_refused_with_a_one_line_error(action, words):
+    env = gym.make("reskill/FetchBlockSkills-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=re.escape(words)):
+        env.step(action)
+
+
+def test_integer_and_half_precision_actions_are_taken():
+    env = gym.make("reskill/FetchBlockSkills-v0")
+    start = env.reset(seed=0)[0]["observation"][:3]  # grip_pos
+    for dtype in (np.int64, np.uint8, np.float16):
+        grip = env.step(np.array([1, 0, 0, 1], dtype=dtype))[0]["observation"][:3]
+    assert grip[0] - start[0] > 0.05 and np.abs(grip[1:] - start[1:]).max() < 0.02, grip - start

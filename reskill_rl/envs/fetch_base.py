@@ -295,7 +295,7 @@ class FetchTaskEnv(MujocoFetchEnv):
         parent's caller (this method) never used.
         """
         action = np.asarray(action)
-        if action.shape != (4,) or not (np.issubdtype(action.dtype, np.floating) or np.issubdtype(action.dtype, np.integer)):
+        if action.shape != (4,) or action.dtype.kind not in "fiu":  # float or (unsigned) integer
             raise ValueError(f"{type(self).__name__} takes an action of shape (4,) of numbers [dx, dy, dz, gripper], "
                              f"got shape {action.shape} of {action.dtype}")
         if not np.isfinite(action).all():
