@@ -5,7 +5,8 @@ the robot, its mocap end-effector control (action ``[dx, dy, dz, gripper]`` in `
 0.05 m per unit), the settling at start and the rendering are gymnasium-robotics' own. This
 class changes only what ReSkill's tasks change: the scene (built by :meth:`_build_spec`), the
 observation layout (:mod:`reskill_rl.envs.layout`), object placement, the goal, and a sparse
-reward that is 1 exactly when the task's success test holds.
+reward that is 1 exactly when the task's success test holds. Its ``step`` is the parent's written
+out with ids resolved at model load (the parent looks names up on every step), to the same bits.
 """
 
 from __future__ import annotations
