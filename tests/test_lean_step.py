@@ -107,7 +107,7 @@ def put_block_on_goal(env: gym.Env) -> None:
     env.set_free_joint("object0:joint", pos, np.array([0.9, 0.1, 0.2, 0.3]) / np.linalg.norm([0.9, 0.1, 0.2, 0.3]))
 
 
-@pytest.mark.parametrize("env_id, overrides", CASES, ids=[f"{e.split('/')[1]}{'-' if o else ''}{'-'.join(map(str, o.values()))}" for e, o in CASES])
+@pytest.mark.parametrize("env_id, overrides", CASES, ids=["-".join([e.split("/")[1], *map(str, o.values())]) for e, o in CASES])
 def test_lean_step_matches_gymnasium_robotics_bit_for_bit(env_id, overrides):
     lean, ref = gym.make(env_id, **overrides), reference_env(env_id, overrides)
     assert lean.unwrapped._dt == lean.unwrapped.dt
