@@ -244,6 +244,14 @@ def _evaluate(args: argparse.Namespace) -> int:
         env.close()
     print(f"{config.task} at {progress['env_steps']} env steps (residual weight {agent.residual.gate.weight():.2f}): "
           f"success {result['success_rate']:.2f}, return {result['episode_return']:.1f} over {args.episodes} episodes")
+    if args.outcomes:
+        from reskill_rl.analysis.outcomes import episode_outcomes, outcome_table
+
+        env = make_skill_env(config, skill_model, agent.residual, args.seed, num_envs=min(args.episodes, config.num_envs))
+        try:
+            print(f"how the episodes ended:\n{outcome_table(episode_outcomes(env, agent.policy, args.episodes, args.seed))}")
+        finally:
+            env.close()
     if args.video:
         frames, success = record_episode(agent, skill_model, config, args.seed)
         print(f"video of one episode ({'solved' if success else 'not solved'}): {write_gif(frames, args.video)}")
@@ -423,6 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--episodes", type=int, default=50)
     evaluate.add_argument("--seed", type=int, default=2_000_003, help="first episode's seed (apart from training's)")
     evaluate.add_argument("--video", default=None, help="write one episode as a GIF here")
+    evaluate.add_argument("--outcomes", action="store_true",
+                          help="also say how each episode ended (the task's words: e.g. Pyramid Stack's 'held in the air')")
     evaluate.set_defaults(run=_evaluate)
 
     compare = commands.add_parser("compare", help="success against env steps per method, one panel per task (Figure 5), and a table")

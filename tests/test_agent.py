@@ -339,8 +339,10 @@ def test_the_commands_train_evaluate_and_quickstart(tmp_path, capsys):
     for name in ("learning_curve.png", "final_policy.gif", "metrics.csv", "summary.json"):
         assert (run / name).is_file(), name
         assert name not in ("learning_curve.png", "final_policy.gif") or str(run / name) in printed
-    assert main(["evaluate", str(run), "--episodes", "2", "--video", str(tmp_path / "ep.gif")]) == 0
-    assert "success" in capsys.readouterr().out and (tmp_path / "ep.gif").stat().st_size > 0
+    assert main(["evaluate", str(run), "--episodes", "2", "--video", str(tmp_path / "ep.gif"), "--outcomes"]) == 0
+    printed = capsys.readouterr().out
+    assert "success" in printed and (tmp_path / "ep.gif").stat().st_size > 0
+    assert "how the episodes ended" in printed and "solved" in printed
     assert main(["evaluate", str(tmp_path / "nowhere")]) == 2
     assert "no ReSkill checkpoint" in capsys.readouterr().err
     assert main(["train", "--task", "slippery_push", "--out", str(run)]) == 2  # refuses to overwrite a run
@@ -354,3 +356,21 @@ def test_a_partial_residual_section_keeps_the_residual_defaults():
     changed = ReSkillConfig.for_task("table_cleanup", ll={"epochs": 2}).ll
     assert changed.epochs == 2
     assert (changed.init_log_std, changed.std_range) == (default.init_log_std, default.std_range) != (-0.5, [0.2, 1.0])
+
+
+def test_episode_outcomes_agree_with_evaluate_on_the_same_seeded_episodes(block_skills):
+    from reskill_rl.analysis.outcomes import episode_outcomes, outcome_table
+    from reskill_rl.training.reskill import evaluate, make_skill_env
+
+    torch.manual_seed(0)
+    config = ReSkillConfig.for_task("table_cleanup", num_envs=4)
+    agent = Agent(block_skills, config)
+    agent.residual.gate.set_env_steps(0)
+    env = make_skill_env(config, block_skills, agent.residual, seed=11)
+    episodes = 8
+    success = evaluate(env, agent.policy, episodes, seed=11)["success_rate"]
+    outcomes = episode_outcomes(env, agent.policy, episodes, seed=11)
+    assert len(outcomes) == episodes and set(outcomes) <= {"solved", "not solved"}
+    assert 0 < outcomes.count("solved") < episodes  # the untrained skills solve some of Table Cleanup
+    assert outcomes.count("solved") / episodes == pytest.approx(success)
+    assert outcome_table(outcomes).splitlines()[0].startswith("  ")

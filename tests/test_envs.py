@@ -268,6 +268,40 @@ def test_pyramid_stack_needs_the_red_block_released():
         mujoco.mj_forward(u.model, u.data)
         assert u.touches_fingers(u._red_geoms) is not success
         assert u._success() is success
+        assert u.outcome() == ("stacked" if success else "on the blue block, held")
+
+
+def test_pyramid_stack_names_how_an_episode_ended():
+    env = gym.make("reskill/PyramidStack-v0")
+    env.reset(seed=0)
+    u = env.unwrapped
+    blue = u.site_pos(u._blue_site)
+    top = blue[2] + u.BLUE_HALF + 0.025
+    away = blue[:2] + [0.15, 0.0]
+    for red, opening, words in (
+        ([blue[0] + 0.032, blue[1], top], 0.05, "on the blue block, off centre"),  # still on the 7 cm top face
+        ([away[0], away[1], TABLE_TOP_Z + 0.025], 0.05, "on the table"),
+        ([away[0], away[1], TABLE_TOP_Z + 0.125], 0.05, "elsewhere"),  # falling
+    ):
+        u.set_free_joint("object0:joint", red)
+        u.data.qpos[u._finger_qpos] = opening
+        mujoco.mj_forward(u.model, u.data)
+        assert u.outcome() == words
+    grip = u.site_pos(u._grip_site)
+    u.set_free_joint("object0:joint", grip)  # between the closed fingers, above the table
+    u.data.qpos[u._finger_qpos] = 0.0
+    mujoco.mj_forward(u.model, u.data)
+    assert u.outcome() == "held in the air"
+
+
+def test_tasks_without_named_failures_say_solved_or_not():
+    env = gym.make("reskill/SlipperyPush-v0")
+    env.reset(seed=0)
+    u = env.unwrapped
+    assert u.outcome() == "not solved"
+    u.set_free_joint("object0:joint", u.goal)
+    mujoco.mj_forward(u.model, u.data)
+    assert u.outcome() == "solved"
 
 
 def test_hook_envs_have_a_hook_and_an_object_out_of_reach():

@@ -265,6 +265,12 @@ class FetchTaskEnv(MujocoFetchEnv):
     def _is_success(self, achieved_goal, desired_goal) -> bool:
         return bool(self._success())
 
+    def outcome(self) -> str:
+        """How the episode stands on the current simulator state, in a few words: ``"solved"`` or
+        ``"not solved"`` here; tasks with more than one way to fail name them
+        (:func:`reskill_rl.analysis.outcomes.episode_outcomes` counts them over episodes)."""
+        return "solved" if self._success() else "not solved"
+
     def compute_reward(self, achieved_goal, desired_goal, info):
         """The goal part of the success test, vectorised over leading dims, for goal relabelling.
 

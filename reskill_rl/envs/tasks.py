@@ -266,6 +266,21 @@ class PyramidStackEnv(BlockEnv):
         resting = abs(red[2] - (blue[2] + self.BLUE_HALF + BLOCK_HALF)) < 0.01
         return bool(centred and resting) and not self.touches_fingers(self._red_geoms)
 
+    def outcome(self) -> str:
+        """Where the red block ended: ``"stacked"`` (success), ``"on the blue block, held"``,
+        ``"on the blue block, off centre"`` (at resting height on it, beyond the success radius),
+        ``"held in the air"``, ``"held on the table"``, ``"on the table"`` or ``"elsewhere"``
+        (e.g. leaning on the blue block)."""
+        if self._success():
+            return "stacked"
+        red, blue = self.site_pos(self._object_site), self.site_pos(self._blue_site)
+        held = self.touches_fingers(self._red_geoms)
+        if abs(red[2] - (blue[2] + self.BLUE_HALF + BLOCK_HALF)) < 0.01:
+            return "on the blue block, held" if held else "on the blue block, off centre"
+        if held:
+            return "held on the table" if red[2] < BLOCK_REST_Z + 0.005 else "held in the air"
+        return "on the table" if abs(red[2] - BLOCK_REST_Z) < 0.005 else "elsewhere"
+
 
 class HookEnv(FetchTaskEnv):
     """Shared pieces of the hook tasks: a longer table, an L-shaped hook and an object out of reach.
