@@ -16,7 +16,7 @@ from reskill_rl.agent.gate import ResidualGate
 from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.agent.skill_transform import skill_transform_env
 from reskill_rl.shipped import load_shipped_skills
-from reskill_rl.training.reskill import Agent, make_collector, read_checkpoint, train_reskill
+from reskill_rl.training.reskill import Agent, check_inputs, make_collector, read_checkpoint, train_reskill
 from reskill_rl.training.reskill_config import ReSkillConfig
 
 PUSH = "reskill/SlipperyPush-v0"
@@ -240,27 +240,46 @@ def test_both_batches_have_the_documented_keys_and_shapes(block_skills):
     torch.testing.assert_close(ll["next", "reward"].sum(), hl["next", "reward"].sum())
 
 
-@pytest.mark.parametrize("path", ["skill_env", "skill_transform"])
+@pytest.mark.parametrize("path", ["skill_env", "skill_transform", "async"])
 def test_residual_weights_reach_the_collector_workers(block_skills, path):
-    config = tiny_config(workers=2, skills_per_batch=8)
+    config = tiny_config(workers=2, skills_per_batch=8, collector="async" if path == "async" else "sync")
     agent = Agent(block_skills, config)
-    if path == "skill_env":
-        collector = make_collector(config, block_skills, agent, total_skills=24)
-    else:  # the workers' envs hold no residual of their own: they must read the synced policy's
+    if path == "skill_transform":  # the workers' envs hold no residual of their own: they must read the synced policy's
         factory = functools.partial(skill_transform_env, PUSH, block_skills, None, seed=0, horizon=50)
         collector = MultiSyncCollector([factory] * 2, agent.policy, frames_per_batch=8, total_frames=24,
                                        auto_register_policy_transforms=False)
+    else:
+        collector = make_collector(config, block_skills, agent, total_skills=48)
+    # async: each worker may have one batch under way when the weights change, begun with the old
+    # ones; the batch after those (the third) was begun after the update returned
+    lag = 2 if path == "async" else 0
     batches = iter(collector)
     try:
         before = next(batches)["next", keys.INNER, keys.RESIDUAL]
         with torch.no_grad():  # an "update": the residual's mean becomes +5 everywhere
             agent.residual.head.mean.net[-1].bias.fill_(5.0)
         collector.update_policy_weights_()
+        for _ in range(lag):
+            next(batches)
         after = next(batches)["next", keys.INNER, keys.RESIDUAL]
     finally:
         collector.shutdown()
     assert before.abs().mean() < 2.0
     assert (after > 2.0).float().mean() > 0.99
+
+
+def test_async_collection_trains_end_to_end(tmp_path, block_skills):
+    """``collector="async"`` with one worker: the collection runs in its own process, every batch
+    is trained on, and the trained weights are the ones checkpointed."""
+    config = tiny_config(collector="async", eval_every=400, checkpoint_every=400)
+    summary = train_reskill(config, tmp_path / "run", progress_bar=False)
+    assert summary["env_steps"] == 400 and summary["updates"] == 2  # 40 skills, 20 per batch
+    torch.manual_seed(config.seed)  # the run's initial weights, drawn as train_reskill draws them
+    fresh = Agent(check_inputs(config), config).state_dict()
+    trained = read_checkpoint(tmp_path / "run" / "checkpoint.pt")["agent"]
+    for name in ("hl_actor", "residual"):  # both levels were updated
+        changed = [key for key in fresh if key.startswith(name) and not torch.equal(fresh[key], trained[key])]
+        assert changed, name
 
 
 def test_training_writes_its_files_and_resume_continues_the_step_count(tmp_path, block_skills):

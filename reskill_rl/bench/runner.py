@@ -23,7 +23,7 @@ from reskill_rl.bench.skills_fit import bench_skills_fit
 from reskill_rl.bench.timing import timed
 from reskill_rl.bench.train import bench_train
 
-STAGES = ("env_raw", "env_torchrl", "skill_env", "collect", "train", "skills_fit")
+STAGES = ("env_raw", "env_torchrl", "skill_env", "collect", "train", "train_async", "skills_fit")
 
 
 @dataclass(frozen=True)
@@ -49,14 +49,14 @@ class Plan:
 
 
 QUICK = Plan(
-    {"env_raw": 2, "env_torchrl": 2, "skill_env": 6, "collect": 3, "train": 0, "skills_fit": 2},
+    {"env_raw": 2, "env_torchrl": 2, "skill_env": 6, "collect": 3, "train": 0, "train_async": 0, "skills_fit": 2},
     collect_episodes=40,
     train_env_steps=4000,
 )
 """About a minute on 2 cores."""
 
 FULL = Plan(
-    {"env_raw": 20, "env_torchrl": 20, "skill_env": 90, "collect": 90, "train": 60, "skills_fit": 20},
+    {"env_raw": 20, "env_torchrl": 20, "skill_env": 90, "collect": 90, "train": 60, "train_async": 40, "skills_fit": 20},
     collect_episodes=400,
     train_env_steps=12_000,
     train_all_workers=True,
@@ -72,15 +72,16 @@ def stage_functions(plan: Plan, min_rounds: int) -> dict[str, Callable[[float], 
         "skill_env": lambda budget_s: bench_skill_env(budget_s, min_rounds),
         "collect": lambda budget_s: bench_collect(budget_s, min_rounds, episodes=plan.collect_episodes),
         "train": lambda budget_s: _train_rows(budget_s, plan),
+        "train_async": lambda budget_s: _train_rows(budget_s, plan, collector="async"),
         "skills_fit": lambda budget_s: bench_skills_fit(budget_s, min_rounds),
     }
 
 
-def _train_rows(budget_s: float, plan: Plan) -> dict[str, dict]:
-    rows = bench_train(budget_s, env_steps=plan.train_env_steps)
+def _train_rows(budget_s: float, plan: Plan, collector: str = "sync") -> dict[str, dict]:
+    rows = bench_train(budget_s, env_steps=plan.train_env_steps, collector=collector)
     cores = os.cpu_count() or 1
     if plan.train_all_workers and cores > 1:  # worker start-up (seconds) would dominate a quick run
-        rows.update(bench_train(budget_s, env_steps=2 * plan.train_env_steps, workers=cores))
+        rows.update(bench_train(budget_s, env_steps=2 * plan.train_env_steps, workers=cores, collector=collector))
     return rows
 
 

@@ -2,8 +2,10 @@
 
 Each round trains a fresh run of the ``slippery_push`` recipe for a few PPO batches (4,000 env
 steps each), with one final one-episode evaluation and no evaluations in between, and reads
-``env_steps / wall_time_s`` from its summary. The baseline is the raw step measured just before
-and just after that run, times the run's collector workers.
+``env_steps / wall_time_s`` from its summary (the clock starts once the collector's workers are
+up). The baseline is the raw step measured just before and just after that run, times the run's
+collector workers. Stage ``train_async`` does the same with ``collector="async"``
+(``ReSkillConfig.collector``).
 """
 
 from __future__ import annotations
@@ -17,8 +19,9 @@ from reskill_rl.bench.timing import Rates, result_row, rounds, timed
 RECIPE = "slippery_push"
 
 
-def train_once(env_steps: int, out: Path, workers: int = 1) -> dict:
-    """Train ``RECIPE`` for ``env_steps`` (seed 0) with ``workers`` collector processes into ``out``;
+def train_once(env_steps: int, out: Path, workers: int = 1, collector: str = "sync") -> dict:
+    """Train ``RECIPE`` for ``env_steps`` (seed 0) with ``workers`` collector processes (``collector``:
+    ``ReSkillConfig.collector``) into ``out``;
     the trainer's summary, plus ``outer_wall_s``, the whole call's seconds (set-up, worker start-up
     and the first evaluation included)."""
     from reskill_rl.training.reskill import train_reskill
@@ -26,16 +29,17 @@ def train_once(env_steps: int, out: Path, workers: int = 1) -> dict:
 
     config = ReSkillConfig.for_task(
         RECIPE, env_steps=env_steps, seed=0, eval_every=env_steps, eval_episodes=1, checkpoint_every=env_steps,
-        workers=workers,
+        workers=workers, collector=collector,
     )
     summary, seconds = timed(lambda: train_reskill(config, out, progress_bar=False))
     return {**summary, "outer_wall_s": seconds}
 
 
-def bench_train(budget_s: float, env_steps: int = 4000, workers: int = 1) -> dict[str, dict]:
+def bench_train(budget_s: float, env_steps: int = 4000, workers: int = 1, collector: str = "sync") -> dict[str, dict]:
     """Rounds of (raw chunk, training run of ``env_steps`` with ``workers`` collector processes, raw
     chunk) until ``budget_s`` is spent (at least one round). The row is ``train`` for one worker,
-    ``train[workers=N]`` otherwise."""
+    ``train[workers=N]`` otherwise; ``train_async`` and ``train_async[workers=N]`` with
+    ``collector="async"``."""
     raw = RawStepper(TASK)
     raw()  # warm-up
     subject, baseline = Rates(), Rates()
@@ -43,7 +47,7 @@ def bench_train(budget_s: float, env_steps: int = 4000, workers: int = 1) -> dic
     with tempfile.TemporaryDirectory(prefix="reskill-bench-") as tmp:
         for index in rounds(budget_s, min_rounds=1):
             before = raw()
-            summary = train_once(env_steps, Path(tmp) / f"run{index}", workers)
+            summary = train_once(env_steps, Path(tmp) / f"run{index}", workers, collector)
             after = raw()
             subject.add(summary["env_steps"], summary["wall_time_s"])
             baseline.add(2 * CHUNK_STEPS * summary["workers"], before + after)
@@ -61,5 +65,6 @@ def bench_train(budget_s: float, env_steps: int = 4000, workers: int = 1) -> dic
         wall_time_s=last["wall_time_s"],
         outer_wall_s=last["outer_wall_s"],
     )
-    return {"train" if workers == 1 else f"train[workers={workers}]": row}
+    name = "train" if collector == "sync" else f"train_{collector}"
+    return {name if workers == 1 else f"{name}[workers={workers}]": row}
 

@@ -28,7 +28,7 @@ from typing import Any
 
 import torch
 from torch import nn
-from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.collectors import Collector, MultiAsyncCollector, MultiSyncCollector
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import ValueOperator
 from tqdm.auto import tqdm
@@ -100,17 +100,25 @@ def make_skill_env(config: ReSkillConfig, skill_model: SkillModel, residual: Res
 
 
 def make_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent, total_skills: int):
-    """One collector over the skill env; ``workers > 1`` runs TorchRL's ``MultiSyncCollector``, whose
-    workers read the residual from the synced policy (:class:`~reskill_rl.agent.policy.ReSkillPolicy`)."""
+    """One collector over the skill env: in this process (``workers == 1``, ``collector="sync"``),
+    else ``workers`` processes of TorchRL's ``MultiSyncCollector`` (``"sync"``: every batch holds
+    each worker's share, collected after the last update) or ``MultiAsyncCollector`` (``"async"``:
+    each batch is one worker's, which collects its next batch while the trainer updates on it).
+    Workers read the residual from the synced policy (:class:`~reskill_rl.agent.policy.ReSkillPolicy`).
+    Not TorchRL's ``track_policy_version``: it wraps the worker's env in a ``TransformedEnv``,
+    which the collector then registers with instead of the skill env, so the skill env would
+    silently run without a residual."""
     if config.backend == "ray":
         return _ray_collector(config, skill_model, agent, total_skills)
     common = dict(frames_per_batch=config.skills_per_batch, total_frames=total_skills, auto_register_policy_transforms=False)
-    if config.workers == 1:
+    if config.workers == 1 and config.collector == "sync":
         env = make_skill_env(config, skill_model, agent.residual, config.seed)
         return Collector(env, agent.policy, **common)
     factories = [
         functools.partial(_worker_env, config, skill_model, config.seed + 1000 * rank) for rank in range(config.workers)
     ]
+    if config.collector == "async":
+        return MultiAsyncCollector(factories, agent.policy, **common)
     return MultiSyncCollector(factories, agent.policy, **common)
 
 

@@ -85,6 +85,14 @@ class ReSkillConfig:
         backend: ``"local"`` (the collectors' processes on this machine) or ``"ray"``: ``workers``
             remote collectors through TorchRL's ``RayCollector``, synchronous, on a local Ray or
             the cluster of ``RAY_ADDRESS`` (docs/scaling.md).
+        collector: ``"sync"`` (the paper's on-policy loop: collect a batch, update on it, collect
+            the next with the new weights) or ``"async"`` (local backend only): TorchRL's
+            ``MultiAsyncCollector``, ``workers`` processes (1 included, which moves collection
+            out of the trainer) that keep collecting while the trainer updates, each batch of
+            ``skills_per_batch`` from one worker. A batch is then collected by weights up to
+            ``workers`` updates old, partly by the newer ones (weights land mid-batch); PPO's
+            ratio is taken against the log-probs stored at collection (``ClipPPOLoss``), as in
+            TorchRL's asynchronous PPO. Faster on a free core, not the paper's loop.
         skills_per_batch: skills per collection batch over all envs (x H env steps).
         residual: ``False`` is the "ReSkill, no residual" ablation (gate at 0, no residual PPO).
         prior: ``False`` is the "ReSkill, no prior" ablation: the high level acts in the skill
@@ -110,6 +118,7 @@ class ReSkillConfig:
     num_envs: int = 8
     workers: int = 1
     backend: str = "local"
+    collector: str = "sync"
     skills_per_batch: int = 400
     residual: bool = True
     prior: bool = True
@@ -134,6 +143,10 @@ class ReSkillConfig:
             raise ValueError(f"residual_noise_correlation must be in [0, 1], got {self.residual_noise_correlation!r}")
         if self.backend not in ("local", "ray"):
             raise ValueError(f"backend must be 'local' or 'ray', got {self.backend!r}")
+        if self.collector not in ("sync", "async"):
+            raise ValueError(f"collector must be 'sync' or 'async', got {self.collector!r}")
+        if self.collector == "async" and self.backend != "local":
+            raise ValueError(f"collector 'async' runs on the local backend only, got backend {self.backend!r}")
         if self.hl_discount not in ("env_step", "skill"):
             raise ValueError(f"hl_discount must be 'env_step' or 'skill', got {self.hl_discount!r}")
         positive = ("env_steps", "num_envs", "workers", "skills_per_batch", "eval_every", "eval_episodes", "checkpoint_every")
