@@ -89,6 +89,49 @@ def test_make_env_gives_what_torchrls_cast_and_concat_transforms_give():
         assert rollouts[0][key].dtype == rollouts[1][key].dtype and torch.equal(rollouts[0][key], rollouts[1][key]), key
 
 
+def _replay(env, actions, start=None):
+    """``env.rollout`` of the given actions (``[T, *env.batch_size, 4]``), one per step, from
+    ``start`` (default: a reset)."""
+    from tensordict.nn import TensorDictModule
+
+    steps = iter(actions)
+    policy = TensorDictModule(lambda state: next(steps), in_keys=[keys.STATE], out_keys=["action"])
+    start = env.reset() if start is None else start
+    return env.rollout(len(actions), policy, break_when_any_done=False, auto_reset=False, tensordict=start)
+
+
+def test_batched_make_env_steps_each_sub_env_as_a_single_env_would():
+    """``make_env(num_envs=N)`` (one TorchRL env over a gymnasium vector env): the specs of N
+    single envs stacked, and sub-env ``i`` seeded ``seed + i`` gives, key by key and bit by bit,
+    the trajectory of a single env seeded so, through the time-limit resets (all sub-envs at once)
+    and a reset of one sub-env alone (TorchRL's partial ``_reset``)."""
+    from torchrl.envs.utils import step_mdp
+
+    n, horizon = 3, 20
+    batched = make_env("reskill/SlipperyPush-v0", seed=5, num_envs=n, horizon=horizon)
+    singles = [make_env("reskill/SlipperyPush-v0", seed=5 + i, horizon=horizon) for i in range(n)]
+    assert batched.batch_size == (n,)
+    assert batched.observation_spec == singles[0].observation_spec.expand(n)
+    assert batched.full_done_spec == singles[0].full_done_spec.expand(n)
+    check_env_specs(batched, seed=5)
+    batched.set_seed(5)
+    actions = torch.rand(25, n, 4, generator=torch.Generator().manual_seed(0)) * 2.4 - 1.2  # some beyond the clip
+    more = torch.rand(10, n, 4, generator=torch.Generator().manual_seed(1)) * 2 - 1
+    first = _replay(batched, actions)
+    assert first["next", "truncated"][:, horizon - 1].all()  # every sub-env reset at its time limit
+    reset_one = torch.tensor([False, True, False]).unsqueeze(-1)  # sub-env 1 alone starts a new episode
+    after = batched.reset(step_mdp(first[:, -1]).set("_reset", reset_one))
+    assert after[keys.STEP_COUNT].flatten().tolist() == [5, 0, 5]
+    ours = torch.cat([first, _replay(batched, more, after)], dim=1)
+    for i, single in enumerate(singles):
+        theirs = _replay(single, actions[:, i])
+        start = single.reset() if i == 1 else step_mdp(theirs[-1])
+        theirs = torch.cat([theirs, _replay(single, more[:, i], start)])
+        assert set(ours.keys(True, True)) == set(theirs.keys(True, True))
+        for key in theirs.keys(True, True):
+            assert ours[i][key].dtype == theirs[key].dtype and torch.equal(ours[i][key], theirs[key]), (i, key)
+
+
 @pytest.mark.parametrize("env_id", ALL_IDS)
 def test_state_is_observation_then_goal(env_id):
     env = make_env(env_id, seed=3)

@@ -1,4 +1,5 @@
-"""Stages ``env_raw`` and ``env_torchrl``: the task's simulator step, raw and through TorchRL."""
+"""Stages ``env_raw`` and ``env_torchrl``: the task's simulator step, raw and through TorchRL
+(one env, and ``num_envs`` batched in one TorchRL env)."""
 
 from __future__ import annotations
 
@@ -57,21 +58,28 @@ def bench_env_raw(budget_s: float, min_rounds: int = 3) -> dict[str, dict]:
     return {"env_raw": result_row(subject, baseline, f"{REFERENCE}, raw", env=TASK)}
 
 
-def bench_env_torchrl(budget_s: float, min_rounds: int = 3) -> dict[str, dict]:
-    """``make_env(TASK).rollout`` (random actions from the spec, auto-reset) vs the raw step."""
+def bench_env_torchrl(budget_s: float, min_rounds: int = 3, num_envs: tuple[int | None, ...] = (None, 8)) -> dict[str, dict]:
+    """``make_env(TASK, num_envs=n).rollout`` (random actions from the spec, auto-reset) vs the raw
+    step, for each ``n`` of ``num_envs`` (``None``: one unbatched env, row ``env_torchrl``; else row
+    ``env_torchrl[num_envs=n]``, counted in env steps: ``n`` per batched step)."""
     from reskill_rl.envs import make_env
 
-    env = make_env(TASK, seed=0)
-    raw = RawStepper(TASK)
+    rows = {}
+    for n in num_envs:
+        env = make_env(TASK, seed=0, num_envs=n)
+        raw = RawStepper(TASK)
+        steps = CHUNK_STEPS // (n or 1)
 
-    def rollout() -> float:
-        _, seconds = timed(lambda: env.rollout(CHUNK_STEPS, break_when_any_done=False))
-        return seconds
+        def rollout() -> float:
+            _, seconds = timed(lambda: env.rollout(steps, break_when_any_done=False))
+            return seconds
 
-    rollout(), raw()  # warm-up
-    subject, baseline = Rates(), Rates()
-    for _ in rounds(budget_s, min_rounds):
-        subject.add(CHUNK_STEPS, rollout())
-        baseline.add(CHUNK_STEPS, raw())
-    env.close()
-    return {"env_torchrl": result_row(subject, baseline, "env_raw", env=TASK)}
+        rollout(), raw()  # warm-up
+        subject, baseline = Rates(), Rates()
+        for _ in rounds(budget_s / len(num_envs), min_rounds):
+            subject.add(steps * (n or 1), rollout())
+            baseline.add(CHUNK_STEPS, raw())
+        env.close()
+        name = "env_torchrl" if n is None else f"env_torchrl[num_envs={n}]"
+        rows[name] = result_row(subject, baseline, "env_raw", env=TASK, num_envs=n or 1)
+    return rows

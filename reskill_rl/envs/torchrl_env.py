@@ -27,11 +27,12 @@ def make_env(
     env_id: str,
     *,
     seed: int | None = None,
+    num_envs: int | None = None,
     device: str | torch.device | None = None,
     from_pixels: bool = False,
     **overrides: Any,
 ) -> TransformedEnv:
-    """Make the TorchRL env of a registered reskill task.
+    """Make the TorchRL env of a registered reskill task: one env, or ``num_envs`` of them batched.
 
     The env is TorchRL's :class:`~torchrl.envs.GymWrapper` over ``gymnasium.make(env_id)``, whose
     observation dict :class:`Float32State` (a gymnasium wrapper) turns into float32 entries plus
@@ -44,9 +45,20 @@ def make_env(
     in numpy inside the gymnasium env, the cast and the concatenation cost a few microseconds a
     step, where the two transforms cost about 3% of the env's rate.
 
+    With ``num_envs``, the ``GymWrapper`` wraps a ``gymnasium.vector.SyncVectorEnv`` of that many
+    such gymnasium envs, stepped in turn in this process: one TorchRL env of batch size
+    ``[num_envs]`` with the same keys, dtypes and per-env values (each key gains the leading
+    ``[num_envs]``), which pays TorchRL's per-step machinery once per batch instead of once per
+    env as a ``SerialEnv`` of single envs does. The vector env's auto-reset is off
+    (``AutoresetMode.DISABLED``): TorchRL resets the finished sub-envs itself, through the vector
+    env's ``reset_mask``, so the step that ends an episode returns its true last observation.
+
     Args:
         env_id: a key of :data:`reskill_rl.envs.registration.TASKS`, e.g. ``"reskill/SlipperyPush-v0"``.
-        seed: seeds the env's RNG (object and goal placement, Complex Hook's scenes).
+        seed: seeds the env's RNG (object and goal placement, Complex Hook's scenes); with
+            ``num_envs``, sub-env ``i`` is seeded ``seed + i`` (gymnasium's vector envs).
+        num_envs: ``None`` (the default): one env, batch size ``[]``; an integer >= 1: that many
+            sub-envs in one env of batch size ``[num_envs]`` (not with ``from_pixels``).
         device: where the env's tensors live. ``None`` (the default) leaves them on the CPU, where
             numpy's arrays become tensors, and the env's ``device`` unset: TorchRL then skips the
             ``TensorDict.to(device)`` of every step, which cost about 15% of the env's rate.
@@ -56,8 +68,8 @@ def make_env(
             (``reskill envs`` lists them, e.g. ``friction`` for Slippery Push).
 
     Raises:
-        ValueError: an unknown id, or an override's value out of its range (the message names the
-            parameter and the allowed range).
+        ValueError: an unknown id, an override's value out of its range (the message names the
+            parameter and the allowed range), or a bad ``num_envs``.
         TypeError: an override the task does not accept (the message lists those it does).
     """
     register_envs()
@@ -65,10 +77,21 @@ def make_env(
     horizon = overrides.pop("horizon", None)
     horizon = TASKS[env_id][1] if horizon is None else HORIZON.validate("horizon", horizon)
     resolve(task.params, overrides, env_id)  # fail here, with the id in the message, not in a worker
+    if num_envs is not None and (not isinstance(num_envs, int) or num_envs < 1 or from_pixels):
+        raise ValueError(f"num_envs must be None or an integer >= 1 (and not with from_pixels), got {num_envs!r}")
     render = dict(render_mode="rgb_array") if from_pixels else {}
-    gym_env = Float32State(gymnasium.make(env_id, max_episode_steps=horizon, **render, **overrides))
-    base = GymWrapper(gym_env, device=device, from_pixels=from_pixels, pixels_only=False)
-    flag_spec = Composite({key: Categorical(2, shape=(1,), dtype=torch.bool, device=device) for key in _FLAGS})
+
+    def single() -> Float32State:
+        return Float32State(gymnasium.make(env_id, max_episode_steps=horizon, **render, **overrides))
+
+    if num_envs is None:
+        base = GymWrapper(single(), device=device, from_pixels=from_pixels, pixels_only=False)
+    else:
+        vector = gymnasium.vector.SyncVectorEnv([single] * num_envs, autoreset_mode=gymnasium.vector.AutoresetMode.DISABLED)
+        base = GymWrapper(vector, device=device)
+    batch = () if num_envs is None else (num_envs,)
+    flag_spec = Composite({key: Categorical(2, shape=(*batch, 1), dtype=torch.bool, device=device) for key in _FLAGS},
+                          shape=batch)
     base.set_info_dict_reader(_FlagReader(spec=flag_spec))
     env = TransformedEnv(
         base,
@@ -87,15 +110,19 @@ _FLAGS = (keys.SUCCESS, keys.UNSTABLE)
 
 
 class _FlagReader(default_info_dict_reader):
-    """Reads ``info["is_success"]`` and ``info["sim_unstable"]`` as bool ``[1]``, like ``done``
-    (TorchRL's default reader would keep gymnasium's scalar shape and float dtype)."""
+    """Reads ``info["is_success"]`` and ``info["sim_unstable"]`` as bool ``[*B, 1]``, like ``done``
+    (TorchRL's default reader would keep gymnasium's scalar shape and float dtype). A vector env's
+    info holds each key as an array over its sub-envs, absent (``False``) where none set it."""
 
     def __init__(self, spec: Composite):
         super().__init__(keys=list(_FLAGS), spec=spec)
+        self._shape = (*spec.shape, 1)
 
     def __call__(self, info_dict: dict, tensordict):
         for key in _FLAGS:
-            tensordict.set(key, torch.tensor([bool(info_dict.get(key, False))], device=tensordict.device))
+            flag = np.asarray(info_dict.get(key, False), dtype=bool)
+            tensordict.set(key, torch.from_numpy(np.broadcast_to(flag, self._shape[:-1]).reshape(self._shape).copy())
+                           .to(tensordict.device))
         return tensordict
 
 

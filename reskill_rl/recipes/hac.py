@@ -11,7 +11,7 @@ action and goal transitions, subgoal testing with its ``-H`` penalty;
 :mod:`reskill_rl.agent.hindsight`), with rewards ``-1`` per action until the level's goal is
 reached and ``0`` there (terminal), and Q-values bounded to ``[-H, 0]`` at both levels.
 
-    env        SerialEnv(num_envs) of the task's TorchRL env: state [S] = observation + desired_goal [3]
+    env        the task's TorchRL env, num_envs batched (make_env(num_envs=N)): state [S] = observation + desired_goal [3]
     modules    per level a deterministic tanh actor and a critic -H * sigmoid(MLP(s, a)), over one
                StateNormalizer (the goal slot normalised by the subgoal box); HACPolicy runs both levels
     collector  Collector(env, HACPolicy, frames_per_batch): the hierarchy's exploration and subgoal tests

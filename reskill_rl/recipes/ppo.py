@@ -5,7 +5,7 @@
 
 The composition, in the shape of TorchRL's ``sota-implementations/ppo``:
 
-    env        SerialEnv(num_envs) of the task's TorchRL env: state [S] -> action [4], sparse reward
+    env        the task's TorchRL env, num_envs batched (make_env(num_envs=N)): state [S] -> action [4], sparse reward
     modules    Gaussian actor (state-independent std, SpinningUp's) and critic MLPs over normalised states
     collector  Collector(env, actor, frames_per_batch) -> batch [num_envs, T] of env steps
     loss       GAE (gamma per env step) + ClipPPOLoss, minibatch epochs (reskill_rl.training.ppo)

@@ -5,7 +5,7 @@
 
 The composition, in the shape of TorchRL's ``sota-implementations/sac``:
 
-    env        SerialEnv(num_envs) of the task's TorchRL env: state [S] -> action [4], sparse reward
+    env        the task's TorchRL env, num_envs batched (make_env(num_envs=N)): state [S] -> action [4], sparse reward
     modules    TanhNormal actor (state-dependent std) and a Q-network Q(s, a), MLPs over normalised states
     collector  Collector(env, actor, frames_per_batch, init_random_frames): uniform actions at first
     buffer     TensorDictReplayBuffer(LazyTensorStorage(buffer_size)), uniform minibatches

@@ -2,21 +2,20 @@
 
 A flat agent acts every env step on the task's TorchRL env
 (:func:`reskill_rl.envs.torchrl_env.make_env`: ``state`` ``[S]`` in, ``action`` ``[4]`` in
-``[-1, 1]`` out, sparse reward, ``is_success``), ``num_envs`` of them in one TorchRL
-``SerialEnv``. Its networks read states through a :class:`~reskill_rl.modules.StateNormalizer`
+``[-1, 1]`` out, sparse reward, ``is_success``), ``num_envs`` of them batched in one TorchRL
+env (``make_env(num_envs=...)``). Its networks read states through a :class:`~reskill_rl.modules.StateNormalizer`
 fitted on ``normalizer_steps`` random-action steps before training (as TorchRL's
 ``ObservationNorm.init_stats``; these steps are not counted in ``env_steps``), saved with the agent.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
 import torch
 from tensordict.nn import TensorDictModuleBase
-from torchrl.envs import EnvBase, SerialEnv
+from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from reskill_rl import keys
@@ -42,11 +41,10 @@ class FlatConfig(RecipeConfig):
             raise ValueError(f"normalizer_steps must be an integer >= 2, got {self.normalizer_steps!r}")
 
 
-def make_flat_env(config: FlatConfig, seed: int, num_envs: int) -> SerialEnv:
-    """``num_envs`` task envs in a ``SerialEnv`` (batch ``[num_envs]``), seeded from ``seed``."""
-    env = SerialEnv(num_envs, functools.partial(make_env, config.env_id, **config.env))
-    env.set_seed(seed)
-    return env
+def make_flat_env(config: FlatConfig, seed: int, num_envs: int) -> EnvBase:
+    """``num_envs`` task envs batched in one TorchRL env (batch ``[num_envs]``), sub-env ``i``
+    seeded ``seed + i``."""
+    return make_env(config.env_id, seed=seed, num_envs=num_envs, **config.env)
 
 
 @torch.no_grad()
@@ -57,7 +55,7 @@ def fit_normalizer(normalizer: StateNormalizer, env: EnvBase, steps: int) -> Sta
 
 
 @torch.no_grad()
-def evaluate_flat(env: SerialEnv, policy: TensorDictModuleBase, episodes: int, seed: int, episode_steps: int) -> dict[str, float]:
+def evaluate_flat(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed: int, episode_steps: int) -> dict[str, float]:
     """The deterministic policy (the distribution's mode) on ``episodes`` episodes of
     ``episode_steps`` steps, the env seeded ``seed`` (then ``seed + k * num_envs`` per round):
     success rate (``is_success`` at the episode's last step) and mean episode return."""
