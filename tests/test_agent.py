@@ -268,6 +268,13 @@ def test_residual_weights_reach_the_collector_workers(block_skills, path):
     assert (after > 2.0).float().mean() > 0.99
 
 
+def test_the_collector_setting_is_checked():
+    with pytest.raises(ValueError, match="collector must be 'sync' or 'async', got 'fast'"):
+        tiny_config(collector="fast")
+    with pytest.raises(ValueError, match="local backend only"):
+        tiny_config(collector="async", backend="ray")
+
+
 def test_async_collection_trains_end_to_end(tmp_path, block_skills):
     """``collector="async"`` with one worker: the collection runs in its own process, every batch
     is trained on, and the trained weights are the ones checkpointed."""
