@@ -130,6 +130,12 @@ def test_batched_make_env_steps_each_sub_env_as_a_single_env_would():
         assert set(ours.keys(True, True)) == set(theirs.keys(True, True))
         for key in theirs.keys(True, True):
             assert ours[i][key].dtype == theirs[key].dtype and torch.equal(ours[i][key], theirs[key]), (i, key)
+    # the flags are read per sub-env: sub-env 1's block put on its goal succeeds, the others do not
+    start = batched.reset()
+    _place_at_goal("reskill/SlipperyPush-v0", batched.base_env._env.envs[1])
+    step = batched.step(start.set("action", torch.zeros(n, 4)))
+    assert step["next", keys.SUCCESS].flatten().tolist() == [False, True, False]
+    assert step["next", "reward"].flatten().tolist() == [0.0, 1.0, 0.0]
 
 
 @pytest.mark.parametrize("env_id", ALL_IDS)

@@ -61,7 +61,7 @@ FULL = Plan(
     train_env_steps=12_000,
     train_all_workers=True,
 )
-"""About 6 minutes on 2 cores; at most 10."""
+"""About 7-8 minutes on 2 cores (train_async adds 1.5); at most 10."""
 
 
 def stage_functions(plan: Plan, min_rounds: int) -> dict[str, Callable[[float], dict[str, dict]]]:
