@@ -400,3 +400,12 @@ def test_episode_outcomes_agree_with_evaluate_on_the_same_seeded_episodes(block_
     assert 0 < outcomes.count("solved") < episodes  # the untrained skills solve some of Table Cleanup
     assert outcomes.count("solved") / episodes == pytest.approx(success)
     assert outcome_table(outcomes).splitlines()[0].startswith("  ")
+
+
+def test_the_residual_std_can_start_per_action_dimension(block_skills):
+    config = ReSkillConfig.for_task("pyramid_stack", ll={"init_log_std": [-1.6, -1.6, -1.6, -0.5]})
+    agent = Agent(block_skills, config)
+    np.testing.assert_allclose(agent.residual.head.log_std.detach().numpy(), [-1.6, -1.6, -1.6, -0.5])
+    assert config.ll.std_range == [0.05, 1.0]  # the rest of the residual's defaults stay
+    with pytest.raises(ValueError, match="one per action dimension"):
+        Agent(block_skills, ReSkillConfig.for_task("pyramid_stack", ll={"init_log_std": [-1.6, -0.5]}))

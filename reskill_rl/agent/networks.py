@@ -67,17 +67,23 @@ class GaussianHead(nn.Module):
     Args:
         mean: the mean network; build it with a small ``out_init_scale`` (e.g. 0.01) so a fresh
             policy's mean is near 0.
-        init_log_std: the starting ``log(scale)`` (the reference: -0.5, i.e. 0.61).
+        init_log_std: the starting ``log(scale)`` (the reference: -0.5, i.e. 0.61): one number for
+            every action dimension, or one per dimension (e.g. a wider start for the gripper).
         std_range: the scale is clamped to it (the reference: (0.2, 1.0)).
     """
 
-    def __init__(self, mean: StateMLP, init_log_std: float = -0.5, std_range: tuple[float, float] = (0.2, 1.0)) -> None:
+    def __init__(self, mean: StateMLP, init_log_std: float | Sequence[float] = -0.5,
+                 std_range: tuple[float, float] = (0.2, 1.0)) -> None:
         super().__init__()
         low, high = std_range
         if not 0 < low <= high:
             raise ValueError(f"std_range must be 0 < low <= high, got {std_range}")
         self.mean = mean
-        self.log_std = nn.Parameter(torch.full((mean.net[-1].out_features,), float(init_log_std)))
+        out = mean.net[-1].out_features
+        start = torch.as_tensor(init_log_std, dtype=torch.float32)
+        if start.ndim > 1 or start.numel() not in (1, out):
+            raise ValueError(f"init_log_std must be a number or {out} numbers (one per action dimension), got {init_log_std!r}")
+        self.log_std = nn.Parameter(start.expand(out).clone())
         self.log_std_range = (math.log(low), math.log(high))
 
     def forward(self, state: Tensor, *extras: Tensor) -> tuple[Tensor, Tensor]:

@@ -45,7 +45,8 @@ class PPOConfig:
             policy exceeds ``1.5 * target_kl`` (SpinningUp's rule; ``None``: never).
         entropy_coeff, critic_coeff, max_grad_norm: loss weights and gradient clipping.
         hidden, activation: actor and critic MLPs (SpinningUp: (64, 64), tanh).
-        init_log_std, std_range: the Gaussian's state-independent log-std and its clamp range.
+        init_log_std, std_range: the Gaussian's state-independent log-std (one number, or one per
+            action dimension) and its clamp range.
     """
 
     lr: float = 3e-4
@@ -61,7 +62,7 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     hidden: list[int] = field(default_factory=lambda: [64, 64])
     activation: str = "tanh"
-    init_log_std: float = -0.5
+    init_log_std: float | list[float] = -0.5
     std_range: list[float] = field(default_factory=lambda: [0.2, 1.0])
 
     def __post_init__(self):
