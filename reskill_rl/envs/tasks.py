@@ -263,8 +263,11 @@ class PyramidStackEnv(BlockEnv):
     def _success(self) -> bool:
         red, blue = self.site_pos(self._object_site), self.site_pos(self._blue_site)
         centred = np.linalg.norm(red[:2] - blue[:2]) < self.distance_threshold
-        resting = abs(red[2] - (blue[2] + self.BLUE_HALF + BLOCK_HALF)) < 0.01
-        return bool(centred and resting) and not self.touches_fingers(self._red_geoms)
+        return bool(centred and self._rests_on_blue(red, blue)) and not self.touches_fingers(self._red_geoms)
+
+    def _rests_on_blue(self, red: np.ndarray, blue: np.ndarray) -> bool:
+        """The red block's centre is within 1 cm of its height resting on the blue top face."""
+        return abs(red[2] - (blue[2] + self.BLUE_HALF + BLOCK_HALF)) < 0.01
 
     def outcome(self) -> str:
         """Where the red block ended: ``"stacked"`` (success), ``"on the blue block, held"``,
@@ -275,7 +278,7 @@ class PyramidStackEnv(BlockEnv):
             return "stacked"
         red, blue = self.site_pos(self._object_site), self.site_pos(self._blue_site)
         held = self.touches_fingers(self._red_geoms)
-        if abs(red[2] - (blue[2] + self.BLUE_HALF + BLOCK_HALF)) < 0.01:
+        if self._rests_on_blue(red, blue):
             return "on the blue block, held" if held else "on the blue block, off centre"
         if held:
             return "held on the table" if red[2] < BLOCK_REST_Z + 0.005 else "held in the air"
