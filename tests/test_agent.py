@@ -289,6 +289,19 @@ def test_async_collection_trains_end_to_end(tmp_path, block_skills):
         assert changed, name
 
 
+def test_the_residual_is_not_trained_while_its_gate_is_nearly_closed(tmp_path, block_skills):
+    """A gate centred far beyond the budget (w < 1% on every batch): the high level learns, the
+    residual and its critic keep their initial weights, since their gradient would be noise."""
+    config = tiny_config(gate_center=1e6, gate_rate=1e-4, eval_every=400, checkpoint_every=400)
+    train_reskill(config, tmp_path / "run", progress_bar=False)
+    torch.manual_seed(config.seed)
+    fresh = Agent(check_inputs(config), config).state_dict()
+    trained = read_checkpoint(tmp_path / "run" / "checkpoint.pt")["agent"]
+    changed = {key for key in fresh if not torch.equal(fresh[key], trained[key])}
+    assert any(key.startswith("hl_actor") for key in changed)
+    assert not [key for key in changed if key.startswith(("residual.head", "ll_critic"))], changed
+
+
 def test_training_writes_its_files_and_resume_continues_the_step_count(tmp_path, block_skills):
     out = tmp_path / "run"
     summary = train_reskill(tiny_config(), out, progress_bar=False)

@@ -5,7 +5,7 @@ Read it like TorchRL's ``sota-implementations/ppo``: ``make_*`` functions build 
 
     for data in collector:                 # [N, T] skills, each with [H] inner steps
         high-level GAE + PPO on the skill rows (discount gamma ** skill_len)
-        residual GAE + PPO on the valid inner-step rows
+        residual GAE + PPO on the valid inner-step rows (skipped while the gate is below 1%)
         set the gate's env-step count; collector.update_policy_weights_()
         evaluate / log / checkpoint when due
 
@@ -62,6 +62,13 @@ def skills_path(config: ReSkillConfig) -> Path:
     """The configured skill checkpoint (a shipped name or a path), or the default shipped model
     of the task's family."""
     return resolve_skills(config.skills, config.env_id)
+
+
+MIN_RESIDUAL_WEIGHT_TO_LEARN = 0.01
+"""The residual's PPO update skips a batch collected with the gate below this: its actions then
+moved the executed ones by under 1% of their size, so the returns barely depend on them and the
+gradient is noise (the reference trains on it, ``docs/reference_differences.md`` section 8, item
+6). The paper's gate starts at 0.047, so only later gates (``recipes/late_gate.yaml``) skip any."""
 
 
 class Agent(nn.Module):
@@ -300,11 +307,12 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
             progress["env_steps"] += steps
             scalars: dict[str, float] = {}
 
+            collected_weight = agent.residual.gate.weight()  # the workers' gate for this batch
             hl_data = high_level_batch(data)
             with torch.no_grad():
                 hl_gae(hl_data)
             scalars.update({f"hl/{k}": v for k, v in ppo_update(hl_loss, optimizers["hl"], hl_data, config.hl).items()})
-            if config.residual:
+            if config.residual and collected_weight >= MIN_RESIDUAL_WEIGHT_TO_LEARN:
                 ll_data = low_level_batch(data)
                 with torch.no_grad():
                     ll_gae(ll_data)
