@@ -234,24 +234,25 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     from reskill_rl.analysis.video import write_gif
     from reskill_rl.training.reskill import evaluate, load_agent, make_skill_env, record_episode
+    from reskill_rl.training.runs import eval_batch_size
 
     torch.set_num_threads(1)
     agent, skill_model, config, progress = load_agent(args.run_dir)
-    env = make_skill_env(config, skill_model, agent.residual, args.seed, num_envs=min(args.episodes, config.num_envs))
+    env = make_skill_env(config, skill_model, agent.residual, args.seed, num_envs=eval_batch_size(args.episodes, config.num_envs))
     try:
-        result = evaluate(env, agent.policy, args.episodes, args.seed)
+        if args.outcomes:  # one pass: the outcomes' episodes are evaluate's, and give its numbers
+            from reskill_rl.analysis.outcomes import episode_outcomes, outcome_table
+
+            ends = episode_outcomes(env, agent.policy, args.episodes, args.seed)
+            result = ends.summary()
+        else:
+            result = evaluate(env, agent.policy, args.episodes, args.seed)
     finally:
         env.close()
     print(f"{config.task} at {progress['env_steps']} env steps (residual weight {agent.residual.gate.weight():.2f}): "
           f"success {result['success_rate']:.2f}, return {result['episode_return']:.1f} over {args.episodes} episodes")
     if args.outcomes:
-        from reskill_rl.analysis.outcomes import episode_outcomes, outcome_table
-
-        env = make_skill_env(config, skill_model, agent.residual, args.seed, num_envs=min(args.episodes, config.num_envs))
-        try:
-            print(f"how the episodes ended:\n{outcome_table(episode_outcomes(env, agent.policy, args.episodes, args.seed))}")
-        finally:
-            env.close()
+        print(f"how the episodes ended:\n{outcome_table(ends.outcomes)}")
     if args.video:
         frames, success = record_episode(agent, skill_model, config, args.seed)
         print(f"video of one episode ({'solved' if success else 'not solved'}): {write_gif(frames, args.video)}")

@@ -407,12 +407,22 @@ def test_episode_outcomes_agree_with_evaluate_on_the_same_seeded_episodes(block_
     agent.residual.gate.set_env_steps(0)
     env = make_skill_env(config, block_skills, agent.residual, seed=11)
     episodes = 8
-    success = evaluate(env, agent.policy, episodes, seed=11)["success_rate"]
-    outcomes = episode_outcomes(env, agent.policy, episodes, seed=11)
+    evaluated = evaluate(env, agent.policy, episodes, seed=11)
+    ends = episode_outcomes(env, agent.policy, episodes, seed=11)
+    outcomes = ends.outcomes
     assert len(outcomes) == episodes and set(outcomes) <= {"solved", "not solved"}
     assert 0 < outcomes.count("solved") < episodes  # the untrained skills solve some of Table Cleanup
-    assert outcomes.count("solved") / episodes == pytest.approx(success)
+    assert outcomes == ["solved" if s else "not solved" for s in ends.success.tolist()]
+    assert ends.summary() == pytest.approx(evaluated)  # one pass gives evaluate's numbers too
     assert outcome_table(outcomes).splitlines()[0].startswith("  ")
+
+
+@pytest.mark.parametrize("episodes, num_envs, expected", [(20, 8, 7), (20, 4, 4), (2, 8, 2), (16, 8, 8), (1, 8, 1)])
+def test_evaluation_uses_no_more_sub_envs_than_its_rounds_fill(episodes, num_envs, expected):
+    from reskill_rl.training.runs import eval_batch_size
+
+    assert eval_batch_size(episodes, num_envs) == expected
+    assert -(-episodes // expected) == -(-episodes // min(episodes, num_envs))  # as few rounds as before
 
 
 def test_the_residual_std_can_start_per_action_dimension(block_skills):

@@ -59,7 +59,7 @@ from reskill_rl.envs.registration import env_class
 from reskill_rl.modules import StateNormalizer
 from reskill_rl.recipes.sac import REPLAY_BUFFER  # the levels' buffers go in its low/ and high/
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
 
 LEVELS = ("low", "high")
 """HAC's two levels, the keys of the recipe's losses, optimisers and buffers."""
@@ -292,7 +292,7 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
 
     progress = run.progress
     eval_seed = config.seed + EVAL_SEED_OFFSET
-    eval_env = make_flat_env(config, eval_seed, min(config.eval_episodes, config.num_envs))
+    eval_env = make_flat_env(config, eval_seed, eval_batch_size(config.eval_episodes, config.num_envs))
     eval_policy = agent.policy(config)
     run.open_log(logger, exp_name=f"hac_{config.task}")
     remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch

@@ -35,7 +35,7 @@ from reskill_rl.modules import StateNormalizer
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.reskill_config import PPOConfig, _from_dict
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
 
 ACTION_LOG_PROB = "action_log_prob"
 """Log-probability of the sampled ``action`` under the collecting policy, float32 ``[]``."""
@@ -116,7 +116,7 @@ def train(config: PPORecipeConfig, out: str | Path, *, resume: bool = False, log
     progress = run.progress
     loss, gae = make_loss(agent.actor, agent.critic, config.ppo, agent.action_key, agent.log_prob_key)
     eval_seed = config.seed + EVAL_SEED_OFFSET
-    eval_env = make_flat_env(config, eval_seed, min(config.eval_episodes, config.num_envs))
+    eval_env = make_flat_env(config, eval_seed, eval_batch_size(config.eval_episodes, config.num_envs))
     run.open_log(logger, exp_name=f"{config.algo}_{config.task}")
     remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
 

@@ -37,7 +37,7 @@ from reskill_rl import keys
 from reskill_rl.agent.networks import StateMLP
 from reskill_rl.modules import StateNormalizer
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
 
 REPLAY_BUFFER = "replay_buffer"
 """The run folder's sub-folder holding the replay buffer at the last checkpoint."""
@@ -165,7 +165,7 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
     target = SoftUpdate(loss, tau=config.tau)
     progress = run.progress
     eval_seed = config.seed + EVAL_SEED_OFFSET
-    eval_env = make_flat_env(config, eval_seed, min(config.eval_episodes, config.num_envs))
+    eval_env = make_flat_env(config, eval_seed, eval_batch_size(config.eval_episodes, config.num_envs))
     run.open_log(logger, exp_name=f"sac_{config.task}")
     remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
 

@@ -45,7 +45,7 @@ from reskill_rl.modules import ConditionalRealNVP, SkillModel
 from reskill_rl.recipes.sac import REPLAY_BUFFER, make_optimizer, sac_update
 from reskill_rl.training.reskill import check_inputs, evaluate
 from reskill_rl.training.reskill_config import RecipeConfig
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
 
 TRANSITION_KEYS = (keys.STATE, keys.HL_ACTION, ("next", keys.STATE), ("next", "reward"), ("next", "done"),
                    ("next", "terminated"), ("next", keys.SKILL_LEN))
@@ -163,7 +163,7 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
 
     env = skill_env(run.episode_seed, config.num_envs)
     eval_seed = config.seed + EVAL_SEED_OFFSET
-    eval_env = skill_env(eval_seed, min(config.eval_episodes, config.num_envs))
+    eval_env = skill_env(eval_seed, eval_batch_size(config.eval_episodes, config.num_envs))
     run.open_log(logger, exp_name=f"spirl_{config.task}")
     horizon = skill_model.horizon
     remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / horizon / config.frames_per_batch) * config.frames_per_batch

@@ -51,7 +51,8 @@ from reskill_rl.modules import SkillModel, check_state_size, load_skill_model
 from reskill_rl.shipped import resolve_skills
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.reskill_config import PPOConfig, ReSkillConfig
-from reskill_rl.training.runs import CHECKPOINT, CONFIG, EVAL_SEED_OFFSET, RunFolder, check_task_overrides, read_checkpoint
+from reskill_rl.training.runs import (CHECKPOINT, CONFIG, EVAL_SEED_OFFSET, RunFolder, check_task_overrides, eval_batch_size,
+                                     read_checkpoint)
 
 __all__ = ["CHECKPOINT", "CONFIG", "Agent", "check_inputs", "evaluate", "load_agent", "make_collector", "make_skill_env",
            "read_checkpoint", "record_episode", "train_reskill"]
@@ -264,7 +265,7 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
                                 ("next", keys.SKILL_LEN) if config.hl_discount == "env_step" else None)
     ll_loss, ll_gae = make_loss(agent.ll_actor, agent.ll_critic, config.ll, keys.RESIDUAL, keys.RESIDUAL_LOG_PROB)
     eval_env = make_skill_env(config, skill_model, agent.residual, config.seed + EVAL_SEED_OFFSET,
-                              num_envs=min(config.eval_episodes, config.num_envs))
+                              num_envs=eval_batch_size(config.eval_episodes, config.num_envs))
     log = run.open_log(logger, exp_name=f"reskill_{config.task}")
     horizon = skill_model.horizon
     remaining_skills = max(0, math.ceil((config.env_steps - progress["env_steps"]) / horizon))

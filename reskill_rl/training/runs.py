@@ -52,6 +52,15 @@ class RunConfig(Protocol):
     def from_dict(cls, values: dict[str, Any], source: str = "config") -> RunConfig: ...
 
 
+def eval_batch_size(episodes: int, num_envs: int) -> int:
+    """Sub-envs for an evaluation of ``episodes`` episodes with at most ``num_envs`` at once: as
+    many rounds as ``num_envs`` needs, with no more sub-envs than they fill (20 episodes on 8
+    sub-envs: 3 rounds of 7, not of 8, which would simulate 4 episodes only to drop them).
+    Episode ``i`` is seeded ``seed + i`` either way."""
+    rounds = -(-episodes // num_envs)
+    return -(-episodes // rounds)
+
+
 def check_task_overrides(config: RunConfig) -> None:
     """Check the task overrides of ``config`` (its ``env`` entries: known names, valid values, and
     the ``horizon``) before anything is written; ``ValueError``/``TypeError`` naming the bad one."""
