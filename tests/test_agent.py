@@ -357,16 +357,16 @@ def test_reskill_learns_a_nearby_goal(tmp_path):
 def test_train_uses_every_core_unless_told(tmp_path, monkeypatch):
     import argparse
 
-    from reskill_rl.cli import _reskill_config, fastest_workers
+    from reskill_rl.cli.train import config_from_args, fastest_workers
 
     config = ReSkillConfig.for_task("slippery_push")  # 400 skills per batch over 8 sub-envs
     assert [fastest_workers(config, cores) for cores in (1, 2, 3, 4, 5)] == [1, 2, 2, 2, 5]
     monkeypatch.setattr("os.cpu_count", lambda: 2)
     args = dict(algo="reskill", task="slippery_push", env_steps=None, seed=None, skills=None, no_residual=False)
-    assert _reskill_config(argparse.Namespace(**args, workers=None, config=None)).workers == 2
-    assert _reskill_config(argparse.Namespace(**args, workers=1, config=None)).workers == 1
+    assert config_from_args(argparse.Namespace(**args, workers=None, config=None)).workers == 2
+    assert config_from_args(argparse.Namespace(**args, workers=1, config=None)).workers == 1
     (tmp_path / "one.yaml").write_text("workers: 1\n")
-    assert _reskill_config(argparse.Namespace(**args, workers=None, config=[str(tmp_path / "one.yaml")])).workers == 1
+    assert config_from_args(argparse.Namespace(**args, workers=None, config=[str(tmp_path / "one.yaml")])).workers == 1
 
 
 def test_the_commands_train_evaluate_and_quickstart(tmp_path, capsys):

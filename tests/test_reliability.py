@@ -195,12 +195,12 @@ def test_bad_arguments_end_in_one_line_and_write_nothing(files, tmp_path, capsys
     (KeyboardInterrupt(), 130, "reskill envs: interrupted"),
 ])
 def test_every_error_of_a_command_is_one_line(monkeypatch, capsys, error, code, line):
-    import reskill_rl.cli as cli
+    from reskill_rl.cli import envs
 
     def fail(args):
         raise error
 
-    monkeypatch.setattr(cli, "_envs", fail)
+    monkeypatch.setattr(envs, "run", fail)
     assert main(["envs"]) == code and capsys.readouterr().err == line + "\n"
     monkeypatch.setenv("RESKILL_TRACEBACK", "1")
     if code != 130:

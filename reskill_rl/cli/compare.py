@@ -1,0 +1,22 @@
+"""``reskill compare``: success against env steps per method, one panel per task (Figure 5), and a table."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(commands: argparse._SubParsersAction) -> None:
+    compare = commands.add_parser("compare", help="success against env steps per method, one panel per task (Figure 5), and a table")
+    compare.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
+                         help="run folders of reskill train (any --algo), or folders holding them; a method's seeds are averaged")
+    compare.add_argument("--out", required=True, help="the figure (PNG); the markdown table goes beside it (.md)")
+    compare.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from reskill_rl.analysis.compare import compare
+
+    figure, table = compare(args.run_dirs, args.out)
+    print(table)
+    print(f"\nfigure: {figure}, table: {figure.with_suffix('.md')}")
+    return 0

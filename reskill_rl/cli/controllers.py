@@ -1,0 +1,28 @@
+"""``reskill controllers``: each controller's success, clean and noisy, on every task."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+from reskill_rl.cli.collect import add_noise_args, noise_from_args
+
+
+def add_parser(commands: argparse._SubParsersAction) -> None:
+    workers_default = max(1, os.cpu_count() or 1)
+    report = commands.add_parser("controllers", help="success of each controller, clean and noisy, on every task")
+    report.add_argument("--episodes", type=int, default=50, help="seeded episodes per table cell")
+    report.add_argument("--seed", type=int, default=0)
+    report.add_argument("--workers", type=int, default=workers_default)
+    add_noise_args(report)
+    report.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from reskill_rl.analysis.controller_report import controller_report, format_report
+
+    noise = noise_from_args(args)
+    if noise is None:
+        raise SystemExit("reskill controllers compares clean and noisy controllers; drop --no-noise")
+    print(format_report(controller_report(args.episodes, args.seed, args.workers, noise)))
+    return 0

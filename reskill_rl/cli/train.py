@@ -1,0 +1,101 @@
+"""``reskill train``: ReSkill or a baseline recipe (``--algo``) on a downstream task, or ``--resume``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+
+def add_parser(commands: argparse._SubParsersAction) -> None:
+    from reskill_rl.recipes import ALGOS
+    from reskill_rl.training.reskill_config import TASK_IDS
+
+    train = commands.add_parser("train", help="train ReSkill (or a baseline, --algo) on a downstream task")
+    train.add_argument("--algo", choices=list(ALGOS), default="reskill",
+                       help="the recipe (reskill_rl/recipes/, listed in recipes/README.md; default reskill)")
+    train.add_argument("--task", choices=sorted(TASK_IDS), help="the downstream task")
+    train.add_argument("--out", help="run folder (config, checkpoints, metrics.csv, summary.json)")
+    train.add_argument("--skills", default=None, help="a shipped skill model (block, block_ref, hook) or a skills.pt path (default: the task family's shipped model: block or hook)")
+    train.add_argument("--env-steps", type=int, default=None, help="training budget in env steps (default: the recipe's)")
+    train.add_argument("--seed", type=int, default=None)
+    train.add_argument("--workers", type=int, default=None,
+                       help="collector processes for ReSkill (default: one per core, the fastest; see fastest_workers)")
+    train.add_argument("--backend", choices=("local", "ray"), default=None,
+                       help="ray: the collectors are remote actors of TorchRL's RayCollector (ReSkill only; docs/scaling.md)")
+    train.add_argument("--collectors", type=int, default=None, help="number of collectors (the same as --workers)")
+    train.add_argument("--address", default=None,
+                       help="with --backend ray: an existing Ray cluster (host:port, ray://host:10001 or auto; "
+                            "default $RAY_ADDRESS, else a local Ray)")
+    train.add_argument("--config", action="append", help="yaml overlay of ReSkillConfig fields (repeatable), "
+                       "e.g. reskill_rl/recipes/reference.yaml for the reference code's PPO")
+    train.add_argument("--no-residual", action="store_true", help='the "ReSkill, no residual" ablation')
+    train.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
+    train.add_argument("--logger", choices=("csv", "wandb"), default="csv", help="wandb runs offline")
+    train.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from reskill_rl import recipes
+
+    if args.address is not None:
+        if args.backend != "ray" and not args.resume:
+            raise ValueError("--address names a Ray cluster: give it with --backend ray")
+        from reskill_rl.ray_backend import check_address
+
+        check_address(args.address)
+        os.environ["RAY_ADDRESS"] = args.address  # read by reskill_rl.ray_backend.connect
+    if args.resume:
+        config, out = recipes.config_from_run(args.resume, args.env_steps), args.resume
+    else:
+        if args.task is None or args.out is None:
+            raise ValueError("give --task and --out (or --resume DIR)")
+        config, out = config_from_args(args), args.out
+    torch.set_num_threads(1)  # small MLPs: one thread is faster, and two spin against the env workers
+    summary = recipes.train(config, out, resume=bool(args.resume), logger=args.logger)
+    print(f"{config.task}: success {summary['final_success_rate']:.2f} (best {summary['best_success_rate']:.2f}) "
+          f"after {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min")
+    print(f"run folder: {out} (metrics.csv, summary.json, checkpoint.pt)")
+    return 0
+
+
+def config_from_args(args: argparse.Namespace):
+    """The config of `reskill train --algo ALGO --task TASK` (any recipe, despite the name)."""
+    from reskill_rl import recipes
+
+    overrides = {}
+    if getattr(args, "collectors", None) is not None:
+        if args.workers is not None and args.workers != args.collectors:
+            raise ValueError("--collectors and --workers both set the number of collectors; give one")
+        args.workers = args.collectors
+    if getattr(args, "backend", None) == "ray":
+        if recipes.ALGOS[args.algo][0] != "reskill":
+            ray_algos = ", ".join(name for name, (module, _) in recipes.ALGOS.items() if module == "reskill")
+            raise ValueError(f"--backend ray collects for the ReSkill recipes only ({ray_algos}); {args.algo} "
+                             "collects in the training process")
+        overrides["backend"] = "ray"
+    for name in ("env_steps", "seed", "skills", "workers"):
+        value = getattr(args, name, None)
+        if value is not None:
+            overrides[name] = value
+    if getattr(args, "no_residual", False):
+        overrides["residual"] = False
+    overlays = tuple(args.config or ())
+    config = recipes.config_for(args.algo, args.task, overlays=overlays, **overrides)
+    from reskill_rl.training.reskill_config import read_yaml
+
+    set_elsewhere = "workers" in overrides or any("workers" in read_yaml(path) for path in overlays)
+    if hasattr(config, "workers") and not set_elsewhere:
+        workers = fastest_workers(config)
+        if workers != config.workers:
+            config = recipes.config_for(args.algo, args.task, overlays=overlays, **overrides, workers=workers)
+    return config
+
+
+def fastest_workers(config, cores: int | None = None) -> int:
+    """The collector processes ``reskill train`` uses when ``--workers`` is not given: one per core
+    (``cores``, default all of this machine's), or the most below that which divide the config's
+    ``skills_per_batch`` into whole ``num_envs`` rows (``ReSkillConfig`` requires it)."""
+    cores = max(1, os.cpu_count() or 1) if cores is None else cores
+    return next(w for w in range(cores, 0, -1) if config.skills_per_batch % (config.num_envs * w) == 0)
