@@ -194,6 +194,39 @@ def test_train_killed_resumes_from_its_last_checkpoint(tmp_path, target, when, w
         assert steps == sorted(set(steps)), path
 
 
+def test_torchrls_failed_close_of_a_worker_still_reads_as_a_dead_worker():
+    """TorchRL's dead-worker check closes the surviving workers 0.1 s after terminating them; on a
+    loaded machine ``Process.close`` then raises a ValueError, which is renamed; others pass."""
+    from reskill_rl.training.runs import local_worker_failures
+
+    def batches(error):
+        yield 1
+        raise error
+
+    with pytest.raises(RuntimeError, match="At least one process failed: a collector worker died"):
+        list(local_worker_failures(batches(ValueError("Cannot close a process while it is still running. You should first call join() or terminate()."))))
+    with pytest.raises(ValueError, match="bad shape"):
+        list(local_worker_failures(batches(ValueError("bad shape"))))
+    assert list(local_worker_failures(iter([1, 2]))) == [1, 2]
+
+
+def test_a_failing_shutdown_does_not_hide_the_error_that_ended_the_loop():
+    from reskill_rl.training.runs import shut_down
+
+    class Collector:
+        def shutdown(self):
+            raise ValueError("Cannot close a process while it is still running")
+
+    with pytest.raises(RuntimeError, match="worker 0 died"), pytest.warns(RuntimeWarning, match="shutdown failed too"):
+        try:
+            raise RuntimeError("worker 0 died")
+        finally:
+            shut_down(Collector())
+    with pytest.raises(ValueError, match="still running"):  # with no error on its way, the shutdown's own is raised
+        shut_down(Collector())
+    shut_down(None)
+
+
 def test_a_killed_training_worker_ends_the_run_with_a_clear_error(tmp_path):
     (tmp_path / "tiny.yaml").write_text(TINY_RESKILL.replace("skills_per_batch: 20", "skills_per_batch: 40"))
     log = tmp_path / "stderr.txt"

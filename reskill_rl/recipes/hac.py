@@ -59,7 +59,7 @@ from reskill_rl.envs.registration import env_class
 from reskill_rl.modules import StateNormalizer
 from reskill_rl.recipes.sac import REPLAY_BUFFER  # the levels' buffers go in its low/ and high/
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size, shut_down
 
 LEVELS = ("low", "high")
 """HAC's two levels, the keys of the recipe's losses, optimisers and buffers."""
@@ -321,8 +321,7 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
     finally:
         bar.close()
-        if collector is not None:
-            collector.shutdown()
+        shut_down(collector)
         env.close(raise_if_closed=False)
         eval_env.close()
         task_goal.close()

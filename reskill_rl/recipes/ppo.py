@@ -35,7 +35,7 @@ from reskill_rl.modules import StateNormalizer
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.reskill_config import PPOConfig, _from_dict
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size, shut_down
 
 ACTION_LOG_PROB = "action_log_prob"
 """Log-probability of the sampled ``action`` under the collecting policy, float32 ``[]``."""
@@ -142,8 +142,7 @@ def train(config: PPORecipeConfig, out: str | Path, *, resume: bool = False, log
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
     finally:
         bar.close()
-        if collector is not None:
-            collector.shutdown()
+        shut_down(collector)
         env.close(raise_if_closed=False)
         eval_env.close()
 

@@ -37,7 +37,7 @@ from reskill_rl import keys
 from reskill_rl.agent.networks import StateMLP
 from reskill_rl.modules import StateNormalizer
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size, shut_down
 
 REPLAY_BUFFER = "replay_buffer"
 """The run folder's sub-folder holding the replay buffer at the last checkpoint."""
@@ -195,8 +195,7 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
     finally:
         bar.close()
-        if collector is not None:
-            collector.shutdown()
+        shut_down(collector)
         env.close(raise_if_closed=False)
         eval_env.close()
 

@@ -45,7 +45,7 @@ from reskill_rl.modules import ConditionalRealNVP, SkillModel
 from reskill_rl.recipes.sac import REPLAY_BUFFER, make_optimizer, sac_update
 from reskill_rl.training.reskill import check_inputs, evaluate
 from reskill_rl.training.reskill_config import RecipeConfig
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size, shut_down
 
 TRANSITION_KEYS = (keys.STATE, keys.HL_ACTION, ("next", keys.STATE), ("next", "reward"), ("next", "done"),
                    ("next", "terminated"), ("next", keys.SKILL_LEN))
@@ -196,8 +196,7 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo, skills=config.skills)
     finally:
         bar.close()
-        if collector is not None:
-            collector.shutdown()
+        shut_down(collector)
         env.close(raise_if_closed=False)
         eval_env.close()
 

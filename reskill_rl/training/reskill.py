@@ -52,7 +52,7 @@ from reskill_rl.shipped import resolve_skills
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.reskill_config import PPOConfig, ReSkillConfig
 from reskill_rl.training.runs import (CHECKPOINT, CONFIG, EVAL_SEED_OFFSET, RunFolder, check_task_overrides, eval_batch_size,
-                                     read_checkpoint)
+                                     local_worker_failures, read_checkpoint, shut_down)
 
 __all__ = ["CHECKPOINT", "CONFIG", "Agent", "check_inputs", "evaluate", "load_agent", "make_collector", "make_skill_env",
            "read_checkpoint", "record_episode", "train_reskill"]
@@ -295,6 +295,8 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
         eval_env.close()
         raise
     batches = collector if collector is not None else ()  # not `or`: RayCollector has no len()
+    if config.backend == "local" and collector is not None:
+        batches = local_worker_failures(batches)
     if config.backend == "ray" and collector is not None:
         from reskill_rl.ray_backend import named_failures
 
@@ -338,7 +340,6 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
                           workers=config.workers, backend=config.backend, seed=config.seed, skills=config.skills)
     finally:
         bar.close()
-        if collector is not None:
-            collector.shutdown()
+        shut_down(collector)
         ray_session.close()
         eval_env.close()

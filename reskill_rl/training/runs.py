@@ -18,7 +18,8 @@ import json
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -50,6 +51,38 @@ class RunConfig(Protocol):
 
     @classmethod
     def from_dict(cls, values: dict[str, Any], source: str = "config") -> RunConfig: ...
+
+
+def local_worker_failures(batches: Iterable) -> Iterator:
+    """Yield from ``batches`` (a local multi-process collector), naming a dead worker as TorchRL
+    means to. Its check for one terminates the other workers, waits 0.1 s and closes them; on a
+    loaded machine one may still be running then, and ``Process.close`` raises "Cannot close a
+    process while it is still running", a ``ValueError`` that would read as bad input, in place of
+    TorchRL's "At least one process failed". That error becomes the ``RuntimeError`` meant."""
+    try:
+        yield from batches
+    except ValueError as error:
+        if "Cannot close a process while it is still running" not in str(error):
+            raise
+        raise RuntimeError(f"At least one process failed: a collector worker died, and closing the others failed "
+                           f"({error})") from error
+
+
+def shut_down(collector) -> None:
+    """``collector.shutdown()`` (nothing for ``None``) at the end of a training loop. Where an error
+    is already on its way out (a worker died), a second one from the shutdown does not replace it:
+    TorchRL then closes the surviving workers, and on a loaded machine one may not have stopped
+    yet ("Cannot close a process while it is still running"), which would hide the error that
+    says what went wrong. That second error becomes a warning."""
+    if collector is None:
+        return
+    failing = sys.exc_info()[1] is not None  # inside a ``finally`` while an exception propagates
+    try:
+        collector.shutdown()
+    except Exception as error:
+        if not failing:
+            raise
+        warnings.warn(f"the collector's shutdown failed too, after the error below: {error}", RuntimeWarning, stacklevel=2)
 
 
 def eval_batch_size(episodes: int, num_envs: int) -> int:
