@@ -15,6 +15,7 @@ resume drops what the killed run logged past its checkpoint (docs/reliability.md
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import time
@@ -90,8 +91,8 @@ def eval_batch_size(episodes: int, num_envs: int) -> int:
     many rounds as ``num_envs`` needs, with no more sub-envs than they fill (20 episodes on 8
     sub-envs: 3 rounds of 7, not of 8, which would simulate 4 episodes only to drop them).
     Episode ``i`` is seeded ``seed + i`` either way."""
-    rounds = -(-episodes // num_envs)
-    return -(-episodes // rounds)
+    rounds = math.ceil(episodes / num_envs)
+    return math.ceil(episodes / rounds)
 
 
 def check_task_overrides(config: RunConfig) -> None:
