@@ -26,12 +26,14 @@ from reskill_rl.training.reskill_config import ReSkillConfig
 
 
 @torch.no_grad()
-def untrained_reward(task: str, skills: str, residual_std: float | None, episodes: int, seed: int) -> dict[str, float]:
+def untrained_reward(task: str, skills: str, residual_std: float | None, episodes: int, seed: int,
+                     overlays: tuple[str, ...] = ()) -> dict[str, float]:
     """Rewarded-episode share, rewarded steps per episode and final success of the untrained
-    agent on ``episodes`` episodes seeded ``seed + i``; ``residual_std=None``: residual off."""
+    agent on ``episodes`` episodes seeded ``seed + i``; ``residual_std=None``: residual off.
+    ``overlays``: yaml files applied over the task's recipe, as ``reskill train --config``."""
     torch.manual_seed(seed)
     overrides = dict(residual=False) if residual_std is None else dict(ll={"init_log_std": math.log(residual_std)})
-    config = ReSkillConfig.for_task(task, skills=skills, **overrides)
+    config = ReSkillConfig.for_task(task, overlays, skills=skills, **overrides)
     skill_model, _ = load_skill_model(skills_path(config))
     agent = Agent(skill_model, config)
     agent.residual.gate.set_env_steps(10**12)  # fully on (w = 1) where the residual is enabled
@@ -60,13 +62,15 @@ def main() -> None:
     parser.add_argument("--residual-std", default="0.2", help="comma-separated residual stds to compare with residual off")
     parser.add_argument("--episodes", type=int, default=400)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--config", action="append", default=[], help="a yaml overlay of the recipe (repeatable)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     settings = {"residual off": None} | {f"residual std {std}": float(std) for std in args.residual_std.split(",")}
-    print(f"{args.task}, skills {args.skills}, {args.episodes} episodes per setting\n")
+    overlays = "".join(f", {path}" for path in args.config)
+    print(f"{args.task}, skills {args.skills}{overlays}, {args.episodes} episodes per setting\n")
     print("| setting | rewarded episodes | rewarded steps per episode | success at the end |\n|---|---|---|---|")
     for name, std in settings.items():
-        row = untrained_reward(args.task, args.skills, std, args.episodes, args.seed)
+        row = untrained_reward(args.task, args.skills, std, args.episodes, args.seed, tuple(args.config))
         print(f"| {name} | {row['rewarded_episodes']:.3f} | {row['rewarded_steps']:.3f} | {row['success']:.3f} |", flush=True)
 
 

@@ -15,9 +15,11 @@ from reskill_rl.agent.batches import high_level_batch, low_level_batch, valid_st
 from reskill_rl.agent.gate import ResidualGate
 from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.agent.skill_transform import skill_transform_env
+from reskill_rl.envs import env_class
+from reskill_rl.envs.params import resolve
 from reskill_rl.shipped import load_shipped_skills
 from reskill_rl.training.reskill import Agent, check_inputs, make_collector, read_checkpoint, train_reskill
-from reskill_rl.training.reskill_config import ReSkillConfig
+from reskill_rl.training.reskill_config import RECIPES_DIR, TASK_IDS, ReSkillConfig
 
 PUSH = "reskill/SlipperyPush-v0"
 
@@ -395,6 +397,28 @@ def test_a_partial_residual_section_keeps_the_residual_defaults():
     changed = ReSkillConfig.for_task("table_cleanup", ll={"epochs": 2}).ll
     assert changed.epochs == 2
     assert (changed.init_log_std, changed.std_range) == (default.init_log_std, default.std_range) != (-0.5, [0.2, 1.0])
+
+
+FETCH_TASKS = ("slippery_push", "table_cleanup", "pyramid_stack", "complex_hook")
+OVERLAYS = sorted(path for path in RECIPES_DIR.glob("*.yaml")
+                  if path.stem not in {*TASK_IDS, "ppo", "sac", "spirl", "hac", "behaviour_prior"})
+
+
+@pytest.mark.parametrize("overlay", OVERLAYS, ids=lambda path: path.stem)
+def test_every_shipped_overlay_is_a_valid_setting_of_the_fetch_tasks(overlay):
+    """``benchmarks/learning_curves.py`` files runs under overlay names (``block+late_gate``): each
+    must load over every task's recipe and change something; its env overrides (e.g.
+    ``reward_style``, which only Table Cleanup and Pyramid Stack have) must be accepted, values
+    included, by every task that has them all, and by at least one."""
+    takers = []
+    for task in FETCH_TASKS:
+        plain, config = ReSkillConfig.for_task(task), ReSkillConfig.for_task(task, (overlay,))
+        assert config != plain, f"{overlay.name} changes nothing on {task}"
+        params = env_class(config.env_id).params
+        if set(config.env) <= set(params):
+            resolve(params, config.env, config.env_id)
+            takers.append(task)
+    assert takers, f"no Fetch task takes the env overrides of {overlay.name}: {sorted(config.env)}"
 
 
 def test_episode_outcomes_agree_with_evaluate_on_the_same_seeded_episodes(block_skills):

@@ -1,0 +1,143 @@
+"""Pyramid Stack: where a trained agent holds the red block on the blue one, can its skills let go?
+
+    python benchmarks/pyramid_release.py benchmarks/results/pyramid_stack/block+hl_entropy/seed1
+
+The runs that plateau end most failed episodes with the red block still between the fingers, on
+or above the blue block (``docs/agent.md``). This measures what a release needs there. The run's
+agent plays its deterministic evaluation-style episodes (``--episodes``, seeds apart from
+training's); at every skill boundary where the red block is held, its centre within 3 cm (xy) of
+the blue block's and above the blue top face, the MuJoCo state is saved. From each saved state
+``--skills`` skills ``z = f^-1(g, s)``, ``g ~ N(0, I)``, are decoded closed loop for H steps, with
+no residual, three ways:
+
+- **prior**: the decoded actions as they are (what the high level can choose from);
+- **opened**: the decoded actions with the gripper command forced open (+1);
+- **still and open**: no motion, gripper open (``[0, 0, 0, 1]``), the demonstrations' own action
+  once a block is at its goal (:class:`~reskill_rl.controllers.PickPlaceController`, step 1).
+
+Each row says what share of those skills end with the task's success test (red block resting on
+the blue one, released) and, for the prior, the share that end with the block released at all;
+the last row, for comparison, how often the agent's own episode ended stacked from those states.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import gymnasium as gym
+
+import mujoco
+import numpy as np
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from reskill_rl.agent.numpy_step import NumpyDecoder
+from reskill_rl.agent.skill_env import flat_state
+from reskill_rl.training.reskill import load_agent, make_skill_env
+
+STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+"""Everything ``mj_step`` reads: positions, velocities, controls, mocap targets, warm start."""
+EVAL_SEED = 2_000_003
+"""First episode's seed: ``reskill evaluate``'s default, apart from training's and evaluation's."""
+HELD = ("on the blue block, held", "held in the air")
+
+
+def held_states(run_dir: str, episodes: int) -> tuple[list[np.ndarray], list[bool], object, object]:
+    """MuJoCo states (``[mj_stateSize]`` each) at the skill boundaries of the run's deterministic
+    episodes where the red block is held over the blue one; whether the agent's own episode
+    ended stacked from each; the run's skill model and config."""
+    agent, skill_model, config, _ = load_agent(run_dir)
+    residual = agent.residual if config.residual else None
+    env = make_skill_env(config, skill_model, residual, EVAL_SEED, num_envs=min(episodes, 10))
+    states, ended_stacked = [], []
+    try:
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            for r in range(math.ceil(episodes / env.num_envs)):
+                env.set_seed(EVAL_SEED + r * env.num_envs)
+                td = env.reset()
+                found: list[int] = []  # the sub-env of each state saved in this round
+                for _ in range(math.ceil(env.episode_steps / env.horizon)):
+                    td = env.step(agent.policy(td))["next"]
+                    for i, e in enumerate(env.envs):
+                        if held_over_blue(e.unwrapped):
+                            states.append(saved_state(e.unwrapped))
+                            found.append(i)
+                ended_stacked += [env.envs[i].unwrapped.outcome() == "stacked" for i in found]
+    finally:
+        env.close()
+    return states, ended_stacked, skill_model, config
+
+
+def held_over_blue(task) -> bool:
+    red, blue = task.site_pos(task._object_site), task.site_pos(task._blue_site)
+    return task.outcome() in HELD and np.linalg.norm(red[:2] - blue[:2]) < 0.03 and red[2] > blue[2] + task.BLUE_HALF
+
+
+def saved_state(task) -> np.ndarray:
+    state = np.empty(mujoco.mj_stateSize(task.model, STATE_SPEC))
+    mujoco.mj_getState(task.model, task.data, state, STATE_SPEC)
+    return state
+
+
+def restore(task, state: np.ndarray) -> np.ndarray:
+    """Put ``task`` in ``state``; returns the skill model's state ``[S]``."""
+    mujoco.mj_setState(task.model, task.data, state, STATE_SPEC)
+    mujoco.mj_forward(task.model, task.data)
+    task._step_callback()  # the goal slot follows the blue block
+    return flat_state(task._get_obs())
+
+
+def play(task, decoder: NumpyDecoder, state: np.ndarray, z: np.ndarray, horizon: int, mode: str) -> str:
+    """Run one skill ``z`` from ``state`` (``mode``: prior, opened, still and open); its outcome."""
+    s = restore(task, state)
+    for _ in range(horizon):
+        action = decoder(z[None], s[None])[0].copy()
+        if mode == "opened":
+            action[3] = 1.0
+        elif mode == "still and open":
+            action[:] = (0.0, 0.0, 0.0, 1.0)
+        obs, *_ = task.step(np.clip(action, -1.0, 1.0))
+        s = flat_state(obs)
+    return task.outcome()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_dir", metavar="RUN", help="a Pyramid Stack run folder of reskill train")
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--skills", type=int, default=16, help="prior skills tried from each held state")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the g draws")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    states, ended_stacked, skill_model, config = held_states(args.run_dir, args.episodes)
+    if config.task != "pyramid_stack":
+        raise SystemExit(f"{args.run_dir} is a {config.task} run; this measurement is Pyramid Stack's")
+    print(f"{args.run_dir}: {len(states)} held states over the blue block in {args.episodes} episodes")
+    if not states:
+        return
+    task = gym.make(config.env_id, **config.env).unwrapped  # no time limit: skills start mid-episode
+    task.reset(seed=args.seed)
+    decoder = NumpyDecoder(skill_model.decoder)
+    generator = torch.Generator().manual_seed(args.seed)
+    stacked = {mode: [] for mode in ("prior", "opened", "still and open")}
+    released = []
+    for state in states:
+        s = torch.as_tensor(restore(task, state), dtype=torch.float32).expand(args.skills, -1)
+        with torch.no_grad():
+            z = skill_model.prior.inverse(torch.randn(args.skills, skill_model.z_dim, generator=generator), s).numpy()
+        for mode in stacked:
+            skills = z[:1] if mode == "still and open" else z  # that one ignores z
+            outcomes = [play(task, decoder, state, skill, skill_model.horizon, mode) for skill in skills]
+            stacked[mode] += [o == "stacked" for o in outcomes]
+            if mode == "prior":
+                released += ["held" not in o for o in outcomes]
+    print(f"\n| skills from {len(states)} held states | stacked | released |\n|---|---|---|")
+    print(f"| prior (as decoded) | {np.mean(stacked['prior']):.2f} | {np.mean(released):.2f} |")
+    print(f"| prior, gripper forced open | {np.mean(stacked['opened']):.2f} | |")
+    print(f"| keep still, open | {np.mean(stacked['still and open']):.2f} | |")
+    print(f"| the agent's own rest of the episode (stacked at its end) | {np.mean(ended_stacked):.2f} | |")
+
+
+if __name__ == "__main__":
+    main()
