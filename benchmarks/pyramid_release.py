@@ -13,7 +13,10 @@ no residual, three ways:
 - **prior**: the decoded actions as they are (what the high level can choose from);
 - **opened**: the decoded actions with the gripper command forced open (+1);
 - **still and open**: no motion, gripper open (``[0, 0, 0, 1]``), the demonstrations' own action
-  once a block is at its goal (:class:`~reskill_rl.controllers.PickPlaceController`, step 1).
+  once a block is at its goal (:class:`~reskill_rl.controllers.PickPlaceController`, step 1);
+
+and ``--skills`` samples of the agent's own skill (its high level's Gaussian and its residual,
+as in training) from the same state.
 
 Each row says what share of those skills end with the task's success test (red block resting on
 the blue one, released) and, for the prior, the share that end with the block released at all;
@@ -32,6 +35,7 @@ import numpy as np
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from reskill_rl import keys
 from reskill_rl.agent.numpy_step import NumpyDecoder
 from reskill_rl.agent.skill_env import flat_state
 from reskill_rl.training.reskill import load_agent, make_skill_env
@@ -43,11 +47,10 @@ EVAL_SEED = 2_000_003
 HELD = ("on the blue block, held", "held in the air")
 
 
-def held_states(run_dir: str, episodes: int) -> tuple[list[np.ndarray], list[bool], object, object]:
-    """MuJoCo states (``[mj_stateSize]`` each) at the skill boundaries of the run's deterministic
-    episodes where the red block is held over the blue one; whether the agent's own episode
-    ended stacked from each; the run's skill model and config."""
-    agent, skill_model, config, _ = load_agent(run_dir)
+def held_states(agent, skill_model, config, episodes: int) -> tuple[list[np.ndarray], list[bool]]:
+    """MuJoCo states (``[mj_stateSize]`` each) at the skill boundaries of the agent's deterministic
+    episodes where the red block is held over the blue one, and whether the agent's own episode
+    ended stacked from each."""
     residual = agent.residual if config.residual else None
     env = make_skill_env(config, skill_model, residual, EVAL_SEED, num_envs=min(episodes, 10))
     states, ended_stacked = [], []
@@ -66,7 +69,19 @@ def held_states(run_dir: str, episodes: int) -> tuple[list[np.ndarray], list[boo
                 ended_stacked += [env.envs[i].unwrapped.outcome() == "stacked" for i in found]
     finally:
         env.close()
-    return states, ended_stacked, skill_model, config
+    return states, ended_stacked
+
+
+def agent_skills(agent, env, state: np.ndarray) -> list[str]:
+    """The agent's own skill from ``state``, sampled (high level and residual, as in training),
+    once in each sub-env of the skill env ``env``; their outcomes."""
+    td = env.reset()
+    states = torch.as_tensor(np.stack([restore(e.unwrapped, state) for e in env.envs]))
+    env._state.copy_(states)  # what SkillEnv holds after a reset: each sub-env's current state
+    td.set(keys.STATE, states.clone())
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        env.step(agent.policy(td))
+    return [e.unwrapped.outcome() for e in env.envs]
 
 
 def held_over_blue(task) -> bool:
@@ -110,9 +125,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the g draws")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    states, ended_stacked, skill_model, config = held_states(args.run_dir, args.episodes)
+    agent, skill_model, config, _ = load_agent(args.run_dir)
     if config.task != "pyramid_stack":
         raise SystemExit(f"{args.run_dir} is a {config.task} run; this measurement is Pyramid Stack's")
+    states, ended_stacked = held_states(agent, skill_model, config, args.episodes)
     print(f"{args.run_dir}: {len(states)} held states over the blue block in {args.episodes} episodes")
     if not states:
         return
@@ -121,8 +137,10 @@ def main() -> None:
     decoder = NumpyDecoder(skill_model.decoder)
     generator = torch.Generator().manual_seed(args.seed)
     stacked = {mode: [] for mode in ("prior", "opened", "still and open")}
-    released = []
+    released, own = [], []
+    own_env = make_skill_env(config, skill_model, agent.residual if config.residual else None, args.seed, num_envs=args.skills)
     for state in states:
+        own += [o == "stacked" for o in agent_skills(agent, own_env, state)]
         s = torch.as_tensor(restore(task, state), dtype=torch.float32).expand(args.skills, -1)
         with torch.no_grad():
             z = skill_model.prior.inverse(torch.randn(args.skills, skill_model.z_dim, generator=generator), s).numpy()
@@ -132,10 +150,12 @@ def main() -> None:
             stacked[mode] += [o == "stacked" for o in outcomes]
             if mode == "prior":
                 released += ["held" not in o for o in outcomes]
+    own_env.close()
     print(f"\n| skills from {len(states)} held states | stacked | released |\n|---|---|---|")
     print(f"| prior (as decoded) | {np.mean(stacked['prior']):.2f} | {np.mean(released):.2f} |")
     print(f"| prior, gripper forced open | {np.mean(stacked['opened']):.2f} | |")
     print(f"| keep still, open | {np.mean(stacked['still and open']):.2f} | |")
+    print(f"| the agent's own skill, sampled | {np.mean(own):.2f} | |")
     print(f"| the agent's own rest of the episode (stacked at its end) | {np.mean(ended_stacked):.2f} | |")
 
 
