@@ -401,7 +401,9 @@ def test_a_partial_residual_section_keeps_the_residual_defaults():
 
 FETCH_TASKS = ("slippery_push", "table_cleanup", "pyramid_stack", "complex_hook")
 OVERLAYS = sorted(path for path in RECIPES_DIR.glob("*.yaml")
-                  if path.stem not in {*TASK_IDS, "ppo", "sac", "spirl", "hac", "behaviour_prior"})
+                  if path.stem not in TASK_IDS and not path.with_suffix(".py").is_file())
+"""ReSkill overlays: the yamls of reskill_rl/recipes/ that are neither a task's recipe nor an
+algorithm's settings (those sit beside their recipe module, e.g. ppo.yaml and ppo.py)."""
 
 
 @pytest.mark.parametrize("overlay", OVERLAYS, ids=lambda path: path.stem)
