@@ -411,14 +411,17 @@ def test_every_shipped_overlay_is_a_valid_setting_of_the_fetch_tasks(overlay):
     """``benchmarks/learning_curves.py`` files runs under overlay names (``block+late_gate``): each
     must load over every task's recipe and change something; its env overrides (e.g.
     ``reward_style``, which only Table Cleanup and Pyramid Stack have) must be accepted, values
-    included, by every task that has them all, and by at least one."""
+    included, by at least one task (``reward_style: staged`` is Pyramid Stack's alone)."""
     takers = []
     for task in FETCH_TASKS:
         plain, config = ReSkillConfig.for_task(task), ReSkillConfig.for_task(task, (overlay,))
         assert config != plain, f"{overlay.name} changes nothing on {task}"
         params = env_class(config.env_id).params
         if set(config.env) <= set(params):
-            resolve(params, config.env, config.env_id)
+            try:
+                resolve(params, config.env, config.env_id)
+            except ValueError:
+                continue
             takers.append(task)
     assert takers, f"no Fetch task takes the env overrides of {overlay.name}: {sorted(config.env)}"
 

@@ -280,6 +280,24 @@ def test_the_reference_reward_rewards_the_placed_block_held_or_not_and_success_s
         gym.make(env_id, reward_style="dense")
 
 
+def test_the_staged_reward_pays_less_for_the_held_block_on_blue_than_for_the_released_stack():
+    env = gym.make("reskill/PyramidStack-v0", reward_style="staged")
+    env.reset(seed=1)
+    u = env.unwrapped
+    _place_near_goal("reskill/PyramidStack-v0", env)
+    assert env.step(np.zeros(4))[1] == 0.0
+    _place_at_goal("reskill/PyramidStack-v0", env)
+    for _ in range(3):
+        _, reward, _, _, info = env.step(np.zeros(4))
+    assert info["is_success"] and reward == 1.0
+    blue = u.site_pos(u._blue_site)  # at the resting height, 6 cm off centre: the first stage only
+    u.set_free_joint("object0:joint", [blue[0] + 0.06, blue[1], blue[2] + u.BLUE_HALF + 0.025])
+    mujoco.mj_forward(u.model, u.data)
+    assert not u._success() and u._shaped_reward(False) == u.STAGE_REWARD == 0.5
+    with pytest.raises(ValueError, match="'staged'"):
+        gym.make("reskill/TableCleanup-v0", reward_style="staged")
+
+
 def test_table_cleanup_blocks_start_outside_the_tray():
     env = gym.make("reskill/TableCleanup-v0")
     for seed in range(20):

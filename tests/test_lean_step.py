@@ -32,6 +32,7 @@ CASES = [  # (env id, overrides)
     ("reskill/TableCleanup-v0", {}),
     ("reskill/TableCleanup-v0", {"reward_style": "reference"}),
     ("reskill/PyramidStack-v0", {"reward_style": "reference"}),
+    ("reskill/PyramidStack-v0", {"reward_style": "staged"}),
     ("reskill/ComplexHook-v0", {}),
 ]
 
@@ -49,7 +50,7 @@ class GymRoboticsPath:
             return {name: value.copy() for name, value in self._last_obs.items()}, 0.0, terminated, True, info
         self._last_obs = obs
         sparse = self.config.get("reward_style", "sparse") == "sparse"
-        reward = float(info["is_success"]) if sparse else self._reference_reward()
+        reward = float(info["is_success"]) if sparse else self._shaped_reward(info["is_success"])
         return obs, reward, terminated, truncated, {**info, keys.UNSTABLE: False}
 
     def _set_action(self, action):

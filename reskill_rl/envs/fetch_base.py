@@ -322,7 +322,7 @@ class FetchTaskEnv(MujocoFetchEnv):
             info = {"is_success": False, keys.UNSTABLE: True}
             return {name: value.copy() for name, value in self._last_obs.items()}, 0.0, terminated, True, info
         self._last_obs = obs
-        reward = float(success) if self._sparse_reward else self._reference_reward()
+        reward = float(success) if self._sparse_reward else self._shaped_reward(success)
         return obs, reward, terminated, truncated, {"is_success": success, keys.UNSTABLE: False}
 
     def _set_action(self, action: np.ndarray) -> None:
@@ -356,6 +356,11 @@ class FetchTaskEnv(MujocoFetchEnv):
 
     def _instability_warnings(self) -> int:
         return int(self.data.warning.number[_WARNING_SLICE].sum())
+
+    def _shaped_reward(self, success: bool) -> float:
+        """This step's reward under a ``reward_style`` other than ``"sparse"``; the reference's
+        unless a task has more styles."""
+        return self._reference_reward()
 
     def _reference_reward(self) -> float:
         """The reference code's shaped reward of this step, for tasks with a ``reward_style``."""

@@ -42,6 +42,12 @@ REWARD_STYLE = Choice(
 )
 
 
+PYRAMID_REWARD_STYLE = Choice(
+    "sparse", ("sparse", "reference", "staged"),
+    doc=REWARD_STYLE.doc + "; staged: the reference's stages, its top one replaced by the success test",
+)
+
+
 def lift_away_bonus(grip_z: float) -> float:
     """The reference's Table Cleanup reward once the block is in: ``clip(exp(10 grip_z - 5), 0, 1)``
     (``grip_z`` in m, world frame; 0.37 with the gripper at the table's height, 1 from 0.5 m up)."""
@@ -209,7 +215,11 @@ class PyramidStackEnv(BlockEnv):
     Reward: ``reward_style="sparse"`` (default, the paper's) is 1 exactly on success steps.
     ``"reference"`` is the reference code's: 0.75 where the red block is within 8 cm (xy) of the
     blue one at the height of resting on it (within 3 mm), held or not; 1 where it also touches
-    the blue block and is within 4 cm; else 0. The success test is the same under both.
+    the blue block and is within 4 cm; else 0. Its top stage does not need the block released,
+    and a policy trained on it learns to hold the block there (evaluation return 22 of 50 steps,
+    success 0.00 at 440k; ``docs/agent.md``). ``"staged"`` keeps the reference's first stage at
+    :attr:`STAGE_REWARD` and pays 1 on success steps, so releasing pays wherever it succeeds more
+    often than half the time. The success test is the same under all three.
     """
 
     horizon = 50
@@ -218,8 +228,13 @@ class PyramidStackEnv(BlockEnv):
     params = {
         **FetchTaskEnv.params,
         "distance_threshold": success_radius(0.03, "success radius (m), in xy"),
-        "reward_style": REWARD_STYLE,
+        "reward_style": PYRAMID_REWARD_STYLE,
     }
+    STAGE_REWARD = 0.5
+    """``"staged"`` reward (per step) for the red block at resting height on the blue one, within
+    8 cm, held or not, short of success. Below 1 by enough that opening the gripper pays when it
+    stacks the block in more than half the tries ("keep still, open" stacks 66-90% of held
+    states, ``benchmarks/pyramid_release.py``); the reference's 0.75 would need 75%."""
     BLUE_HALF = 0.035
     BLUE_MASS = 10.0
     extra_joints = {"object1:joint": [1.25, 0.85, 0.435, 1.0, 0.0, 0.0, 0.0]}
@@ -244,6 +259,11 @@ class PyramidStackEnv(BlockEnv):
         if on_top and distance < 0.04 and self.touching(self._red_geoms, self._blue_geoms):
             return 1.0
         return 0.75 if on_top and distance < 0.08 else 0.0
+
+    def _shaped_reward(self, success: bool) -> float:
+        if self.reward_style == "reference":
+            return self._reference_reward()
+        return 1.0 if success else self.STAGE_REWARD * (self._reference_reward() > 0.0)
 
     def _draw_goal(self) -> np.ndarray:
         start = self.initial_gripper_xpos[:2]
