@@ -216,8 +216,8 @@ class PyramidStackEnv(BlockEnv):
     ``"reference"`` is the reference code's: 0.75 where the red block is within 8 cm (xy) of the
     blue one at the height of resting on it (within 3 mm), held or not; 1 where it also touches
     the blue block and is within 4 cm; else 0. Its top stage does not need the block released,
-    and a policy trained on it learns to hold the block there (evaluation return 22 of 50 steps,
-    success 0.00 at 440k; ``docs/agent.md``). ``"staged"`` keeps the reference's first stage at
+    and a policy trained on it learns to hold the block there (at 572k env steps, all of 50
+    episodes ended with the block on the blue one, held; ``docs/agent.md``). ``"staged"`` keeps the reference's first stage at
     :attr:`STAGE_REWARD` and pays 1 on success steps, so releasing pays wherever it succeeds more
     often than half the time. The success test is the same under all three.
     """
