@@ -217,9 +217,10 @@ class PyramidStackEnv(BlockEnv):
     blue one at the height of resting on it (within 3 mm), held or not; 1 where it also touches
     the blue block and is within 4 cm; else 0. Its top stage does not need the block released,
     and a policy trained on it learns to hold the block there (at 572k env steps, all of 50
-    episodes ended with the block on the blue one, held; ``docs/agent.md``). ``"staged"`` keeps the reference's first stage at
-    :attr:`STAGE_REWARD` and pays 1 on success steps, so releasing pays wherever it succeeds more
-    often than half the time. The success test is the same under all three.
+    episodes ended with the block on the blue one, held; ``docs/agent.md``). ``"staged"`` keeps
+    the reference's first stage at :attr:`STAGE_REWARD` and pays 1 on success steps, so
+    releasing pays wherever it succeeds more often than half the time. The success test is the
+    same under all three.
     """
 
     horizon = 50
@@ -230,6 +231,8 @@ class PyramidStackEnv(BlockEnv):
         "distance_threshold": success_radius(0.03, "success radius (m), in xy"),
         "reward_style": PYRAMID_REWARD_STYLE,
     }
+    FIRST_STAGE_RADIUS = 0.08
+    """xy radius (m) of the reference's first reward stage around the blue block's centre."""
     STAGE_REWARD = 0.5
     """``"staged"`` reward (per step) for the red block at resting height on the blue one, within
     8 cm, held or not, short of success. Below 1 by enough that opening the gripper pays when it
@@ -252,18 +255,25 @@ class PyramidStackEnv(BlockEnv):
         self._red_geoms = self.geom_ids("object0")
         self._blue_geoms = self.geom_ids("object1")
 
-    def _reference_reward(self) -> float:
+    def _offset_on_blue(self) -> float:
+        """The red block's xy distance (m) from the blue block's centre where it is at the height
+        of resting on it (within 3 mm, the reference's band), else infinity."""
         red, blue = self.site_pos(self._object_site), self.site_pos(self._blue_site)
-        distance = np.linalg.norm(red[:2] - blue[:2])
         on_top = abs(red[2] - (blue[2] + self.BLUE_HALF + BLOCK_HALF)) < 0.003
-        if on_top and distance < 0.04 and self.touching(self._red_geoms, self._blue_geoms):
+        return float(np.linalg.norm(red[:2] - blue[:2])) if on_top else np.inf
+
+    def _reference_reward(self) -> float:
+        offset = self._offset_on_blue()
+        if offset < 0.04 and self.touching(self._red_geoms, self._blue_geoms):
             return 1.0
-        return 0.75 if on_top and distance < 0.08 else 0.0
+        return 0.75 if offset < self.FIRST_STAGE_RADIUS else 0.0
 
     def _shaped_reward(self, success: bool) -> float:
         if self.reward_style == "reference":
             return self._reference_reward()
-        return 1.0 if success else self.STAGE_REWARD * (self._reference_reward() > 0.0)
+        if success:
+            return 1.0
+        return self.STAGE_REWARD if self._offset_on_blue() < self.FIRST_STAGE_RADIUS else 0.0
 
     def _draw_goal(self) -> np.ndarray:
         start = self.initial_gripper_xpos[:2]
