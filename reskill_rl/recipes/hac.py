@@ -48,7 +48,6 @@ from torchrl.envs import EnvBase
 from torchrl.modules import ValueOperator
 from torchrl.objectives import DDPGLoss, SoftUpdate
 from torchrl.objectives.value import TD0Estimator
-from tqdm.auto import tqdm
 
 from reskill_rl import keys
 from reskill_rl.agent.hac import HACPolicy, SubgoalBox, TaskGoalTest, within
@@ -59,7 +58,7 @@ from reskill_rl.envs.registration import env_class
 from reskill_rl.modules import StateNormalizer
 from reskill_rl.recipes.sac import REPLAY_BUFFER  # the levels' buffers go in its low/ and high/
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size, shut_down
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
 
 LEVELS = ("low", "high")
 """HAC's two levels, the keys of the recipe's losses, optimisers and buffers."""
@@ -305,26 +304,16 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
     collector = (Collector(env, agent.policy(config), frames_per_batch=config.frames_per_batch, total_frames=remaining,
                            auto_register_policy_transforms=False) if remaining else None)
     carry = [None] * config.num_envs
-    bar = tqdm(total=config.env_steps, initial=progress["env_steps"], unit="step", desc=f"hac {config.task}",
-               disable=not progress_bar, dynamic_ncols=True)
-    run.start_clock()
-    try:
-        for data in collector or ():
+    with run.training(collector, desc=f"hac {config.task}", progress_bar=progress_bar, closing=(env, eval_env, task_goal)) as batches:
+        for data in batches:
             progress["env_steps"] += data.numel()  # data: [num_envs, T]
             episodes, carry = complete_episodes(data, carry)
             scalars = store_episodes(episodes, buffers, agent.box, config, reached_subgoal, task_goal)
             updated = progress["env_steps"] >= config.update_after and all(len(b) >= config.batch_size for b in buffers.values())
             if updated:
                 scalars.update(update_levels(losses, optimizers, targets, buffers, config.updates_per_batch))
-            run.end_batch(data, scalars, data.numel(), bar, run_evaluation, agent, optimizers, updated)
-        bar.close()
+            run.end_batch(data, scalars, data.numel(), run_evaluation, agent, optimizers, updated)
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
-    finally:
-        bar.close()
-        shut_down(collector)
-        env.close(raise_if_closed=False)
-        eval_env.close()
-        task_goal.close()
 
 
 if __name__ == "__main__":

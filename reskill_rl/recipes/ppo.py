@@ -27,7 +27,6 @@ from tensordict.nn import TensorDictModuleBase
 from torch import nn
 from torchrl.collectors import Collector
 from torchrl.modules import ValueOperator
-from tqdm.auto import tqdm
 
 from reskill_rl import keys
 from reskill_rl.agent.networks import GaussianHead, StateMLP, gaussian_actor
@@ -35,7 +34,7 @@ from reskill_rl.modules import StateNormalizer
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.reskill_config import PPOConfig, _from_dict
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size, shut_down
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
 
 ACTION_LOG_PROB = "action_log_prob"
 """Log-probability of the sampled ``action`` under the collecting policy, float32 ``[]``."""
@@ -127,24 +126,15 @@ def train(config: PPORecipeConfig, out: str | Path, *, resume: bool = False, log
         run.evaluate_if_due(run_evaluation, force=True)
     collector = (Collector(env, agent.policy, frames_per_batch=config.frames_per_batch, total_frames=remaining,
                            auto_register_policy_transforms=False) if remaining else None)
-    bar = tqdm(total=config.env_steps, initial=progress["env_steps"], unit="step", desc=f"{config.algo} {config.task}",
-               disable=not progress_bar, dynamic_ncols=True)
-    run.start_clock()
-    try:
-        for data in collector or ():
+    with run.training(collector, desc=f"{config.algo} {config.task}", progress_bar=progress_bar, closing=(env, eval_env)) as batches:
+        for data in batches:
             progress["env_steps"] += data.numel()  # data: [num_envs, T]
             with torch.no_grad():
                 gae(data)
             scalars = {f"ppo/{k}": v for k, v in ppo_update(loss, optimizers["ppo"], data, config.ppo).items()}
             collector.update_policy_weights_()
-            run.end_batch(data, scalars, data.numel(), bar, run_evaluation, agent, optimizers)
-        bar.close()
+            run.end_batch(data, scalars, data.numel(), run_evaluation, agent, optimizers)
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
-    finally:
-        bar.close()
-        shut_down(collector)
-        env.close(raise_if_closed=False)
-        eval_env.close()
 
 
 if __name__ == "__main__":

@@ -31,13 +31,12 @@ from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
-from tqdm.auto import tqdm
 
 from reskill_rl import keys
 from reskill_rl.agent.networks import StateMLP
 from reskill_rl.modules import StateNormalizer
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size, shut_down
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
 
 REPLAY_BUFFER = "replay_buffer"
 """The run folder's sub-folder holding the replay buffer at the last checkpoint."""
@@ -177,11 +176,8 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
     collector = (Collector(env, agent.actor, frames_per_batch=config.frames_per_batch, total_frames=remaining,
                            init_random_frames=max(0, config.init_random_frames - progress["env_steps"]),
                            auto_register_policy_transforms=False) if remaining else None)
-    bar = tqdm(total=config.env_steps, initial=progress["env_steps"], unit="step", desc=f"sac {config.task}",
-               disable=not progress_bar, dynamic_ncols=True)
-    run.start_clock()
-    try:
-        for data in collector or ():
+    with run.training(collector, desc=f"sac {config.task}", progress_bar=progress_bar, closing=(env, eval_env)) as batches:
+        for data in batches:
             progress["env_steps"] += data.numel()  # data: [num_envs, T]
             buffer.extend(data.select(*TRANSITION_KEYS).reshape(-1))
             scalars: dict[str, float] = {}
@@ -190,14 +186,8 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
                 updates = max(1, round(config.utd_ratio * data.numel()))
                 scalars.update({f"sac/{k}": v for k, v in sac_update(loss, optimizers["sac"], target, buffer, updates).items()})
                 collector.update_policy_weights_()
-            run.end_batch(data, scalars, data.numel(), bar, run_evaluation, agent, optimizers, updated)
-        bar.close()
+            run.end_batch(data, scalars, data.numel(), run_evaluation, agent, optimizers, updated)
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
-    finally:
-        bar.close()
-        shut_down(collector)
-        env.close(raise_if_closed=False)
-        eval_env.close()
 
 
 if __name__ == "__main__":

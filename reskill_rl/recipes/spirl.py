@@ -36,7 +36,6 @@ from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
-from tqdm.auto import tqdm
 
 from reskill_rl import keys
 from reskill_rl.agent.networks import StateMLP
@@ -45,7 +44,7 @@ from reskill_rl.modules import ConditionalRealNVP, SkillModel
 from reskill_rl.recipes.sac import REPLAY_BUFFER, make_optimizer, sac_update
 from reskill_rl.training.reskill import check_inputs, evaluate
 from reskill_rl.training.reskill_config import RecipeConfig
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size, shut_down
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
 
 TRANSITION_KEYS = (keys.STATE, keys.HL_ACTION, ("next", keys.STATE), ("next", "reward"), ("next", "done"),
                    ("next", "terminated"), ("next", keys.SKILL_LEN))
@@ -175,11 +174,8 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
         run.evaluate_if_due(run_evaluation, force=True)
     collector = (Collector(env, agent.actor, frames_per_batch=config.frames_per_batch, total_frames=remaining,
                            auto_register_policy_transforms=False) if remaining else None)
-    bar = tqdm(total=config.env_steps, initial=progress["env_steps"], unit="step", desc=f"spirl {config.task}",
-               disable=not progress_bar, dynamic_ncols=True)
-    run.start_clock()
-    try:
-        for data in collector or ():
+    with run.training(collector, desc=f"spirl {config.task}", progress_bar=progress_bar, closing=(env, eval_env)) as batches:
+        for data in batches:
             steps = int(data.get(("next", keys.SKILL_LEN)).sum())  # data: [num_envs, T] skills
             progress["env_steps"] += steps
             buffer.extend(data.select(*TRANSITION_KEYS).reshape(-1))
@@ -191,14 +187,8 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
                 result["kl"] = -result.pop("entropy")  # SACLoss's "entropy" is -(log pi - log p)
                 scalars.update({f"spirl/{k}": v for k, v in result.items()})
                 collector.update_policy_weights_()
-            run.end_batch(data, scalars, steps, bar, run_evaluation, agent, optimizers, updated)
-        bar.close()
+            run.end_batch(data, scalars, steps, run_evaluation, agent, optimizers, updated)
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo, skills=config.skills)
-    finally:
-        bar.close()
-        shut_down(collector)
-        env.close(raise_if_closed=False)
-        eval_env.close()
 
 
 if __name__ == "__main__":

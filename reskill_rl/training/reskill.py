@@ -31,7 +31,6 @@ from torch import nn
 from torchrl.collectors import Collector, MultiAsyncCollector, MultiSyncCollector
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import ValueOperator
-from tqdm.auto import tqdm
 
 from reskill_rl import keys
 from reskill_rl.agent.batches import finished_episodes, high_level_batch, low_level_batch, valid_steps
@@ -52,7 +51,7 @@ from reskill_rl.shipped import resolve_skills
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.reskill_config import PPOConfig, ReSkillConfig
 from reskill_rl.training.runs import (CHECKPOINT, CONFIG, EVAL_SEED_OFFSET, RunFolder, check_task_overrides, eval_batch_size,
-                                     local_worker_failures, read_checkpoint, shut_down)
+                                     local_worker_failures, read_checkpoint)
 
 __all__ = ["CHECKPOINT", "CONFIG", "Agent", "check_inputs", "evaluate", "load_agent", "make_collector", "make_skill_env",
            "read_checkpoint", "record_episode", "train_reskill"]
@@ -280,8 +279,6 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
 
     if not resume:
         run.evaluate_if_due(run_evaluation, residual_weight, force=True)  # the untrained policy: the prior's skills, residual nearly off
-    bar = tqdm(total=config.env_steps, initial=progress["env_steps"], unit="step", desc=f"reskill {config.task}",
-               disable=not progress_bar, dynamic_ncols=True)
     ray_session = contextlib.ExitStack()
     if config.backend == "ray" and remaining_skills:
         from reskill_rl.ray_backend import connect
@@ -294,16 +291,16 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
         ray_session.close()
         eval_env.close()
         raise
-    batches = collector if collector is not None else ()  # not `or`: RayCollector has no len()
+    watched = collector  # its batches, a dead worker named
     if config.backend == "local" and collector is not None:
-        batches = local_worker_failures(batches)
+        watched = local_worker_failures(collector)
     if config.backend == "ray" and collector is not None:
         from reskill_rl.ray_backend import named_failures
 
-        batches = named_failures(batches, "a Ray collector worker",
+        watched = named_failures(collector, "a Ray collector worker",
                                  f"the run folder keeps its last checkpoint: continue with `reskill train --resume {out}`")
-    run.start_clock()
-    try:
+    with run.training(collector, batches=watched, desc=f"reskill {config.task}", progress_bar=progress_bar,
+                      closing=(ray_session, eval_env)) as batches:
         for data in batches:
             data = data.reshape(-1, data.shape[-1])  # [workers * num_envs, T]: one row per env
             steps = int(data.get(("next", keys.SKILL_LEN)).sum())
@@ -323,23 +320,11 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
                 scalars.update({f"ll/{k}": v for k, v in ppo_update(ll_loss, optimizers["ll"], ll_rows, config.ll).items()})
             agent.residual.gate.set_env_steps(progress["env_steps"])
             collector.update_policy_weights_()
-            run.tick()
 
             weight = agent.residual.gate.weight()
             scalars.update({"train/residual_weight": weight, "train/skill_reward": float(data.get(("next", "reward")).mean()),
-                            "hl/std": float(hl_data.get("scale").mean()), **run.batch_scalars(data)})
-            log.scalars(scalars, step=progress["env_steps"])
-            run.evaluate_if_due(run_evaluation, residual_weight)
-            last = progress["evaluations"][-1]
-            bar.update(steps)
-            bar.set_postfix(success=f"{last['success_rate']:.2f}", w=f"{weight:.2f}", steps_per_s=f"{run.env_steps_per_s():.0f}",
-                            train_success=f"{scalars.get('train/success_rate', float('nan')):.2f}")
-            run.checkpoint_if_due(agent, optimizers)
-        bar.close()
+                            "hl/std": float(hl_data.get("scale").mean())})
+            run.end_batch(data, scalars, steps, run_evaluation, agent, optimizers, extra_row=residual_weight,
+                          postfix={"w": f"{weight:.2f}"})
         return run.finish(agent, optimizers, run_evaluation, residual_weight,
                           workers=config.workers, backend=config.backend, seed=config.seed, skills=config.skills)
-    finally:
-        bar.close()
-        shut_down(collector)
-        ray_session.close()
-        eval_env.close()

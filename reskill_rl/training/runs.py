@@ -14,6 +14,7 @@ resume drops what the killed run logged past its checkpoint (docs/reliability.md
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import subprocess
@@ -26,6 +27,7 @@ from typing import Any, Protocol
 
 import torch
 from torch import nn
+from tqdm.auto import tqdm
 
 from reskill_rl import keys
 from reskill_rl.agent.batches import finished_episodes
@@ -193,8 +195,9 @@ class RunFolder:
     ``progress`` (saved in every checkpoint) holds ``env_steps``, ``updates``, ``wall_time_s``,
     ``evaluations`` (the rows of ``metrics.csv``), ``next_eval``, ``next_checkpoint`` and
     ``commit``. A recipe builds its agent and optimisers, calls :meth:`restore` when resuming,
-    :meth:`open_log`, then per update adds to ``progress["env_steps"]`` and calls
-    :meth:`evaluate_if_due` and :meth:`checkpoint_if_due`, and ends with :meth:`finish`.
+    :meth:`open_log`, then loops over :meth:`training`'s batches, adding to
+    ``progress["env_steps"]`` and calling :meth:`end_batch` after each update, and ends with
+    :meth:`finish` inside that ``with``.
 
     Args:
         out: the run folder. config: the recipe's config (:class:`RunConfig`).
@@ -216,6 +219,7 @@ class RunFolder:
                                          "next_checkpoint": config.checkpoint_every, "commit": source_commit(),
                                          "unstable_episodes": 0}
         self.log: RunLogger | None = None
+        self.bar: tqdm | None = None
         self._started = time.perf_counter()
 
     def restore(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> dict[str, Any]:
@@ -241,6 +245,28 @@ class RunFolder:
         self.log = RunLogger(self.out, backend, exp_name=exp_name)
         self.log.trim("env_steps", self.progress["env_steps"] if self.resume else -1)
         return self.log
+
+    @contextlib.contextmanager
+    def training(self, collector, *, desc: str, progress_bar: bool = True, closing: Iterable = (),
+                 batches: Iterable | None = None) -> Iterator[Iterable]:
+        """The frame of every recipe's loop: a progress bar of env steps (``desc``, hidden unless
+        ``progress_bar``; :meth:`end_batch` moves it), the wall clock started (:meth:`start_clock`),
+        and the batches to loop over: ``batches`` if given (the collector's, wrapped), else
+        ``collector``'s (none when ``collector`` is ``None``: nothing left to collect). On the way
+        out, however the loop ends, the bar is closed, the collector shut down (:func:`shut_down`)
+        and each of ``closing`` closed in order (an env the collector's shutdown closed already,
+        ``is_closed``, is left alone). Call :meth:`finish` inside, while the evaluation env is open."""
+        self.bar = tqdm(total=self.config.env_steps, initial=self.progress["env_steps"], unit="step", desc=desc,
+                        disable=not progress_bar, dynamic_ncols=True)
+        self.start_clock()
+        try:
+            yield batches if batches is not None else (collector if collector is not None else ())  # not `or`: RayCollector has no len()
+        finally:
+            self.bar.close()
+            shut_down(collector)
+            for thing in closing:
+                if not getattr(thing, "is_closed", False):
+                    thing.close()
 
     def start_clock(self) -> None:
         """Count wall time from now, on top of the time the run had taken before a resume."""
@@ -290,17 +316,22 @@ class RunFolder:
         self.log.row(row)
         self.log.scalars({f"eval/{k}": v for k, v in result.items()}, step=progress["env_steps"])
 
-    def end_batch(self, data, scalars: dict[str, float], env_steps: int, bar, evaluate: Callable[[], dict[str, float]],
-                  agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer], updated: bool = True) -> None:
-        """What every baseline recipe's loop does after a batch of ``env_steps`` env steps: count it
-        (:meth:`tick`), log ``scalars`` with the batch's own (:meth:`batch_scalars`), evaluate and
-        checkpoint when due, and move the progress bar, showing success and env steps/s."""
+    def end_batch(self, data, scalars: dict[str, float], env_steps: int, evaluate: Callable[[], dict[str, float]],
+                  agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer], updated: bool = True,
+                  extra_row: Callable[[], dict[str, float]] | None = None, postfix: dict[str, str] | None = None) -> None:
+        """What every recipe's loop does after a batch of ``env_steps`` env steps: count it
+        (:meth:`tick`), log ``scalars`` with the batch's own (:meth:`batch_scalars`), evaluate when
+        due (``extra_row`` as in :meth:`evaluate_if_due`), move :meth:`training`'s progress bar,
+        showing the last evaluation's success, the batch's training success (nan where no episode
+        ended), env steps/s and ``postfix``, and checkpoint when due."""
         self.tick(updated)
-        self.log.scalars({**scalars, **self.batch_scalars(data)}, step=self.progress["env_steps"])
-        self.evaluate_if_due(evaluate)
-        bar.update(env_steps)
-        bar.set_postfix(success=f"{self.progress['evaluations'][-1]['success_rate']:.2f}",
-                        steps_per_s=f"{self.env_steps_per_s():.0f}")
+        batch = self.batch_scalars(data)
+        self.log.scalars({**scalars, **batch}, step=self.progress["env_steps"])
+        self.evaluate_if_due(evaluate, extra_row)
+        self.bar.update(env_steps)
+        self.bar.set_postfix(success=f"{self.progress['evaluations'][-1]['success_rate']:.2f}",
+                             train_success=f"{batch.get('train/success_rate', float('nan')):.2f}",
+                             steps_per_s=f"{self.env_steps_per_s():.0f}", **(postfix or {}))
         self.checkpoint_if_due(agent, optimizers)
 
     def checkpoint(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> None:
