@@ -134,6 +134,26 @@ def test_a_recipe_refuses_settings_it_does_not_have(tmp_path, capsys):
         recipes.config_for("spirl", "slippery_push", skills="block", workers=2)  # SPiRL has skills, not workers
 
 
+@pytest.mark.parametrize("config, bad, message", [
+    (sac.SACRecipeConfig, {"tau": 0.0}, "bad SAC config"),
+    (sac.SACRecipeConfig, {"num_envs": 2, "frames_per_batch": 3}, r"frames_per_batch \(3\) must be a positive multiple of num_envs \(2\)"),
+    (sac.SACRecipeConfig, {"init_random_frames": -1}, "init_random_frames must be >= 0"),
+    (spirl.SPiRLConfig, {"buffer_size": 8, "batch_size": 16}, "bad SPiRL config"),
+    (spirl.SPiRLConfig, {"gamma": 1.5}, "bad SPiRL config"),
+])
+def test_sac_and_spirl_refuse_settings_out_of_range_naming_the_recipe(config, bad, message):
+    config()  # the defaults are valid
+    with pytest.raises(ValueError, match=message):
+        config(**bad)
+
+
+def test_spirl_keeps_its_own_sac_defaults():
+    """SPiRL's high level shares SAC's settings but acts per skill: its defaults are SPiRL's own."""
+    flat, skills = sac.SACRecipeConfig(), spirl.SPiRLConfig()
+    assert (skills.frames_per_batch, skills.buffer_size, skills.update_after, skills.alpha_init) == (8, 100_000, 5_000, 0.1)
+    assert (flat.frames_per_batch, flat.buffer_size, flat.update_after, flat.alpha_init) == (50, 1_000_000, 1_000, 1.0)
+
+
 def test_ppo_critic_loss_falls_on_a_dense_reward_task():
     torch.manual_seed(0)
     cfg = PPOConfig()

@@ -46,28 +46,24 @@ TRANSITION_KEYS = (keys.STATE, "action", ("next", keys.STATE), ("next", "reward"
 
 
 @dataclass
-class SACRecipeConfig(FlatConfig):
-    """Flat SAC: :class:`~reskill_rl.training.flat.FlatConfig` plus
+class SACSettings:
+    """What a SAC learner needs, shared by flat SAC (:class:`SACRecipeConfig`, per env step) and
+    SPiRL's high level (per skill); each sets its own defaults.
 
     Attributes:
-        frames_per_batch: env steps collected between two rounds of updates (over all envs).
-        utd_ratio: gradient updates per collected env step.
+        frames_per_batch: steps collected between two rounds of updates (over all envs, a
+            multiple of ``num_envs``). utd_ratio: gradient updates per collected step.
         batch_size: transitions per update. buffer_size: replay capacity in transitions.
-        init_random_frames: the first env steps take uniformly random actions (SpinningUp's
-            ``start_steps``). update_after: env steps before the first update.
-        gamma: discount per env step. tau: target networks' soft-update rate.
+        update_after: env steps before the first update.
+        gamma: discount per step. tau: target networks' soft-update rate.
         lr: Adam's learning rate (actor, critics, temperature). alpha_init: the starting temperature.
         hidden, activation: actor and Q MLPs.
     """
 
-    ALGO = "sac"
-    algo: str = "sac"
-    num_envs: int = 1
     frames_per_batch: int = 50
     utd_ratio: float = 1.0
     batch_size: int = 256
     buffer_size: int = 1_000_000
-    init_random_frames: int = 10_000
     update_after: int = 1_000
     gamma: float = 0.99
     tau: float = 0.005
@@ -76,14 +72,36 @@ class SACRecipeConfig(FlatConfig):
     hidden: list[int] = field(default_factory=lambda: [256, 256])
     activation: str = "relu"
 
+    def check_sac_settings(self, num_envs: int, what: str) -> None:
+        """Raise a ``ValueError`` naming ``what`` (the recipe) if a setting is out of range."""
+        if self.frames_per_batch < 1 or self.frames_per_batch % num_envs:
+            raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({num_envs})")
+        if not (self.utd_ratio > 0 and self.batch_size >= 1 and self.buffer_size >= self.batch_size and 0 < self.gamma <= 1
+                and 0 < self.tau <= 1 and self.lr > 0 and self.alpha_init > 0 and self.update_after >= 0):
+            raise ValueError(f"bad {what} config: utd_ratio, lr, alpha_init > 0; buffer_size >= batch_size >= 1; "
+                             f"gamma, tau in (0, 1]; update_after >= 0")
+
+
+@dataclass
+class SACRecipeConfig(SACSettings, FlatConfig):
+    """Flat SAC: :class:`~reskill_rl.training.flat.FlatConfig` and :class:`SACSettings` (steps are
+    env steps; SpinningUp's defaults) plus
+
+    Attributes:
+        init_random_frames: the first env steps take uniformly random actions (SpinningUp's
+            ``start_steps``).
+    """
+
+    ALGO = "sac"
+    algo: str = "sac"
+    num_envs: int = 1
+    init_random_frames: int = 10_000
+
     def __post_init__(self):
         super().__post_init__()
-        if self.frames_per_batch < 1 or self.frames_per_batch % self.num_envs:
-            raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({self.num_envs})")
-        if not (self.utd_ratio > 0 and self.batch_size >= 1 and self.buffer_size >= self.batch_size and 0 < self.gamma <= 1
-                and 0 < self.tau <= 1 and self.lr > 0 and self.alpha_init > 0 and self.init_random_frames >= 0 and self.update_after >= 0):
-            raise ValueError("bad SAC config: utd_ratio, lr, alpha_init > 0; buffer_size >= batch_size >= 1; gamma, tau in (0, 1]; "
-                             "init_random_frames, update_after >= 0")
+        self.check_sac_settings(self.num_envs, "SAC")
+        if self.init_random_frames < 0:
+            raise ValueError(f"init_random_frames must be >= 0, got {self.init_random_frames}")
 
 
 Config = SACRecipeConfig

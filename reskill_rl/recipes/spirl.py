@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +41,7 @@ from reskill_rl import keys
 from reskill_rl.agent.networks import StateMLP
 from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.modules import ConditionalRealNVP, SkillModel
-from reskill_rl.recipes.sac import REPLAY_BUFFER, make_optimizer, sac_update
+from reskill_rl.recipes.sac import REPLAY_BUFFER, SACSettings, make_optimizer, sac_update
 from reskill_rl.training.reskill import check_inputs, evaluate
 from reskill_rl.training.reskill_config import RecipeConfig
 from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
@@ -52,44 +52,30 @@ TRANSITION_KEYS = (keys.STATE, keys.HL_ACTION, ("next", keys.STATE), ("next", "r
 
 
 @dataclass
-class SPiRLConfig(RecipeConfig):
-    """SPiRL: :class:`~reskill_rl.training.reskill_config.RecipeConfig` plus
+class SPiRLConfig(SACSettings, RecipeConfig):
+    """SPiRL: :class:`~reskill_rl.training.reskill_config.RecipeConfig` and the high level's
+    :class:`~reskill_rl.recipes.sac.SACSettings`, whose steps are skills (``frames_per_batch``,
+    ``utd_ratio`` per skill, ``batch_size`` and ``buffer_size`` in skill transitions, 100k: every
+    skill of 1M env steps; ``gamma`` per skill; ``update_after`` still in env steps, while the
+    policy near the prior's scale collects), plus
 
     Attributes:
         skills: a shipped skill model or a ``skills.pt`` (``None``: the task family's default).
-        frames_per_batch: skills collected between two rounds of updates (a multiple of ``num_envs``).
-        utd_ratio: gradient updates per collected skill. batch_size, buffer_size: in skill
-            transitions (100k: every skill of 1M env steps; the saved buffer holds its full capacity).
-        update_after: env steps before the first update (the policy, near the prior's scale, collects).
-        gamma: discount per skill. tau: targets' soft-update rate. lr: Adam's (actor, critics, alpha).
-        alpha_init: the starting temperature. target_divergence: the KL alpha steers toward (nats).
-        hidden, activation: actor and Q MLPs.
+        target_divergence: the KL ``alpha`` steers toward (nats).
     """
 
     ALGO = "spirl"
     algo: str = "spirl"
     skills: str | None = None
     frames_per_batch: int = 8
-    utd_ratio: float = 1.0
-    batch_size: int = 256
     buffer_size: int = 100_000
     update_after: int = 5_000
-    gamma: float = 0.99
-    tau: float = 0.005
-    lr: float = 3e-4
     alpha_init: float = 0.1
     target_divergence: float = 5.0
-    hidden: list[int] = field(default_factory=lambda: [256, 256])
-    activation: str = "relu"
 
     def __post_init__(self):
         super().__post_init__()
-        if self.frames_per_batch < 1 or self.frames_per_batch % self.num_envs:
-            raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({self.num_envs})")
-        if not (self.utd_ratio > 0 and self.batch_size >= 1 and self.buffer_size >= self.batch_size and 0 < self.gamma <= 1
-                and 0 < self.tau <= 1 and self.lr > 0 and self.alpha_init > 0 and self.update_after >= 0):
-            raise ValueError("bad SPiRL config: utd_ratio, lr, alpha_init > 0; buffer_size >= batch_size >= 1; "
-                             "gamma, tau in (0, 1]; update_after >= 0")
+        self.check_sac_settings(self.num_envs, "SPiRL")
 
 
 Config = SPiRLConfig
