@@ -16,13 +16,12 @@ from dataclasses import dataclass
 import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from reskill_rl import keys
-from reskill_rl.agent.batches import finished_episodes
 from reskill_rl.envs.torchrl_env import make_env
 from reskill_rl.modules import StateNormalizer
 from reskill_rl.training.reskill_config import RecipeConfig
+from reskill_rl.training.runs import evaluate_episodes
 
 
 @dataclass
@@ -54,19 +53,8 @@ def fit_normalizer(normalizer: StateNormalizer, env: EnvBase, steps: int) -> Sta
     return normalizer.fit(rollout.get(keys.STATE))
 
 
-@torch.no_grad()
 def evaluate_flat(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed: int, episode_steps: int) -> dict[str, float]:
     """The deterministic policy (the distribution's mode) on ``episodes`` episodes of
-    ``episode_steps`` steps, the env seeded ``seed`` (then ``seed + k * num_envs`` per round):
-    success rate (``is_success`` at the episode's last step) and mean episode return."""
-    successes, returns = [], []
-    n = env.batch_size.numel()
-    for r in range(math.ceil(episodes / n)):
-        env.set_seed(seed + r * n)
-        with set_exploration_type(ExplorationType.DETERMINISTIC):
-            rollout = env.rollout(episode_steps, policy, break_when_any_done=False)
-        ended = finished_episodes(rollout)
-        successes.append(ended["success"].float())
-        returns.append(ended["episode_return"])
-    success, ret = torch.cat(successes)[:episodes], torch.cat(returns)[:episodes]
-    return {"success_rate": float(success.mean()), "episode_return": float(ret.mean())}
+    ``episode_steps`` steps, episode ``i`` seeded ``seed + i``: success rate and mean episode
+    return (:func:`~reskill_rl.training.runs.evaluate_episodes`)."""
+    return evaluate_episodes(env, policy, episodes, seed, episode_steps)

@@ -29,11 +29,10 @@ from typing import Any
 import torch
 from torch import nn
 from torchrl.collectors import Collector, MultiAsyncCollector, MultiSyncCollector
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import ValueOperator
 
 from reskill_rl import keys
-from reskill_rl.agent.batches import finished_episodes, high_level_batch, low_level_batch, valid_steps
+from reskill_rl.agent.batches import high_level_batch, low_level_batch, valid_steps
 from reskill_rl.agent.gate import ResidualGate
 from reskill_rl.agent.networks import (
     RESIDUAL_IN_KEYS,
@@ -51,7 +50,7 @@ from reskill_rl.shipped import resolve_skills
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.reskill_config import PPOConfig, ReSkillConfig
 from reskill_rl.training.runs import (CHECKPOINT, CONFIG, EVAL_SEED_OFFSET, RunFolder, check_task_overrides, eval_batch_size,
-                                     local_worker_failures, read_checkpoint)
+                                     evaluate_episodes, local_worker_failures, read_checkpoint)
 
 __all__ = ["CHECKPOINT", "CONFIG", "Agent", "check_inputs", "evaluate", "load_agent", "make_collector", "make_skill_env",
            "read_checkpoint", "record_episode", "train_reskill"]
@@ -169,23 +168,11 @@ def _worker_env(config: ReSkillConfig, skill_model: SkillModel, seed: int) -> Sk
 
 
 # -- evaluation -----------------------------------------------------------------------------------
-@torch.no_grad()
 def evaluate(env: SkillEnv, policy: ReSkillPolicy, episodes: int, seed: int) -> dict[str, float]:
     """Deterministic policy (``g`` and the residual at their means, the gate as it is now) on
     ``episodes`` episodes seeded ``seed + i``: success rate (``is_success`` at the episode's
-    last step) and mean episode return."""
-    successes, returns = [], []
-    skills_per_episode = math.ceil(env.episode_steps / env.horizon)
-    rounds = math.ceil(episodes / env.num_envs)
-    for r in range(rounds):
-        env.set_seed(seed + r * env.num_envs)
-        with set_exploration_type(ExplorationType.DETERMINISTIC):
-            rollout = env.rollout(skills_per_episode, policy, break_when_any_done=False)
-        ended = finished_episodes(rollout)
-        successes.append(ended["success"].float())
-        returns.append(ended["episode_return"])
-    success, ret = torch.cat(successes)[:episodes], torch.cat(returns)[:episodes]
-    return {"success_rate": float(success.mean()), "episode_return": float(ret.mean())}
+    last step) and mean episode return (:func:`~reskill_rl.training.runs.evaluate_episodes`)."""
+    return evaluate_episodes(env, policy, episodes, seed, math.ceil(env.episode_steps / env.horizon))
 
 
 @torch.no_grad()

@@ -27,6 +27,8 @@ from typing import Any, Protocol
 
 import torch
 from torch import nn
+from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
 from reskill_rl import keys
@@ -86,6 +88,25 @@ def shut_down(collector) -> None:
         if not failing:
             raise
         warnings.warn(f"the collector's shutdown failed too, after the error below: {error}", RuntimeWarning, stacklevel=2)
+
+
+@torch.no_grad()
+def evaluate_episodes(env: EnvBase, policy: Callable, episodes: int, seed: int, steps: int) -> dict[str, float]:
+    """The deterministic policy (each distribution's mode) on ``episodes`` episodes of ``steps``
+    env calls (env steps for a task env, skills for a skill env), ``n = env.batch_size.numel()``
+    at a time, round ``k`` seeded ``seed + k * n`` (episode ``i`` is seeded ``seed + i``): success
+    rate (``is_success`` at each episode's last step) and mean episode return."""
+    successes, returns = [], []
+    n = env.batch_size.numel()
+    for r in range(math.ceil(episodes / n)):
+        env.set_seed(seed + r * n)
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            rollout = env.rollout(steps, policy, break_when_any_done=False)
+        ended = finished_episodes(rollout)
+        successes.append(ended["success"].float())
+        returns.append(ended["episode_return"])
+    success, ret = torch.cat(successes)[:episodes], torch.cat(returns)[:episodes]
+    return {"success_rate": float(success.mean()), "episode_return": float(ret.mean())}
 
 
 def eval_batch_size(episodes: int, num_envs: int) -> int:
