@@ -178,14 +178,7 @@ class ReSkillConfig:
         Nested sections merge key by key, e.g. ``overrides={"hl": {"lr": 1e-4}}`` changes only
         the high-level learning rate.
         """
-        if task not in TASK_IDS:
-            raise ValueError(f"unknown task {task!r}; tasks: {', '.join(TASK_IDS)}")
-        values: dict[str, Any] = {}
-        for path in (RECIPES_DIR / f"{task}.yaml", *overlays):
-            _merge(values, read_yaml(path))
-        _merge(values, overrides)
-        values["task"] = task
-        return cls.from_dict(values, source=f"the {task} recipe")
+        return cls.from_dict(composed(task, RECIPES_DIR / f"{task}.yaml", overlays, overrides), source=f"the {task} recipe")
 
 
 def residual_ppo() -> PPOConfig:
@@ -252,14 +245,21 @@ class RecipeConfig:
     def for_task(cls, task: str, overlays: tuple[str | Path, ...] = (), **overrides: Any):
         """The recipe's shipped yaml (``reskill_rl/recipes/<algo>.yaml``, the same for every task),
         then each yaml of ``overlays``, then ``overrides`` (nested sections merge key by key)."""
-        if task not in TASK_IDS:
-            raise ValueError(f"unknown task {task!r}; tasks: {', '.join(TASK_IDS)}")
-        values: dict[str, Any] = {}
-        for path in (RECIPES_DIR / f"{cls.ALGO}.yaml", *overlays):
-            _merge(values, read_yaml(path))
-        _merge(values, overrides)
-        values["task"] = task
-        return cls.from_dict(values, source=f"the {cls.ALGO} recipe")
+        return cls.from_dict(composed(task, RECIPES_DIR / f"{cls.ALGO}.yaml", overlays, overrides), source=f"the {cls.ALGO} recipe")
+
+
+def composed(task: str, recipe: Path, overlays: tuple[str | Path, ...], overrides: dict[str, Any]) -> dict[str, Any]:
+    """A config's values for ``task``: the yaml ``recipe``, then each yaml of ``overlays``, then
+    ``overrides``, nested sections merged key by key; ``task`` set last. An unknown task is a
+    ``ValueError`` naming the known ones."""
+    if task not in TASK_IDS:
+        raise ValueError(f"unknown task {task!r}; tasks: {', '.join(TASK_IDS)}")
+    values: dict[str, Any] = {}
+    for path in (recipe, *overlays):
+        _merge(values, read_yaml(path))
+    _merge(values, overrides)
+    values["task"] = task
+    return values
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
