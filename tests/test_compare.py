@@ -4,7 +4,6 @@ import json
 from pathlib import Path
 
 import pytest
-from matplotlib.figure import Figure
 
 from reskill_rl import recipes
 from reskill_rl.analysis.compare import collect_runs
@@ -36,22 +35,13 @@ def root(tmp_path: Path) -> Path:
     return tmp_path
 
 
-def test_compare_draws_a_panel_per_task_and_writes_the_table(root, tmp_path, monkeypatch, capsys):
-    seen = {}
-    savefig = Figure.savefig
-
-    def spy(fig, *args, **kwargs):
-        seen["titles"] = [ax.get_title() for ax in fig.axes]
-        seen["lines"] = [{line.get_label(): line for line in ax.get_lines()} for ax in fig.axes]
-        return savefig(fig, *args, **kwargs)
-
-    monkeypatch.setattr(Figure, "savefig", spy)
+def test_compare_draws_a_panel_per_task_and_writes_the_table(root, tmp_path, saved_figure, capsys):
     png = tmp_path / "out" / "figure5.png"
     # a task folder and a single run folder
     assert main(["compare", str(root / "tc"), str(root / "sp" / "seed0"), "--out", str(png)]) == 0
     assert png.is_file() and png.stat().st_size > 1000
-    assert seen["titles"] == ["slippery push", "table cleanup"]  # the results figure's task order
-    push, cleanup = seen["lines"]
+    assert saved_figure["titles"] == ["slippery push", "table cleanup"]  # the results figure's task order
+    push, cleanup = saved_figure["lines"]
     assert set(cleanup) == {"ppo (2 seeds)", "reskill (2 seeds)", "untrained policy"}
     assert cleanup["ppo (2 seeds)"].get_xdata()[-1] == 60_000  # the steps both seeds reached
     assert list(cleanup["reskill (2 seeds)"].get_ydata()) == pytest.approx([0.0, 0.15, 0.3, 0.45, 0.6, 0.75])

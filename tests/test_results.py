@@ -3,7 +3,6 @@
 from pathlib import Path
 
 import pytest
-from matplotlib.figure import Figure
 
 from reskill_rl.analysis.results import find_runs, format_steps, format_table, measure_scripted, plot_results, run_table
 
@@ -82,21 +81,12 @@ def test_format_steps():
     assert [format_steps(s) for s in (0, 840, 420_000, 1_200_000, 2_000_000)] == ["0", "840", "420k", "1.2M", "2M"]
 
 
-def test_plot_results(root: Path, tmp_path: Path, monkeypatch):
-    seen = {}
-    savefig = Figure.savefig
-
-    def spy(fig, *args, **kwargs):
-        seen["titles"] = [ax.get_title() for ax in fig.axes]
-        seen["lines"] = [{line.get_label(): line for line in ax.get_lines()} for ax in fig.axes]
-        return savefig(fig, *args, **kwargs)
-
-    monkeypatch.setattr(Figure, "savefig", spy)
+def test_plot_results(root: Path, tmp_path: Path, saved_figure: dict):
     scripted = {"slippery_push": {"push": 0.3, "pick_place": 0.6}}
     png = plot_results(root, tmp_path / "out" / "results.png", scripted)
     assert png.is_file() and png.stat().st_size > 1000
-    assert seen["titles"] == ["slippery push", "complex hook"]
-    push, hook = seen["lines"]
+    assert saved_figure["titles"] == ["slippery push", "complex hook"]
+    push, hook = saved_figure["lines"]
     assert set(push) == {"block (3 seeds)", "block_ref (1 seed)", "untrained policy", "scripted pick_place"}
     assert set(hook) == {"hook (2 seeds)", "untrained policy"}
     assert push["block (3 seeds)"].get_xdata()[-1] == 1_000_000  # truncated to the shortest seed
