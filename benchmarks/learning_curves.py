@@ -4,14 +4,18 @@
         --env-steps 1000000 --parallel 2
     python benchmarks/plot_results.py          # the curves and the table, from the same folders
 
-A setting is ``SKILLS[+OVERLAY...]``: a shipped skill model's name (``block``, ``block_ref``,
-``hook``) passed as ``--skills``, then yaml overlays of ``reskill_rl/recipes/`` (e.g.
+A setting is ``SKILLS[+OVERLAY...]`` or ``ALGO[+OVERLAY...]``: a shipped skill model's name
+(``block``, ``block_ref``, ``hook``) passed to ReSkill as ``--skills``, or an algorithm of
+``reskill train --algo`` (``spirl``, ``ppo``, ``reskill_no_residual``, ...: a baseline of Figure 5,
+with its recipe's default skills), then yaml overlays of ``reskill_rl/recipes/`` (e.g.
 ``block+correlated_residual`` adds ``--config reskill_rl/recipes/correlated_residual.yaml``), so a
-run differs from its task's recipe in exactly the setting it is filed under.
+run differs from its recipe in exactly the setting it is filed under:
+
+    python benchmarks/learning_curves.py slippery_push/spirl:0,1,2 slippery_push/reskill_no_residual:0
 
 Every run is a separate ``reskill train`` process (``--parallel`` at a time, one torch thread
-and one collector process each: ``--workers 1``, since the runs already share the cores; a run
-started with another worker count keeps its own on resume). A run whose ``summary.json`` already has the budget is skipped and one with a checkpoint
+and, for the ReSkill recipes, one collector process each: ``--workers 1``, since the runs already
+share the cores; a run started with another worker count keeps its own on resume). A run whose ``summary.json`` already has the budget is skipped and one with a checkpoint
 is resumed with the new budget, so a killed sweep continues where it stopped and a finished one
 can be extended (``--env-steps 2000000``). Each run's log is ``<run folder>.log``.
 """
@@ -19,6 +23,7 @@ can be extended (``--env-steps 2000000``). Each run's log is ``<run folder>.log`
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import subprocess
@@ -26,13 +31,19 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from reskill_rl.recipes import ALGOS, recipe
 from reskill_rl.training.reskill_config import RECIPES_DIR, TASK_IDS
 
 
 def setting_arguments(setting: str) -> list[str]:
-    """``reskill train`` arguments of a setting name ``SKILLS[+OVERLAY...]``."""
-    skills, *overlays = setting.split("+")
-    arguments = ["--skills", skills]
+    """``reskill train`` arguments of a setting name ``SKILLS[+OVERLAY...]`` or ``ALGO[+OVERLAY...]``,
+    ``--workers 1`` included where the recipe has collector workers."""
+    first, *overlays = setting.split("+")
+    if first in ALGOS:
+        has_workers = "workers" in {f.name for f in dataclasses.fields(recipe(first).Config)}
+        arguments = ["--algo", first, *(["--workers", "1"] if has_workers else [])]
+    else:
+        arguments = ["--skills", first, "--workers", "1"]
     for name in overlays:
         path = RECIPES_DIR / f"{name}.yaml"
         if not path.is_file():
@@ -49,8 +60,7 @@ def run(task: str, setting: str, seed: int, env_steps: int, root: Path) -> dict:
         if (folder / "checkpoint.pt").is_file():
             command = ["--resume", str(folder)]
         else:
-            command = ["--task", task, "--seed", str(seed), "--out", str(folder), "--workers", "1",
-                       *setting_arguments(setting)]
+            command = ["--task", task, "--seed", str(seed), "--out", str(folder), *setting_arguments(setting)]
         folder.parent.mkdir(parents=True, exist_ok=True)
         with open(f"{folder}.log", "a") as log:
             subprocess.run([sys.executable, "-m", "reskill_rl.cli", "train", *command, "--env-steps", str(env_steps)],

@@ -103,3 +103,21 @@ def test_missing_root_is_named(tmp_path: Path):
 def test_measure_scripted_rejects_unknown_tasks():
     with pytest.raises(ValueError, match="unknown tasks"):
         measure_scripted(["no_such_task"], episodes=1)
+
+
+def test_a_learning_curve_setting_names_skills_or_an_algorithm():
+    """``benchmarks/learning_curves.py`` files ReSkill runs under their skills and baselines under
+    their algorithm; only the recipes with collector workers get ``--workers 1``."""
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "benchmarks" / "learning_curves.py"
+    spec = importlib.util.spec_from_file_location("learning_curves", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.setting_arguments("block_ref")[:4] == ["--skills", "block_ref", "--workers", "1"]
+    assert script.setting_arguments("reskill_no_residual") == ["--algo", "reskill_no_residual", "--workers", "1"]
+    assert script.setting_arguments("spirl") == ["--algo", "spirl"]
+    overlay = script.setting_arguments("block+hl_entropy")
+    assert overlay[-2] == "--config" and Path(overlay[-1]).name == "hl_entropy.yaml"
+    with pytest.raises(SystemExit, match="no overlay"):
+        script.setting_arguments("ppo+no_such_overlay")
