@@ -138,6 +138,7 @@ def test_the_inner_step_matches_the_torch_modules_run_step_by_step(block_skills)
 
     from reskill_rl.agent.skill_env import flat_state
 
+    torch.manual_seed(3)  # the residual's initial weights, so every run compares the same trajectories
     residual = residual_policy(block_skills, center=0.0)  # w = 0.95: the residual moves the arm
     env = SkillEnv(PUSH, block_skills, residual, num_envs=2, seed=5)
     td = env.reset()
