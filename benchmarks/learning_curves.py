@@ -17,7 +17,9 @@ Every run is a separate ``reskill train`` process (``--parallel`` at a time, one
 and, for the ReSkill recipes, one collector process each: ``--workers 1``, since the runs already
 share the cores; a run started with another worker count keeps its own on resume). A run whose ``summary.json`` already has the budget is skipped and one with a checkpoint
 is resumed with the new budget, so a killed sweep continues where it stopped and a finished one
-can be extended (``--env-steps 2000000``). Each run's log is ``<run folder>.log``.
+can be extended (``--env-steps 2000000``). Each run's log is ``<run folder>.log``. The replay
+buffer of a SAC, SPiRL or HAC run is not in git: from another checkout, its resume is refused unless
+``--missing-replay-buffer empty`` (the run goes on with an empty buffer; its summary records where).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from reskill_rl.recipes import ALGOS, recipe
+from reskill_rl.recipes import ALGOS, keeps_replay_buffer, recipe
 from reskill_rl.training.reskill_config import RECIPES_DIR, TASK_IDS
 
 
@@ -52,13 +54,17 @@ def setting_arguments(setting: str) -> list[str]:
     return arguments
 
 
-def run(task: str, setting: str, seed: int, env_steps: int, root: Path) -> dict:
-    """Train (or resume, or skip) one run; returns its summary."""
+def run(task: str, setting: str, seed: int, env_steps: int, root: Path, missing_replay_buffer: str = "refuse") -> dict:
+    """Train (or resume, or skip) one run; returns its summary. ``missing_replay_buffer`` is passed to
+    the resume of an off-policy algorithm's run (``reskill train --missing-replay-buffer``)."""
     folder = root / task / setting / f"seed{seed}"
     summary = folder / "summary.json"
     if not summary.is_file() or json.loads(summary.read_text())["env_steps"] < env_steps:
         if (folder / "checkpoint.pt").is_file():
             command = ["--resume", str(folder)]
+            algo = setting.split("+")[0]
+            if algo in ALGOS and keeps_replay_buffer(algo):
+                command += ["--missing-replay-buffer", missing_replay_buffer]
         else:
             command = ["--task", task, "--seed", str(seed), "--out", str(folder), *setting_arguments(setting)]
         folder.parent.mkdir(parents=True, exist_ok=True)
@@ -87,10 +93,13 @@ def main() -> None:
     parser.add_argument("--env-steps", type=int, default=1_000_000)
     parser.add_argument("--parallel", type=int, default=2)
     parser.add_argument("--root", type=Path, default=Path("benchmarks/results"))
+    parser.add_argument("--missing-replay-buffer", choices=("refuse", "empty"), default="refuse",
+                        help="resuming sac, spirl or hac without the replay buffer (git-ignored): refuse, or go on "
+                             "with an empty one, recorded in summary.json")
     args = parser.parse_args()
     jobs = [job for spec in args.runs for job in parse_job(spec)]
     with ThreadPoolExecutor(args.parallel) as pool:
-        summaries = list(pool.map(lambda job: run(*job, args.env_steps, args.root), jobs))
+        summaries = list(pool.map(lambda job: run(*job, args.env_steps, args.root, args.missing_replay_buffer), jobs))
     for (task, setting, seed), summary in zip(jobs, summaries):
         print(f"{task}/{setting} seed {seed}: final success {summary['final_success_rate']:.2f}, best "
               f"{summary['best_success_rate']:.2f}, {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min")

@@ -7,6 +7,8 @@
 #   bash recipes/reproduce_figure5.sh                          # everything below
 #   TASKS=slippery_push ALGOS="ppo sac" SEEDS=0 bash recipes/reproduce_figure5.sh
 #   DRY_RUN=1 bash recipes/reproduce_figure5.sh                # list the runs, run nothing
+#   MISSING_REPLAY_BUFFER=empty bash recipes/reproduce_figure5.sh  # resume off-policy runs moved without
+#                                                              # their replay buffers (recorded in summary.json)
 #
 # Budgets (env steps): the skill-based methods and PPO at 1M, SAC and HAC at 300k (one gradient
 # step per env step makes SAC the slowest per env step on CPU; HAC makes 0.8, at two levels); the
@@ -42,6 +44,9 @@ for task in $TASKS; do
       fi
       if [[ -f $out/config.json ]]; then
         cmd="$RESKILL train --resume $out --env-steps $steps"
+        if [[ $algo == sac || $algo == spirl || $algo == hac ]]; then
+          cmd="$cmd --missing-replay-buffer ${MISSING_REPLAY_BUFFER:-refuse}"
+        fi
       else
         cmd="$RESKILL train --algo $algo --task $task --seed $seed --env-steps $steps --out $out"
       fi

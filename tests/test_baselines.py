@@ -1,6 +1,8 @@
 """The baseline recipes (reskill train --algo): flat PPO and SAC, the ReSkill ablations."""
 
+import io
 import json
+import shutil
 
 import pytest
 import torch
@@ -124,6 +126,42 @@ def test_a_baseline_run_has_no_dead_ends(tmp_path, capsys, algo):
         steps = [int(line.split(",")[0]) for line in path.read_text().splitlines()]
         assert steps == sorted(set(steps)), path
     assert json.loads((run / "summary.json").read_text())["unstable_episodes"] == 0
+
+
+@pytest.mark.parametrize("algo", ["sac", "spirl", "hac"])
+def test_an_off_policy_resume_without_its_replay_buffer_is_refused_or_goes_on_empty(tmp_path, capsys, algo):
+    """The replay buffer is git-ignored, so a checkout elsewhere has none: the resume is refused,
+    naming it, with nothing changed; ``--missing-replay-buffer empty`` goes on, warned, the restart
+    recorded in the summary, and updates wait ``update_after`` env steps for the buffer to refill."""
+    run = tmp_path / "run"
+    assert main(["train", "--algo", algo, "--task", "slippery_push", "--out", str(run), "--config", overlay(tmp_path, algo)]) == 0
+    assert (run / "replay_buffer").is_dir()
+    shutil.rmtree(run / "replay_buffer")
+    before = (run / "checkpoint.pt").read_bytes()
+    capsys.readouterr()
+    assert main(["train", "--resume", str(run), "--env-steps", "600"]) == 2
+    error = capsys.readouterr().err
+    assert "replay_buffer" in error and "is missing" in error and "--missing-replay-buffer empty" in error
+    assert (run / "checkpoint.pt").read_bytes() == before and rows(run) == [0, 200, 400]
+    with pytest.warns(UserWarning, match="resuming at 400 env steps with empty buffers"):
+        assert main(["train", "--resume", str(run), "--env-steps", "600", "--missing-replay-buffer", "empty"]) == 0
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["env_steps"] == 600 and summary["replay_buffer_restarts"] == [400] and rows(run) == [0, 200, 400, 600]
+    assert (run / "replay_buffer").is_dir()  # saved again with the new checkpoint
+    if algo == "sac":  # 20-step batches after 400: updates wait for 100 env steps, i.e. start at 500
+        progress = torch.load(run / "checkpoint.pt", weights_only=True)["progress"]
+        updates_before = torch.load(io.BytesIO(before), weights_only=True)["progress"]["updates"]
+        assert progress["updates"] - updates_before == len(range(500, 601, 20))
+
+
+def test_missing_replay_buffer_is_only_for_resuming_an_off_policy_run(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["train", "--algo", "ppo", "--task", "slippery_push", "--out", str(run), "--config", overlay(tmp_path, "ppo"),
+                 "--missing-replay-buffer", "empty"]) == 2
+    assert "is for --resume DIR" in capsys.readouterr().err and not run.exists()
+    assert main(["train", "--algo", "ppo", "--task", "slippery_push", "--out", str(run), "--config", overlay(tmp_path, "ppo")]) == 0
+    assert main(["train", "--resume", str(run), "--env-steps", "600", "--missing-replay-buffer", "empty"]) == 2
+    assert "ppo keeps no replay buffer" in capsys.readouterr().err and rows(run) == [0, 200, 400]
 
 
 def test_a_recipe_refuses_settings_it_does_not_have(tmp_path, capsys):

@@ -30,6 +30,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
                        "e.g. reskill_rl/recipes/reference.yaml for the reference code's PPO")
     train.add_argument("--no-residual", action="store_true", help='the "ReSkill, no residual" ablation')
     train.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
+    train.add_argument("--missing-replay-buffer", choices=("refuse", "empty"), default="refuse",
+                       help="with --resume of sac, spirl or hac: what to do when DIR's replay buffer (not in git) is "
+                            "missing; empty: go on with an empty one, recorded in summary.json (default refuse)")
     train.add_argument("--logger", choices=("csv", "wandb"), default="csv", help="wandb runs offline")
     train.set_defaults(run=run)
 
@@ -46,6 +49,8 @@ def run(args: argparse.Namespace) -> int:
 
         check_address(args.address)
         os.environ["RAY_ADDRESS"] = args.address  # read by reskill_rl.ray_backend.connect
+    if args.missing_replay_buffer != "refuse" and not args.resume:
+        raise ValueError("--missing-replay-buffer is for --resume DIR: a new run starts with an empty buffer anyway")
     if args.resume:
         config, out = recipes.config_from_run(args.resume, args.env_steps), args.resume
     else:
@@ -53,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError("give --task and --out (or --resume DIR)")
         config, out = config_from_args(args), args.out
     torch.set_num_threads(1)  # small MLPs: one thread is faster, and two spin against the env workers
-    summary = recipes.train(config, out, resume=bool(args.resume), logger=args.logger)
+    summary = recipes.train(config, out, resume=bool(args.resume), logger=args.logger,
+                            missing_replay_buffer=args.missing_replay_buffer)
     print(f"{config.task}: success {summary['final_success_rate']:.2f} (best {summary['best_success_rate']:.2f}) "
           f"after {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min")
     print(f"run folder: {out} (metrics.csv, summary.json, checkpoint.pt)")

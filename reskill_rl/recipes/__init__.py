@@ -12,6 +12,7 @@ folder, evaluation schedule, checkpoints, resume, summary) is :mod:`reskill_rl.t
 from __future__ import annotations
 
 import importlib
+import inspect
 import json
 from pathlib import Path
 from types import ModuleType
@@ -74,9 +75,25 @@ def config_from_run(run_dir: str | Path, env_steps: int | None = None):
     return recipe(algo_of(values)).Config.from_dict(values, source=str(path))
 
 
-def train(config, out: str | Path, *, resume: bool = False, logger: str = "csv", progress_bar: bool = True) -> dict[str, Any]:
-    """Train ``config``'s algorithm into the run folder ``out``; returns its summary."""
-    return recipe(algo_of(config.to_dict())).train(config, out, resume=resume, logger=logger, progress_bar=progress_bar)
+def train(config, out: str | Path, *, resume: bool = False, logger: str = "csv", progress_bar: bool = True,
+          missing_replay_buffer: str = "refuse") -> dict[str, Any]:
+    """Train ``config``'s algorithm into the run folder ``out``; returns its summary.
+    ``missing_replay_buffer`` (``"refuse"`` or ``"empty"``, :class:`~reskill_rl.training.runs.RunFolder`)
+    is for the off-policy recipes, whose ``train`` takes it; ``ValueError`` for the others."""
+    algo = algo_of(config.to_dict())
+    options = {}
+    if missing_replay_buffer != "refuse":
+        if not keeps_replay_buffer(algo):
+            off_policy = ", ".join(name for name in ALGOS if keeps_replay_buffer(name))
+            raise ValueError(f"{algo} keeps no replay buffer: missing_replay_buffer is for {off_policy}")
+        options["missing_replay_buffer"] = missing_replay_buffer
+    return recipe(algo).train(config, out, resume=resume, logger=logger, progress_bar=progress_bar, **options)
+
+
+def keeps_replay_buffer(algo: str) -> bool:
+    """Whether ``algo``'s recipe is off-policy: its run folder holds a replay buffer, and its
+    ``train`` takes ``missing_replay_buffer``."""
+    return "missing_replay_buffer" in inspect.signature(recipe(algo).train).parameters
 
 
 def recipe_main(algo: str) -> int:

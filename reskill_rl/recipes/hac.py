@@ -56,7 +56,6 @@ from reskill_rl.agent.networks import StateMLP
 from reskill_rl.envs.fetch_base import FetchTaskEnv
 from reskill_rl.envs.registration import env_class
 from reskill_rl.modules import StateNormalizer
-from reskill_rl.recipes.sac import REPLAY_BUFFER  # the levels' buffers go in its low/ and high/
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
 from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
 
@@ -254,23 +253,18 @@ def store_episodes(episodes: list[TensorDictBase], buffers: dict[str, TensorDict
 
 
 def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
-          progress_bar: bool = True) -> dict[str, Any]:
+          progress_bar: bool = True, missing_replay_buffer: str = "refuse") -> dict[str, Any]:
     """Train HAC per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
-    ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger)
-    ``env_steps``; the episodes unfinished at the checkpoint are dropped (the resumed envs start new ones)."""
+    ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer/{low,high}`` up to the (possibly
+    larger) ``env_steps``; the episodes unfinished at the checkpoint are dropped (the resumed envs start new
+    ones); ``missing_replay_buffer="empty"`` lets it go on without the buffers (:class:`RunFolder`)."""
     if not issubclass(env_class(config.env_id), FetchTaskEnv):  # these checks before the run folder is written
         raise ValueError(f"HAC needs a task whose goal is an object's position (achieved_goal), a Fetch task; {config.task} has none")
     if len(config.subgoal_centre) != GOAL_DIM:
         raise ValueError(f"the subgoal box must be {GOAL_DIM}-d, a position like every task's goal; got {config.subgoal_centre}")
     buffers = {level: TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
                for level in LEVELS}
-
-    def save_buffers(folder: Path) -> None:
-        (folder / REPLAY_BUFFER).mkdir(exist_ok=True)
-        for level, buffer in buffers.items():
-            buffer.dumps(folder / REPLAY_BUFFER / level)
-
-    run = RunFolder(out, config, resume, what="HAC", on_checkpoint=save_buffers)
+    run = RunFolder(out, config, resume, what="HAC", replay_buffers=buffers, missing_replay_buffer=missing_replay_buffer)
     resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
     torch.manual_seed(config.seed)
     env = make_flat_env(config, run.episode_seed, config.num_envs)
@@ -281,8 +275,6 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
     optimizers = {level: getattr(agent, level).make_optimizer(config.lr) for level in LEVELS}
     if resume:
         run.restore(agent, optimizers)
-        for level, buffer in buffers.items():
-            buffer.loads(run.out / REPLAY_BUFFER / level)
     targets = {level: SoftUpdate(loss, tau=config.tau) for level, loss in losses.items()}
     task_goal = TaskGoalTest(config.env_id, config.env)
 
@@ -309,7 +301,7 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
             progress["env_steps"] += data.numel()  # data: [num_envs, T]
             episodes, carry = complete_episodes(data, carry)
             scalars = store_episodes(episodes, buffers, agent.box, config, reached_subgoal, task_goal)
-            updated = progress["env_steps"] >= config.update_after and all(len(b) >= config.batch_size for b in buffers.values())
+            updated = run.replay_ready(config.update_after) and all(len(b) >= config.batch_size for b in buffers.values())
             if updated:
                 scalars.update(update_levels(losses, optimizers, targets, buffers, config.updates_per_batch))
             run.end_batch(data, scalars, data.numel(), run_evaluation, agent, optimizers, updated)

@@ -38,7 +38,6 @@ from reskill_rl.modules import StateNormalizer
 from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
 from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
 
-REPLAY_BUFFER = "replay_buffer"
 """The run folder's sub-folder holding the replay buffer at the last checkpoint."""
 
 TRANSITION_KEYS = (keys.STATE, "action", ("next", keys.STATE), ("next", "reward"), ("next", "done"), ("next", "terminated"))
@@ -162,11 +161,12 @@ def make_optimizer(loss: SACLoss, lr: float) -> torch.optim.Adam:
 
 
 def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
-          progress_bar: bool = True) -> dict[str, Any]:
+          progress_bar: bool = True, missing_replay_buffer: str = "refuse") -> dict[str, Any]:
     """Train flat SAC per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
-    ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger) ``env_steps``."""
+    ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger)
+    ``env_steps``; ``missing_replay_buffer="empty"`` lets it go on without the buffer (:class:`RunFolder`)."""
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
-    run = RunFolder(out, config, resume, what="SAC", on_checkpoint=lambda folder: buffer.dumps(folder / REPLAY_BUFFER))
+    run = RunFolder(out, config, resume, what="SAC", replay_buffers={"": buffer}, missing_replay_buffer=missing_replay_buffer)
     resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
     torch.manual_seed(config.seed)
     env = make_flat_env(config, run.episode_seed, config.num_envs)
@@ -178,7 +178,6 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
     optimizers = {"sac": make_optimizer(loss, config.lr)}
     if resume:
         run.restore(agent, optimizers)
-        buffer.loads(run.out / REPLAY_BUFFER)
     target = SoftUpdate(loss, tau=config.tau)
     progress = run.progress
     eval_seed = config.seed + EVAL_SEED_OFFSET
@@ -199,7 +198,7 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
             progress["env_steps"] += data.numel()  # data: [num_envs, T]
             buffer.extend(data.select(*TRANSITION_KEYS).reshape(-1))
             scalars: dict[str, float] = {}
-            updated = progress["env_steps"] >= config.update_after
+            updated = run.replay_ready(config.update_after)
             if updated:
                 updates = max(1, round(config.utd_ratio * data.numel()))
                 scalars.update({f"sac/{k}": v for k, v in sac_update(loss, optimizers["sac"], target, buffer, updates).items()})

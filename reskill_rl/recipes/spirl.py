@@ -41,7 +41,7 @@ from reskill_rl import keys
 from reskill_rl.agent.networks import StateMLP
 from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.modules import ConditionalRealNVP, SkillModel
-from reskill_rl.recipes.sac import REPLAY_BUFFER, SACSettings, make_optimizer, sac_update
+from reskill_rl.recipes.sac import SACSettings, make_optimizer, sac_update
 from reskill_rl.training.reskill import check_inputs, evaluate
 from reskill_rl.training.reskill_config import RecipeConfig
 from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
@@ -127,19 +127,19 @@ class SPiRLAgent(nn.Module):
 
 
 def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
-          progress_bar: bool = True) -> dict[str, Any]:
+          progress_bar: bool = True, missing_replay_buffer: str = "refuse") -> dict[str, Any]:
     """Train SPiRL per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
-    ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger) ``env_steps``."""
+    ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger)
+    ``env_steps``; ``missing_replay_buffer="empty"`` lets it go on without the buffer (:class:`RunFolder`)."""
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
     torch.manual_seed(config.seed)  # before the skill model is built: the random stream of a run is as it was
     skill_model = check_inputs(config)  # the skills and the task overrides, before anything is written
-    run = RunFolder(out, config, resume, what="SPiRL", on_checkpoint=lambda folder: buffer.dumps(folder / REPLAY_BUFFER))
+    run = RunFolder(out, config, resume, what="SPiRL", replay_buffers={"": buffer}, missing_replay_buffer=missing_replay_buffer)
     resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
     agent = SPiRLAgent(skill_model, config)
     optimizers = {"sac": make_optimizer(agent.loss, config.lr)}
     if resume:
         run.restore(agent, optimizers)
-        buffer.loads(run.out / REPLAY_BUFFER)
     target = SoftUpdate(agent.loss, tau=config.tau)
     progress = run.progress
 
@@ -166,7 +166,7 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
             progress["env_steps"] += steps
             buffer.extend(data.select(*TRANSITION_KEYS).reshape(-1))
             scalars: dict[str, float] = {}
-            updated = progress["env_steps"] >= config.update_after
+            updated = run.replay_ready(config.update_after)
             if updated:
                 updates = max(1, round(config.utd_ratio * data.numel()))
                 result = sac_update(agent.loss, optimizers["sac"], target, buffer, updates)

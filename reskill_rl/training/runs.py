@@ -4,8 +4,9 @@ A run folder holds ``config.json`` (the resolved config: the run is repeatable f
 ``checkpoint.pt`` (all weights, optimisers, the step count and torch's RNG state; loads with
 ``weights_only=True``), ``metrics.csv`` (one row per evaluation: ``env_steps``, ``success_rate``,
 ``episode_return``, the recipe's extra columns, ``wall_time_s``), ``summary.json`` and TorchRL's
-logger folder (``logs/`` or an offline wandb run). :class:`RunFolder` keeps that bookkeeping, so
-that a recipe's file is only its composition and loop.
+logger folder (``logs/`` or an offline wandb run); an off-policy run adds its replay buffers
+(``replay_buffer/``, TorchRL's ``dumps``; large, so git-ignored). :class:`RunFolder` keeps that
+bookkeeping, so that a recipe's file is only its composition and loop.
 
 Every file is written atomically (:mod:`reskill_rl.files`), so a killed run leaves its last
 checkpoint whole; a folder without a checkpoint starts from the beginning (no dead end), and a
@@ -39,6 +40,9 @@ from reskill_rl.training.run_logger import RunLogger
 CHECKPOINT, CONFIG, METRICS, SUMMARY = "checkpoint.pt", "config.json", "metrics.csv", "summary.json"
 EVAL_SEED_OFFSET = 1_000_003
 """Evaluation episodes are seeded ``seed + EVAL_SEED_OFFSET + i``, apart from training's."""
+REPLAY_BUFFER = "replay_buffer"
+MISSING_REPLAY_BUFFER = ("refuse", "empty")
+"""What a resume does when the run's saved replay buffers are missing (:meth:`RunFolder.restore`)."""
 
 
 class RunConfig(Protocol):
@@ -226,14 +230,22 @@ class RunFolder:
             without a checkpoint starts from the beginning, ``resume`` or not: read
             :attr:`resume` (whether a checkpoint is continued) after construction.
         what: the algorithm's name in messages.
-        on_checkpoint: called with ``out`` before each checkpoint is written, to save what the
-            checkpoint file does not hold (SAC's replay buffer).
+        replay_buffers: an off-policy run's buffers by name, saved before each checkpoint into
+            ``out/replay_buffer/<name>`` (name ``""``: ``out/replay_buffer`` itself) and loaded
+            back by :meth:`restore`.
+        missing_replay_buffer: what :meth:`restore` does when those are missing (they are not in
+            git, so a run continued from another checkout has none): ``"refuse"`` (a
+            ``FileNotFoundError`` naming them, nothing written), or ``"empty"``: start them empty,
+            with a warning, the env step recorded in ``progress["replay_buffer_restarts"]`` and
+            the summary, and updates held until they refill (:meth:`replay_ready`).
     """
 
     def __init__(self, out: str | Path, config: RunConfig, resume: bool, what: str = "ReSkill",
-                 on_checkpoint: Callable[[Path], None] | None = None) -> None:
+                 replay_buffers: dict[str, Any] | None = None, missing_replay_buffer: str = "refuse") -> None:
+        if missing_replay_buffer not in MISSING_REPLAY_BUFFER:
+            raise ValueError(f"missing_replay_buffer is one of {MISSING_REPLAY_BUFFER}; got {missing_replay_buffer!r}")
         self.out, self.config, self.what = Path(out), config, what
-        self.on_checkpoint = on_checkpoint
+        self.replay_buffers, self.missing_replay_buffer = dict(replay_buffers or {}), missing_replay_buffer
         check_task_overrides(config)
         self.resume = prepare_run(self.out, config, resume, what)
         self.progress: dict[str, Any] = {"env_steps": 0, "updates": 0, "wall_time_s": 0.0, "evaluations": [], "next_eval": 0,
@@ -245,14 +257,36 @@ class RunFolder:
 
     def restore(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> dict[str, Any]:
         """Load the last checkpoint into ``agent`` and ``optimizers``, take its progress and torch RNG
-        state; returns the checkpoint's payload."""
+        state, and refill the replay buffers saved with it (``missing_replay_buffer`` says what
+        happens without them); returns the checkpoint's payload."""
         payload = read_checkpoint(self.out / CHECKPOINT, self.what)
+        paths = {name: self.out / REPLAY_BUFFER / name for name in self.replay_buffers}
+        missing = [str(path) for path in paths.values() if not path.is_dir()]
+        if missing and self.missing_replay_buffer == "refuse":
+            raise FileNotFoundError(
+                f"{self.what} run {self.out}: its replay buffer ({', '.join(missing)}) is missing; it is saved beside "
+                "the checkpoint but not in git. Continue the run where it ran, or resume with empty buffers: "
+                f"`reskill train --resume {self.out} --missing-replay-buffer empty` (recorded in summary.json)")
         agent.load_state_dict(payload["agent"])
         for name, opt in optimizers.items():
             opt.load_state_dict(payload["optimizers"][name])
         self.progress = payload["progress"]
         torch.set_rng_state(payload["torch_rng_state"])
+        if missing:
+            self.progress.setdefault("replay_buffer_restarts", []).append(self.progress["env_steps"])
+            warnings.warn(f"{self.what} run {self.out}: no saved replay buffer ({', '.join(missing)}); resuming at "
+                          f"{self.progress['env_steps']} env steps with empty buffers, updates held until they refill",
+                          stacklevel=2)
+        else:
+            for name, buffer in self.replay_buffers.items():
+                buffer.loads(paths[name])
         return payload
+
+    def replay_ready(self, update_after: int) -> bool:
+        """Whether an off-policy update may run: ``update_after`` env steps collected since its
+        buffers started empty (the run's start, or its last resume with empty buffers)."""
+        restarts = self.progress.get("replay_buffer_restarts", [])
+        return self.progress["env_steps"] - (restarts[-1] if restarts else 0) >= update_after
 
     @property
     def episode_seed(self) -> int:
@@ -356,8 +390,9 @@ class RunFolder:
         self.checkpoint_if_due(agent, optimizers)
 
     def checkpoint(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> None:
-        if self.on_checkpoint is not None:
-            self.on_checkpoint(self.out)
+        for name, buffer in self.replay_buffers.items():
+            (self.out / REPLAY_BUFFER).mkdir(exist_ok=True)
+            buffer.dumps(self.out / REPLAY_BUFFER / name)
         save_checkpoint(self.out / CHECKPOINT, agent, optimizers, self.config, self.progress)
 
     def checkpoint_if_due(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> None:
@@ -370,7 +405,8 @@ class RunFolder:
         """Evaluate at the last step unless done there, checkpoint, close the log and write
         ``summary.json``: ``task``, ``env_steps``, ``final_success_rate``, ``best_success_rate``,
         ``wall_time_s``, ``updates``, then ``summary``'s entries (``seed``, ...), ``commit`` and
-        ``unstable_episodes`` (episodes cut by a simulator blow-up, :meth:`batch_scalars`)."""
+        ``unstable_episodes`` (episodes cut by a simulator blow-up, :meth:`batch_scalars`), and
+        ``replay_buffer_restarts`` where a resume started the replay buffers empty (:meth:`restore`)."""
         progress = self.progress
         if progress["evaluations"][-1]["env_steps"] != progress["env_steps"]:
             self.evaluate_if_due(evaluate, extra_row, force=True)
@@ -382,5 +418,7 @@ class RunFolder:
                   "best_success_rate": max(rates), "wall_time_s": round(progress["wall_time_s"], 2),
                   "updates": progress["updates"], **summary, "commit": progress.get("commit"),
                   "unstable_episodes": progress.get("unstable_episodes", 0)}
+        if progress.get("replay_buffer_restarts"):
+            result["replay_buffer_restarts"] = progress["replay_buffer_restarts"]
         write_json_atomic(self.out / SUMMARY, result)
         return result
