@@ -16,7 +16,9 @@ no residual, three ways:
   once a block is at its goal (:class:`~reskill_rl.controllers.PickPlaceController`, step 1);
 
 and ``--skills`` samples of the agent's own skill (its high level's Gaussian and its residual,
-as in training) from the same state.
+as in training) from the same state; with ``--gripper-std S``, also with the residual's gripper
+noise at std ``S``, drawn afresh each step and held for the whole skill (per-dimension
+``residual_noise_correlation: [0, 0, 0, 1]``): does holding the gripper's exploration let go?
 
 Each row says what share of those skills end with the task's success test (red block resting on
 the blue one, released) and, for the prior, the share that end with the block released at all;
@@ -26,6 +28,7 @@ the last row, for comparison, how often the agent's own episode ended stacked fr
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 
 import gymnasium as gym
@@ -45,6 +48,8 @@ STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 EVAL_SEED = 2_000_003
 """First episode's seed: ``reskill evaluate``'s default, apart from training's and evaluation's."""
 HELD = ("on the blue block, held", "held in the air")
+GRIPPER = 3
+"""The gripper command's index in a Fetch action."""
 
 
 def held_states(agent, skill_model, config, episodes: int) -> tuple[list[np.ndarray], list[bool]]:
@@ -82,6 +87,21 @@ def agent_skills(agent, env, state: np.ndarray) -> list[str]:
     with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
         env.step(agent.policy(td))
     return [e.unwrapped.outcome() for e in env.envs]
+
+
+@contextlib.contextmanager
+def gripper_noise(residual, std: float, held: bool):
+    """The residual with its gripper dimension's std at ``std`` and its noise ``held`` for the skill
+    (or fresh each step), put back on exit."""
+    log_std, beta, correlated = residual.head.log_std.data.clone(), residual.noise_correlation, residual.correlated
+    residual.head.log_std.data[GRIPPER] = math.log(std)
+    residual.noise_correlation = torch.tensor([0.0, 0.0, 0.0, 1.0 if held else 0.0])
+    residual.correlated = held
+    try:
+        yield
+    finally:
+        residual.head.log_std.data.copy_(log_std)
+        residual.noise_correlation, residual.correlated = beta, correlated
 
 
 def held_over_blue(task) -> bool:
@@ -123,6 +143,8 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--skills", type=int, default=16, help="prior skills tried from each held state")
     parser.add_argument("--seed", type=int, default=0, help="seed of the g draws")
+    parser.add_argument("--gripper-std", type=float, default=None,
+                        help="also sample the agent's skill with this residual std on the gripper, fresh and held")
     args = parser.parse_args()
     torch.set_num_threads(1)
     agent, skill_model, config, _ = load_agent(args.run_dir)
@@ -138,9 +160,13 @@ def main() -> None:
     generator = torch.Generator().manual_seed(args.seed)
     stacked = {mode: [] for mode in ("prior", "opened", "still and open")}
     released, own = [], []
+    noisy = {"fresh": [], "held": []} if args.gripper_std is not None and config.residual else {}
     own_env = make_skill_env(config, skill_model, agent.residual if config.residual else None, args.seed, num_envs=args.skills)
     for state in states:
         own += [o == "stacked" for o in agent_skills(agent, own_env, state)]
+        for kind, outcomes in noisy.items():
+            with gripper_noise(agent.residual, args.gripper_std, held=kind == "held"):
+                outcomes += [o == "stacked" for o in agent_skills(agent, own_env, state)]
         s = torch.as_tensor(restore(task, state), dtype=torch.float32).expand(args.skills, -1)
         with torch.no_grad():
             z = skill_model.prior.inverse(torch.randn(args.skills, skill_model.z_dim, generator=generator), s).numpy()
@@ -156,6 +182,8 @@ def main() -> None:
     print(f"| prior, gripper forced open | {np.mean(stacked['opened']):.2f} | |")
     print(f"| keep still, open | {np.mean(stacked['still and open']):.2f} | |")
     print(f"| the agent's own skill, sampled | {np.mean(own):.2f} | |")
+    for kind, outcomes in noisy.items():
+        print(f"| the agent's own skill, gripper noise std {args.gripper_std} {kind} | {np.mean(outcomes):.2f} | |")
     print(f"| the agent's own rest of the episode (stacked at its end) | {np.mean(ended_stacked):.2f} | |")
 
 

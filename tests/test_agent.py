@@ -62,7 +62,7 @@ def test_skill_env_specs_and_the_summed_reward(block_skills):
     torch.testing.assert_close(inner[keys.NEXT_STATE][:, :, :-1], inner[keys.STATE][:, :, 1:])
 
 
-@pytest.mark.parametrize("beta", [0.0, 0.9, 1.0])
+@pytest.mark.parametrize("beta", [0.0, 0.9, 1.0, [0.0, 0.0, 0.0, 1.0]])
 def test_residual_noise_is_correlated_over_a_skill_as_configured(block_skills, beta):
     torch.manual_seed(0)
     config = ReSkillConfig.for_task("slippery_push", residual_noise_correlation=beta)
@@ -72,12 +72,18 @@ def test_residual_noise_is_correlated_over_a_skill_as_configured(block_skills, b
     with torch.no_grad():
         loc, scale = residual(inner[keys.STATE], inner[keys.SKILL_Z], inner[keys.DECODED_ACTION])
     noise = (inner[keys.RESIDUAL] - loc) / scale  # [8, 6, H, A]: the standard-normal draws
-    lag1 = (noise[:, :, 1:] * noise[:, :, :-1]).mean()
+    lag1 = (noise[:, :, 1:] * noise[:, :, :-1]).mean((0, 1, 2))  # [A]: per action dimension
     across_skills = (noise[:, 1:, 0] * noise[:, :-1, -1]).mean()  # a skill's first draw is fresh
-    assert lag1 == pytest.approx(beta, abs=0.12) and across_skills == pytest.approx(0.0, abs=0.15)
+    expected = torch.tensor(beta).expand(4)
+    assert lag1.mean() == pytest.approx(float(expected.mean()), abs=0.12)
+    torch.testing.assert_close(lag1, expected, atol=0.3, rtol=0)  # each dimension its own beta (fewer samples)
+    assert across_skills == pytest.approx(0.0, abs=0.15)
     assert noise.std() == pytest.approx(1.0, abs=0.1)  # the marginal stays the policy's Gaussian
-    with pytest.raises(ValueError, match="residual_noise_correlation"):
-        ReSkillConfig.for_task("slippery_push", residual_noise_correlation=1.5)
+    for bad in (1.5, [0.0, 1.0, 2.0, 0.0]):
+        with pytest.raises(ValueError, match="residual_noise_correlation"):
+            ReSkillConfig.for_task("slippery_push", residual_noise_correlation=bad)
+    with pytest.raises(ValueError, match="4 of them"):  # a number per action dimension, and Fetch has 4
+        Agent(block_skills, ReSkillConfig.for_task("slippery_push", residual_noise_correlation=[0.0, 1.0]))
 
 
 def test_a_skill_stops_when_the_episode_ends(block_skills):

@@ -102,15 +102,22 @@ class ResidualPolicy(nn.Module):
 
     Args:
         noise_correlation: ``beta`` in ``[0, 1]``, the correlation of the exploration noise between
-            consecutive inner steps of a skill (:meth:`next_noise`). 0, the paper's, draws it
-            afresh every step; 1 holds one draw for the whole skill.
+            consecutive inner steps of a skill (:meth:`next_noise`): one number for every action
+            dimension, or one per dimension (e.g. ``[0, 0, 0, 1]``: the gripper's draw held for the
+            skill, the position deltas' fresh each step). 0, the paper's, draws it afresh every
+            step; 1 holds one draw for the whole skill.
     """
 
-    def __init__(self, head: GaussianHead, gate: ResidualGate, noise_correlation: float = 0.0) -> None:
+    def __init__(self, head: GaussianHead, gate: ResidualGate, noise_correlation: float | Sequence[float] = 0.0) -> None:
         super().__init__()
-        if not 0.0 <= noise_correlation <= 1.0:
-            raise ValueError(f"noise_correlation must be in [0, 1], got {noise_correlation!r}")
-        self.head, self.gate, self.noise_correlation = head, gate, float(noise_correlation)
+        beta = torch.as_tensor(noise_correlation, dtype=torch.float32)
+        out = head.log_std.numel()
+        if beta.ndim > 1 or beta.numel() not in (1, out) or not bool(((beta >= 0) & (beta <= 1)).all()):
+            raise ValueError(f"noise_correlation must be a number in [0, 1] or {out} of them (one per action "
+                             f"dimension), got {noise_correlation!r}")
+        self.head, self.gate = head, gate
+        self.noise_correlation: float | Tensor = float(beta) if beta.ndim == 0 else beta  # [A] per dimension
+        self.correlated = bool((beta > 0).any())
 
     def forward(self, state: Tensor, z: Tensor, decoded_action: Tensor) -> tuple[Tensor, Tensor]:
         return self.head(state, z, decoded_action)
@@ -126,10 +133,10 @@ class ResidualPolicy(nn.Module):
         decoder's correction.
         """
         fresh = torch.randn_like(like)
-        beta = self.noise_correlation
-        if previous is None or beta == 0.0:
+        if previous is None or not self.correlated:
             return fresh
-        return beta * previous + math.sqrt(1.0 - beta * beta) * fresh
+        beta = self.noise_correlation
+        return beta * previous + (1.0 - beta * beta) ** 0.5 * fresh
 
     def sample(
         self, state: Tensor, z: Tensor, decoded_action: Tensor, deterministic: bool = False, noise: Tensor | None = None

@@ -117,7 +117,9 @@ class NumpyResidual:
         log_scale = head.log_std.detach().clamp(*head.log_std_range)
         self.scale = log_scale.exp().numpy()
         self.log_scale = np.log(self.scale)
-        self.beta = residual.noise_correlation
+        beta = residual.noise_correlation
+        self.beta = beta.numpy() if isinstance(beta, torch.Tensor) else beta  # a number, or [A]
+        self.correlated = residual.correlated
 
     def act(self, state: np.ndarray, z: np.ndarray, decoded: np.ndarray, weight: float, deterministic: bool,
             noise: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
@@ -132,7 +134,7 @@ class NumpyResidual:
         else:
             fresh = torch.randn(decoded.shape).numpy()
             beta = self.beta
-            noise = fresh if noise is None or beta == 0.0 else beta * noise + math.sqrt(1.0 - beta * beta) * fresh
+            noise = fresh if noise is None or not self.correlated else beta * noise + (1.0 - beta * beta) ** 0.5 * fresh
             delta = loc + self.scale * noise
             standard = (delta - loc) / self.scale
             log_prob = -(standard * standard / 2 + self.log_scale + _HALF_LOG_2PI).sum(-1)

@@ -100,7 +100,8 @@ class ReSkillConfig:
             latent ``z`` directly (a Gaussian policy there, no flow), the residual as usual.
         residual_noise_correlation: correlation ``beta`` of the residual's exploration noise
             between consecutive steps of a skill (``ResidualPolicy.next_noise``): 0 (the paper's)
-            draws it afresh each step, 1 holds one draw per skill.
+            draws it afresh each step, 1 holds one draw per skill; one number, or one per action
+            dimension (``[0, 0, 0, 1]``: only the gripper's held).
         gate_center, gate_rate: ``C`` and ``k`` of Eq. 4.
         hl_discount: ``"env_step"`` discounts a skill by ``gamma ** skill_len`` (TorchRL's
             ``steps_to_next_obs``), ``"skill"`` by ``gamma`` (the reference).
@@ -123,7 +124,7 @@ class ReSkillConfig:
     skills_per_batch: int = 400
     residual: bool = True
     prior: bool = True
-    residual_noise_correlation: float = 0.0
+    residual_noise_correlation: float | list[float] = 0.0
     gate_center: float = 10_000.0
     gate_rate: float = 3e-4
     hl_discount: str = "env_step"
@@ -140,8 +141,10 @@ class ReSkillConfig:
             self.ll = _from_dict(PPOConfig, {**asdict(residual_ppo()), **self.ll}, "ll")
         if self.task not in TASK_IDS:
             raise ValueError(f"unknown task {self.task!r}; tasks: {', '.join(TASK_IDS)}")
-        if not 0.0 <= self.residual_noise_correlation <= 1.0:
-            raise ValueError(f"residual_noise_correlation must be in [0, 1], got {self.residual_noise_correlation!r}")
+        betas = self.residual_noise_correlation
+        if not all(isinstance(b, (int, float)) and 0.0 <= b <= 1.0 for b in (betas if isinstance(betas, list) else [betas])):
+            raise ValueError(f"residual_noise_correlation must be in [0, 1] (a number or one per action dimension), "
+                             f"got {betas!r}")
         if self.backend not in ("local", "ray"):
             raise ValueError(f"backend must be 'local' or 'ray', got {self.backend!r}")
         if self.collector not in ("sync", "async"):
