@@ -280,6 +280,31 @@ def test_the_reference_reward_rewards_the_placed_block_held_or_not_and_success_s
         gym.make(env_id, reward_style="dense")
 
 
+def test_the_potential_reward_is_sparse_plus_the_discounted_change_of_the_first_stage():
+    """phi = 0.5 on the blue block at resting height (the staged reward's first stage), else 0;
+    each step pays success + gamma * phi(s') - phi(s), so an episode's shaping telescopes."""
+    gamma = 0.9
+    env = gym.make("reskill/PyramidStack-v0", reward_style="potential", potential_gamma=gamma)
+    env.reset(seed=1)
+    u = env.unwrapped
+    assert u._potential == 0.0  # the red block starts on the table
+    _place_near_goal("reskill/PyramidStack-v0", env)
+    assert env.step(np.zeros(4))[1] == 0.0
+    _place_at_goal("reskill/PyramidStack-v0", env)  # arriving: gamma * 0.5 - 0, plus 1 once it rests released
+    rewards, successes = [], []
+    for _ in range(3):
+        _, reward, _, _, info = env.step(np.zeros(4))
+        rewards.append(reward)
+        successes.append(info["is_success"])
+    assert successes[-1] and u._potential == 0.5
+    assert rewards[0] == pytest.approx(successes[0] + gamma * 0.5)
+    assert rewards[-1] == pytest.approx(1.0 + gamma * 0.5 - 0.5)  # staying costs (1 - gamma) * 0.5 a step
+    _place_near_goal("reskill/PyramidStack-v0", env)  # knocked off: the potential is lost, once
+    assert env.step(np.zeros(4))[1] == pytest.approx(-0.5)
+    env.reset(seed=1)
+    assert u._potential == 0.0
+
+
 def test_the_staged_reward_pays_less_for_the_held_block_on_blue_than_for_the_released_stack():
     env = gym.make("reskill/PyramidStack-v0", reward_style="staged")
     env.reset(seed=1)

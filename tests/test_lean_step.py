@@ -33,6 +33,7 @@ CASES = [  # (env id, overrides)
     ("reskill/TableCleanup-v0", {"reward_style": "reference"}),
     ("reskill/PyramidStack-v0", {"reward_style": "reference"}),
     ("reskill/PyramidStack-v0", {"reward_style": "staged"}),
+    ("reskill/PyramidStack-v0", {"reward_style": "potential"}),
     ("reskill/ComplexHook-v0", {}),
 ]
 

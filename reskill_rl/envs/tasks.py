@@ -43,8 +43,9 @@ REWARD_STYLE = Choice(
 
 
 PYRAMID_REWARD_STYLE = Choice(
-    "sparse", ("sparse", "reference", "staged"),
-    doc=REWARD_STYLE.doc + "; staged: the reference's stages, its top one replaced by the success test",
+    "sparse", ("sparse", "reference", "staged", "potential"),
+    doc=REWARD_STYLE.doc + "; staged: the reference's stages, its top one replaced by the success test; "
+    "potential: sparse plus the first stage as a shaping potential (gamma * phi(s') - phi(s))",
 )
 
 
@@ -219,8 +220,15 @@ class PyramidStackEnv(BlockEnv):
     and a policy trained on it learns to hold the block there (at 572k env steps, all of 50
     episodes ended with the block on the blue one, held; ``docs/agent.md``). ``"staged"`` keeps
     the reference's first stage at :attr:`STAGE_REWARD` and pays 1 on success steps, so
-    releasing pays wherever it succeeds more often than half the time. The success test is the
-    same under all three.
+    releasing pays wherever it succeeds more often than half the time. ``"potential"`` is the
+    sparse reward plus potential-based shaping (Ng, Harada and Russell, 1999) with that first
+    stage as the potential, ``phi(s) = STAGE_REWARD`` there, else 0: each step adds
+    ``potential_gamma * phi(s') - phi(s)``. Reaching the stage pays about 0.5 once, staying
+    costs ``(1 - gamma) * 0.5`` a step and leaving it 0.5 once, so the optimal policies are the
+    sparse task's (the shaping telescopes) and a failed release loses 0.5, not the 0.5 a step
+    that ``"staged"`` stops paying: there the held block is a safe plateau, and releasing pays
+    only where it stacks more often than half the time; here it pays wherever it ever stacks.
+    The success test is the same under all four.
     """
 
     horizon = 50
@@ -230,6 +238,7 @@ class PyramidStackEnv(BlockEnv):
         **FetchTaskEnv.params,
         "distance_threshold": success_radius(0.03, "success radius (m), in xy"),
         "reward_style": PYRAMID_REWARD_STYLE,
+        "potential_gamma": Param(0.99, 0.0, 1.0, doc="discount of the 'potential' shaping: the agent's per-step gamma"),
     }
     FIRST_STAGE_RADIUS = 0.08
     """xy radius (m) of the reference's first reward stage around the blue block's centre."""
@@ -268,12 +277,23 @@ class PyramidStackEnv(BlockEnv):
             return 1.0
         return 0.75 if offset < self.FIRST_STAGE_RADIUS else 0.0
 
+    def _first_stage(self) -> float:
+        """``STAGE_REWARD`` where the red block is at resting height on the blue one, within
+        :attr:`FIRST_STAGE_RADIUS`, held or not; else 0."""
+        return self.STAGE_REWARD if self._offset_on_blue() < self.FIRST_STAGE_RADIUS else 0.0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = super().reset(seed=seed, options=options)
+        self._potential = self._first_stage()  # phi(s_0) of the "potential" shaping
+        return obs, info
+
     def _shaped_reward(self, success: bool) -> float:
         if self.reward_style == "reference":
             return self._reference_reward()
-        if success:
-            return 1.0
-        return self.STAGE_REWARD if self._offset_on_blue() < self.FIRST_STAGE_RADIUS else 0.0
+        if self.reward_style == "potential":
+            potential, self._potential = self._potential, self._first_stage()
+            return float(success) + self.potential_gamma * self._potential - potential
+        return 1.0 if success else self._first_stage()
 
     def _draw_goal(self) -> np.ndarray:
         start = self.initial_gripper_xpos[:2]
