@@ -17,7 +17,9 @@ Every run is a separate ``reskill train`` process (``--parallel`` at a time, one
 and, for the ReSkill recipes, one collector process each: ``--workers 1``, since the runs already
 share the cores; a run started with another worker count keeps its own on resume). A run whose ``summary.json`` already has the budget is skipped and one with a checkpoint
 is resumed with the new budget, so a killed sweep continues where it stopped and a finished one
-can be extended (``--env-steps 2000000``). Each run's log is ``<run folder>.log``. The replay
+can be extended (``--env-steps 2000000``). Each run's log is ``<run folder>.log``. With
+``--time-limit 170m`` the sweep ends by then: the running runs checkpoint and stop (``reskill train
+--time-limit``), the unstarted ones wait, and the same command later goes on. The replay
 buffer of a SAC, SPiRL or HAC run is not in git: from another checkout, its resume is refused unless
 ``--missing-replay-buffer empty`` (the run goes on with an empty buffer; its summary records where).
 """
@@ -30,9 +32,11 @@ import json
 import os
 import subprocess
 import sys
+import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from reskill_rl.cli.train import STOPPED, duration_s
 from reskill_rl.recipes import ALGOS, keeps_replay_buffer, recipe
 from reskill_rl.training.reskill_config import RECIPES_DIR, TASK_IDS
 
@@ -54,9 +58,12 @@ def setting_arguments(setting: str) -> list[str]:
     return arguments
 
 
-def run(task: str, setting: str, seed: int, env_steps: int, root: Path, missing_replay_buffer: str = "refuse") -> dict:
-    """Train (or resume, or skip) one run; returns its summary. ``missing_replay_buffer`` is passed to
-    the resume of an off-policy algorithm's run (``reskill train --missing-replay-buffer``)."""
+def run(task: str, setting: str, seed: int, env_steps: int, root: Path, missing_replay_buffer: str = "refuse",
+        deadline: float | None = None) -> dict | None:
+    """Train (or resume, or skip) one run; returns its summary, or ``None`` if it stopped at the
+    sweep's ``deadline`` (``time.monotonic()``; passed on as ``--time-limit``, so the run checkpoints
+    first) or was not started for want of time. ``missing_replay_buffer`` is passed to the resume of
+    an off-policy algorithm's run (``reskill train --missing-replay-buffer``)."""
     folder = root / task / setting / f"seed{seed}"
     summary = folder / "summary.json"
     if not summary.is_file() or json.loads(summary.read_text())["env_steps"] < env_steps:
@@ -67,10 +74,19 @@ def run(task: str, setting: str, seed: int, env_steps: int, root: Path, missing_
                 command += ["--missing-replay-buffer", missing_replay_buffer]
         else:
             command = ["--task", task, "--seed", str(seed), "--out", str(folder), *setting_arguments(setting)]
+        if deadline is not None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            command += ["--time-limit", f"{left:.0f}"]
         folder.parent.mkdir(parents=True, exist_ok=True)
         with open(f"{folder}.log", "a") as log:
-            subprocess.run([sys.executable, "-m", "reskill_rl.cli", "train", *command, "--env-steps", str(env_steps)],
-                           check=True, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ, OMP_NUM_THREADS="1"))
+            code = subprocess.run([sys.executable, "-m", "reskill_rl.cli", "train", *command, "--env-steps", str(env_steps)],
+                                  stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ, OMP_NUM_THREADS="1")).returncode
+        if code == STOPPED:
+            return None
+        if code:
+            raise SystemExit(f"{task}/{setting} seed {seed}: reskill train exited with {code}; see {folder}.log")
     return json.loads(summary.read_text())
 
 
@@ -96,11 +112,19 @@ def main() -> None:
     parser.add_argument("--missing-replay-buffer", choices=("refuse", "empty"), default="refuse",
                         help="resuming sac, spirl or hac without the replay buffer (git-ignored): refuse, or go on "
                              "with an empty one, recorded in summary.json")
+    parser.add_argument("--time-limit", metavar="DURATION", type=duration_s, default=None,
+                        help="stop the whole sweep after this long (90m, 2h): running runs checkpoint and stop, "
+                             "the rest wait for the next call of the same command")
     args = parser.parse_args()
+    deadline = None if args.time_limit is None else time.monotonic() + args.time_limit
     jobs = [job for spec in args.runs for job in parse_job(spec)]
     with ThreadPoolExecutor(args.parallel) as pool:
-        summaries = list(pool.map(lambda job: run(*job, args.env_steps, args.root, args.missing_replay_buffer), jobs))
+        summaries = list(pool.map(lambda job: run(*job, args.env_steps, args.root, args.missing_replay_buffer, deadline),
+                                  jobs))
     for (task, setting, seed), summary in zip(jobs, summaries):
+        if summary is None:
+            print(f"{task}/{setting} seed {seed}: stopped at the time limit; the same command continues it")
+            continue
         print(f"{task}/{setting} seed {seed}: final success {summary['final_success_rate']:.2f}, best "
               f"{summary['best_success_rate']:.2f}, {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min")
 

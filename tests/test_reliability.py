@@ -8,8 +8,13 @@ from __future__ import annotations
 
 import errno
 import json
+import os
 import re
 import shutil
+import signal
+import subprocess
+import sys
+import time
 
 import gymnasium as gym
 import mujoco
@@ -330,6 +335,51 @@ def test_a_run_folder_without_a_checkpoint_starts_from_the_beginning(files, tmp_
     assert not list(out.glob("*.tmp"))
     code, err = run_cli(["train", "--task", "slippery_push", "--config", files / "tiny.yaml", "--out", out], capsys)
     assert code == 2 and f"`reskill train --resume {out}`" in err  # now it holds a run: the refusal names the way on
+
+
+# -- a run asked to stop checkpoints first -------------------------------------------------------------
+def _rows(out):
+    return [int(line.split(",")[0]) for line in (out / "metrics.csv").read_text().splitlines()[1:]]
+
+
+def test_a_run_past_its_time_limit_checkpoints_stops_and_resumes_as_if_uninterrupted(tmp_path, capsys):
+    """``--time-limit`` (0 s: at the first batch boundary) writes a checkpoint where none was due,
+    exits 3 with the way on, writes no summary; the resumed run ends as an uninterrupted one does."""
+    overlay = tmp_path / "rare_checkpoints.yaml"
+    overlay.write_text(TINY_RESKILL.replace("checkpoint_every: 200", "checkpoint_every: 1000"))
+    out = tmp_path / "run"
+    argv = ["train", "--task", "slippery_push", "--env-steps", "600", "--workers", "1", "--config", overlay, "--out", out]
+    code = main([str(arg) for arg in [*argv, "--time-limit", "0"]])  # not an error: no ": error: " line
+    err = capsys.readouterr().err
+    assert code == 3 and "reskill train: slippery_push stopped at 200 of 600 env steps (time limit of 0 s)" in err, err
+    assert f"reskill train --resume {out}" in err and not (out / "summary.json").exists()
+    assert torch.load(out / "checkpoint.pt", weights_only=True)["progress"]["env_steps"] == 200 and _rows(out) == [0, 200]
+    code, err = run_cli(["train", "--resume", out, "--time-limit", "1h"], capsys)
+    assert code == 0 and _rows(out) == [0, 200, 400, 600]
+    assert json.loads((out / "summary.json").read_text())["env_steps"] == 600
+    with pytest.raises(SystemExit) as raised:
+        main([str(arg) for arg in [*argv[:-2], "--out", tmp_path / "other", "--time-limit", "soon"]])
+    assert raised.value.code == 2 and "not a duration: 'soon'" in capsys.readouterr().err
+
+
+def test_sigterm_stops_a_training_run_at_its_next_batch_with_a_checkpoint(tmp_path):
+    """What a scheduler (or ``kill``) sends: the run checkpoints, says where it stopped, exits 3."""
+    (tmp_path / "tiny.yaml").write_text(TINY_RESKILL)
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "reskill_rl.cli", "train", "--task", "slippery_push", "--env-steps",
+                             "1000000", "--workers", "1", "--config", str(tmp_path / "tiny.yaml"), "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ, OMP_NUM_THREADS="1"))
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "checkpoint.pt").exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 3 and "(SIGTERM), checkpoint written" in err, err
+    steps = torch.load(out / "checkpoint.pt", weights_only=True)["progress"]["env_steps"]
+    assert 200 <= steps < 1_000_000 and _rows(out)[-1] == steps and not (out / "summary.json").exists()
 
 
 def test_a_dataset_folder_without_a_shard_is_collected_from_the_start(tmp_path, capsys):

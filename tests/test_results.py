@@ -1,5 +1,6 @@
 """The results table and figure over a handmade results folder (no training, no simulator)."""
 
+import time
 from pathlib import Path
 
 import pytest
@@ -105,7 +106,7 @@ def test_measure_scripted_rejects_unknown_tasks():
         measure_scripted(["no_such_task"], episodes=1)
 
 
-def test_a_learning_curve_setting_names_skills_or_an_algorithm():
+def test_a_learning_curve_setting_names_skills_or_an_algorithm(tmp_path):
     """``benchmarks/learning_curves.py`` files ReSkill runs under their skills and baselines under
     their algorithm; only the recipes with collector workers get ``--workers 1``."""
     import importlib.util
@@ -121,3 +122,6 @@ def test_a_learning_curve_setting_names_skills_or_an_algorithm():
     assert overlay[-2] == "--config" and Path(overlay[-1]).name == "hl_entropy.yaml"
     with pytest.raises(SystemExit, match="no overlay"):
         script.setting_arguments("ppo+no_such_overlay")
+    # past the sweep's deadline a run is not started (it waits for the next call of the command)
+    assert script.run("slippery_push", "block", 0, 1000, tmp_path, deadline=time.monotonic() - 1) is None
+    assert not list(tmp_path.iterdir())

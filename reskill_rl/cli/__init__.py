@@ -31,7 +31,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command. An error ends in one line on stderr, ``reskill CMD: error: ...``, and exit
     status 2 for bad input (a value, a file, a folder, a checkpoint) or 1 for a failure while
-    running (a full disk, a dead worker, anything unforeseen); Ctrl-C exits with 130."""
+    running (a full disk, a dead worker, anything unforeseen); Ctrl-C exits with 130, and a
+    ``reskill train`` stopped on request (``--time-limit``, SIGTERM) after its checkpoint with 3."""
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)

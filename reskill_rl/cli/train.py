@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
@@ -34,13 +35,34 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
                        help="with --resume of sac, spirl or hac: what to do when DIR's replay buffer (not in git) is "
                             "missing; empty: go on with an empty one, recorded in summary.json (default refuse)")
     train.add_argument("--logger", choices=("csv", "wandb"), default="csv", help="wandb runs offline")
+    train.add_argument("--time-limit", metavar="DURATION", type=duration_s, default=None,
+                       help="checkpoint and stop after this long (e.g. 90m, 2h, 45s; a bare number is seconds), "
+                            f"exit status {STOPPED}; SIGTERM or SIGUSR1 stop the same way. Continue with --resume")
     train.set_defaults(run=run)
+
+
+STOPPED = 3
+"""Exit status of a run stopped on request (``--time-limit``, SIGTERM, SIGUSR1), its checkpoint written."""
+UNITS = {"s": 1.0, "m": 60.0, "h": 3600.0}
+
+
+def duration_s(text: str) -> float:
+    """``"90m"``, ``"2h"``, ``"45s"`` or ``"45"`` -> seconds."""
+    number, unit = (text[:-1], text[-1]) if text[-1:] in UNITS else (text, "s")
+    try:
+        seconds = float(number) * UNITS[unit]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a duration: {text!r} (e.g. 90m, 2h, 45s)") from None
+    if not seconds >= 0:
+        raise argparse.ArgumentTypeError(f"a duration is >= 0, got {text!r}")
+    return seconds
 
 
 def run(args: argparse.Namespace) -> int:
     import torch
 
     from reskill_rl import recipes
+    from reskill_rl.training.runs import TrainingStopped, stop_requests
 
     if args.address is not None:
         if args.backend != "ray" and not args.resume:
@@ -58,8 +80,13 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError("give --task and --out (or --resume DIR)")
         config, out = config_from_args(args), args.out
     torch.set_num_threads(1)  # small MLPs: one thread is faster, and two spin against the env workers
-    summary = recipes.train(config, out, resume=bool(args.resume), logger=args.logger,
-                            missing_replay_buffer=args.missing_replay_buffer)
+    with stop_requests(args.time_limit):
+        try:
+            summary = recipes.train(config, out, resume=bool(args.resume), logger=args.logger,
+                                    missing_replay_buffer=args.missing_replay_buffer)
+        except TrainingStopped as stopped:
+            print(f"reskill train: {config.task} {stopped}", file=sys.stderr)
+            return STOPPED
     print(f"{config.task}: success {summary['final_success_rate']:.2f} (best {summary['best_success_rate']:.2f}) "
           f"after {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min")
     print(f"run folder: {out} (metrics.csv, summary.json, checkpoint.pt)")
