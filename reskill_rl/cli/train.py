@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from reskill_rl import recipes
-    from reskill_rl.training.runs import TrainingStopped, stop_requests
+    from reskill_rl.training.stop import TrainingStopped, stop_requests
 
     if args.address is not None:
         if args.backend != "ray" and not args.resume:

@@ -11,7 +11,7 @@ bookkeeping, so that a recipe's file is only its composition and loop.
 Every file is written atomically (:mod:`reskill_rl.files`), so a killed run leaves its last
 checkpoint whole; a folder without a checkpoint starts from the beginning (no dead end), and a
 resume drops what the killed run logged past its checkpoint (docs/reliability.md). A run asked to
-stop (:func:`stop_requests`: SIGTERM, SIGUSR1 or a time limit) checkpoints after its current batch
+stop (:func:`~reskill_rl.training.stop.stop_requests`: SIGTERM, SIGUSR1 or a time limit) checkpoints after its current batch
 and raises :class:`TrainingStopped`, so nothing is lost.
 """
 
@@ -20,10 +20,8 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import signal
 import subprocess
 import sys
-import threading
 import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator
@@ -40,6 +38,7 @@ from reskill_rl import keys
 from reskill_rl.agent.batches import finished_episodes
 from reskill_rl.files import load_weights_only, remove_stale_tmp, save_torch_atomic, write_json_atomic
 from reskill_rl.training.run_logger import RunLogger
+from reskill_rl.training.stop import TrainingStopped, stop_reason
 
 CHECKPOINT, CONFIG, METRICS, SUMMARY = "checkpoint.pt", "config.json", "metrics.csv", "summary.json"
 EVAL_SEED_OFFSET = 1_000_003
@@ -179,61 +178,6 @@ def prepare_run(out: Path, config: RunConfig, resume: bool, what: str = "ReSkill
     (out / SUMMARY).unlink(missing_ok=True)
     write_json_atomic(path, config.to_dict())
     return False
-
-
-class TrainingStopped(Exception):
-    """A run stopped on request (:func:`stop_requests`) at a batch boundary, its checkpoint just
-    written: ``reskill train --resume out`` continues it as if it had not stopped."""
-
-    def __init__(self, out: Path, env_steps: int, budget: int, reason: str) -> None:
-        super().__init__(f"stopped at {env_steps} of {budget} env steps ({reason}), checkpoint written: "
-                         f"continue with `reskill train --resume {out}`")
-        self.out, self.env_steps = out, env_steps
-
-
-_stop_reason: list[str] = []
-"""Why this process was asked to stop its training loop (empty: it was not); see :func:`stop_requests`."""
-
-
-def request_stop(reason: str = "stop requested") -> None:
-    """Ask the training loop of this process to checkpoint after its current batch and raise
-    :class:`TrainingStopped` (:meth:`RunFolder.end_batch`)."""
-    if not _stop_reason:
-        _stop_reason.append(reason)
-
-
-@contextlib.contextmanager
-def stop_requests(time_limit_s: float | None = None, signals: tuple[int, ...] = (signal.SIGTERM, signal.SIGUSR1)) -> Iterator[None]:
-    """Within it, each of ``signals`` (SIGTERM: a scheduler's or ``kill``'s; SIGUSR1: SLURM's
-    ``--signal``) and, after ``time_limit_s`` seconds, a timer call :func:`request_stop`: the run
-    stops cleanly at its next batch boundary instead of dying between checkpoints. A SIGTERM
-    while a stop is pending kills as usual. On the way out the previous handlers are back and any request cleared.
-    Signal handlers need the main thread; elsewhere only the time limit applies."""
-    del _stop_reason[:]
-    previous: dict[int, Any] = {}
-
-    def handle(signum: int, _frame: Any) -> None:
-        name = signal.Signals(signum).name
-        if signum == signal.SIGTERM and _stop_reason:
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
-            signal.raise_signal(signal.SIGTERM)
-        request_stop(name)
-
-    if threading.current_thread() is threading.main_thread():
-        previous = {signum: signal.signal(signum, handle) for signum in signals}
-    timer = None
-    if time_limit_s is not None:
-        timer = threading.Timer(max(0.0, time_limit_s), request_stop, args=(f"time limit of {time_limit_s:g} s",))
-        timer.daemon = True
-        timer.start()
-    try:
-        yield
-    finally:
-        if timer is not None:
-            timer.cancel()
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        del _stop_reason[:]
 
 
 def save_checkpoint(path: Path, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer], config: RunConfig,
@@ -439,7 +383,7 @@ class RunFolder:
         due (``extra_row`` as in :meth:`evaluate_if_due`), move :meth:`training`'s progress bar,
         showing the last evaluation's success, the batch's training success (nan where no episode
         ended), env steps/s and ``postfix``, and checkpoint when due; once a stop was requested
-        (:func:`stop_requests`) and the budget is not reached, checkpoint and raise
+        (:func:`~reskill_rl.training.stop.stop_requests`) and the budget is not reached, checkpoint and raise
         :class:`TrainingStopped`."""
         self.tick(updated)
         batch = self.batch_scalars(data)
@@ -450,10 +394,11 @@ class RunFolder:
                              train_success=f"{batch.get('train/success_rate', float('nan')):.2f}",
                              steps_per_s=f"{self.env_steps_per_s():.0f}", **(postfix or {}))
         self.checkpoint_if_due(agent, optimizers)
-        if _stop_reason and self.progress["env_steps"] < self.config.env_steps:
+        reason = stop_reason()
+        if reason is not None and self.progress["env_steps"] < self.config.env_steps:
             if self._checkpointed_at != self.progress["env_steps"]:
                 self.checkpoint(agent, optimizers)
-            raise TrainingStopped(self.out, self.progress["env_steps"], self.config.env_steps, _stop_reason[0])
+            raise TrainingStopped(self.out, self.progress["env_steps"], self.config.env_steps, reason)
 
     def checkpoint(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> None:
         for name, buffer in self.replay_buffers.items():
