@@ -178,6 +178,7 @@ def test_a_recipe_refuses_settings_it_does_not_have(tmp_path, capsys):
     (sac.SACRecipeConfig, {"init_random_frames": -1}, "init_random_frames must be >= 0"),
     (spirl.SPiRLConfig, {"buffer_size": 8, "batch_size": 16}, "bad SPiRL config"),
     (spirl.SPiRLConfig, {"gamma": 1.5}, "bad SPiRL config"),
+    (spirl.SPiRLConfig, {"max_divergence": 0.0}, "max_divergence must be > 0"),
 ])
 def test_sac_and_spirl_refuse_settings_out_of_range_naming_the_recipe(config, bad, message):
     config()  # the defaults are valid
@@ -274,6 +275,12 @@ def test_spirl_log_prob_is_the_log_ratio_to_the_skill_prior(spirl_batch):
     z = dist.sample()
     gaussian = torch.distributions.Normal(dist.mean, dist.stddev).log_prob(z).sum(-1)
     torch.testing.assert_close(dist.log_prob(z), gaussian - model.prior.log_prob(z, batch[keys.STATE]))
+    far = z + 1e3  # far outside the prior's support: the ratio is clamped, as SPiRL clamps its divergence
+    unclamped = torch.distributions.Normal(dist.mean, dist.stddev).log_prob(far).sum(-1) - model.prior.log_prob(far, batch[keys.STATE])
+    assert (unclamped.abs() > 100).all()
+    torch.testing.assert_close(dist.log_prob(far), unclamped.clamp(-100.0, 100.0))
+    tight = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32], max_divergence=2.0)).actor.get_dist(batch)
+    assert tight.log_prob(z).abs().max() <= 2.0
 
 
 @pytest.mark.parametrize("offset, direction", [(-3.0, 1.0), (3.0, -1.0)])

@@ -62,6 +62,11 @@ class SPiRLConfig(SACSettings, RecipeConfig):
     Attributes:
         skills: a shipped skill model or a ``skills.pt`` (``None``: the task family's default).
         target_divergence: the KL ``alpha`` steers toward (nats).
+        max_divergence: each sample's log-ratio ``log pi - log p`` is clamped to
+            ``[-max_divergence, max_divergence]`` (SPiRL's ``max_divergence_range``, 100): far
+            from the prior's support the flow's log-density has no floor, and one such sample
+            times a large ``alpha`` swamps the Q-targets (seed 0 on Slippery Push without the
+            clamp: Q-loss from 1e3 to 3e4 after 700k env steps, alpha from 1 to 17, success to 0).
     """
 
     ALGO = "spirl"
@@ -72,10 +77,13 @@ class SPiRLConfig(SACSettings, RecipeConfig):
     update_after: int = 5_000
     alpha_init: float = 0.1
     target_divergence: float = 5.0
+    max_divergence: float = 100.0
 
     def __post_init__(self):
         super().__post_init__()
         self.check_sac_settings(self.num_envs, "SPiRL")
+        if not self.max_divergence > 0:
+            raise ValueError(f"bad SPiRL config: max_divergence must be > 0, got {self.max_divergence!r}")
 
 
 Config = SPiRLConfig
@@ -92,14 +100,18 @@ class PriorRatioNormal(IndependentNormal):
     Args:
         loc, scale: ``[..., Z]``. state: the raw states ``[..., S]`` the prior is conditioned on.
         prior: the skill model's flow (frozen); ``prior.log_prob(z, state)`` is ``log p(z|s)``.
+        max_divergence: the log-ratio is clamped to ``[-max_divergence, max_divergence]``, as
+            SPiRL clamps its divergence (``SPiRLConfig.max_divergence``).
     """
 
-    def __init__(self, loc: Tensor, scale: Tensor, state: Tensor, prior: ConditionalRealNVP) -> None:
+    def __init__(self, loc: Tensor, scale: Tensor, state: Tensor, prior: ConditionalRealNVP,
+                 max_divergence: float = 100.0) -> None:
         super().__init__(loc, scale, tanh_loc=False)
-        self.state, self.prior = state, prior
+        self.state, self.prior, self.max_divergence = state, prior, max_divergence
 
     def log_prob(self, value: Tensor) -> Tensor:
-        return super().log_prob(value) - self.prior.log_prob(value, self.state)
+        ratio = super().log_prob(value) - self.prior.log_prob(value, self.state)
+        return ratio.clamp(-self.max_divergence, self.max_divergence)
 
 
 class SPiRLAgent(nn.Module):
@@ -116,7 +128,7 @@ class SPiRLAgent(nn.Module):
         self.actor = ProbabilisticActor(
             TensorDictModule(trunk, in_keys=[keys.STATE], out_keys=["loc", "scale"]),
             in_keys={"loc": "loc", "scale": "scale", "state": keys.STATE}, out_keys=[keys.HL_ACTION],
-            distribution_class=PriorRatioNormal, distribution_kwargs={"prior": skill_model.prior})
+            distribution_class=PriorRatioNormal, distribution_kwargs={"prior": skill_model.prior, "max_divergence": config.max_divergence})
         self.qvalue = ValueOperator(StateMLP(norm, z_dim, 1, config.hidden, config.activation),
                                     in_keys=[keys.STATE, keys.HL_ACTION], out_keys=["state_action_value"])
         self.loss = SACLoss(self.actor, self.qvalue, num_qvalue_nets=2, loss_function="l2", alpha_init=config.alpha_init,

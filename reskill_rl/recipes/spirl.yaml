@@ -12,6 +12,7 @@ tau: 0.005
 lr: 0.0003
 alpha_init: 0.1
 target_divergence: 5.0     # SPiRL's kitchen and block-stacking configs
+max_divergence: 100.0      # each sample's log pi - log p clamped to +-100 (SPiRL's max_divergence_range)
 hidden: [256, 256]
 activation: relu
 eval_every: 20000
