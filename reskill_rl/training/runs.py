@@ -37,15 +37,13 @@ from tqdm.auto import tqdm
 from reskill_rl import keys
 from reskill_rl.agent.batches import finished_episodes
 from reskill_rl.files import load_weights_only, remove_stale_tmp, save_torch_atomic, write_json_atomic
+from reskill_rl.training.replay import SavedReplayBuffers
 from reskill_rl.training.run_logger import RunLogger
 from reskill_rl.training.stop import TrainingStopped, stop_reason
 
 CHECKPOINT, CONFIG, METRICS, SUMMARY = "checkpoint.pt", "config.json", "metrics.csv", "summary.json"
 EVAL_SEED_OFFSET = 1_000_003
 """Evaluation episodes are seeded ``seed + EVAL_SEED_OFFSET + i``, apart from training's."""
-REPLAY_BUFFER = "replay_buffer"
-MISSING_REPLAY_BUFFER = ("refuse", "empty")
-"""What a resume does when the run's saved replay buffers are missing (:meth:`RunFolder.restore`)."""
 
 
 class RunConfig(Protocol):
@@ -233,22 +231,15 @@ class RunFolder:
             without a checkpoint starts from the beginning, ``resume`` or not: read
             :attr:`resume` (whether a checkpoint is continued) after construction.
         what: the algorithm's name in messages.
-        replay_buffers: an off-policy run's buffers by name, saved before each checkpoint into
-            ``out/replay_buffer/<name>`` (name ``""``: ``out/replay_buffer`` itself) and loaded
-            back by :meth:`restore`.
-        missing_replay_buffer: what :meth:`restore` does when those are missing (they are not in
-            git, so a run continued from another checkout has none): ``"refuse"`` (a
-            ``FileNotFoundError`` naming them, nothing written), or ``"empty"``: start them empty,
-            with a warning, the env step recorded in ``progress["replay_buffer_restarts"]`` and
-            the summary, and updates held until they refill (:meth:`replay_ready`).
+        replay_buffers, missing_replay_buffer: an off-policy run's buffers by name and what a
+            resume does without them (:class:`~reskill_rl.training.replay.SavedReplayBuffers`):
+            saved before each checkpoint, refilled by :meth:`restore`.
     """
 
     def __init__(self, out: str | Path, config: RunConfig, resume: bool, what: str = "ReSkill",
                  replay_buffers: dict[str, Any] | None = None, missing_replay_buffer: str = "refuse") -> None:
-        if missing_replay_buffer not in MISSING_REPLAY_BUFFER:
-            raise ValueError(f"missing_replay_buffer is one of {MISSING_REPLAY_BUFFER}; got {missing_replay_buffer!r}")
         self.out, self.config, self.what = Path(out), config, what
-        self.replay_buffers, self.missing_replay_buffer = dict(replay_buffers or {}), missing_replay_buffer
+        self.replay = SavedReplayBuffers(self.out, replay_buffers or {}, missing_replay_buffer, what)
         check_task_overrides(config)
         self.resume = prepare_run(self.out, config, resume, what)
         self.progress: dict[str, Any] = {"env_steps": 0, "updates": 0, "wall_time_s": 0.0, "evaluations": [], "next_eval": 0,
@@ -264,33 +255,18 @@ class RunFolder:
         state, and refill the replay buffers saved with it (``missing_replay_buffer`` says what
         happens without them); returns the checkpoint's payload."""
         payload = read_checkpoint(self.out / CHECKPOINT, self.what)
-        paths = {name: self.out / REPLAY_BUFFER / name for name in self.replay_buffers}
-        missing = [str(path) for path in paths.values() if not path.is_dir()]
-        if missing and self.missing_replay_buffer == "refuse":
-            raise FileNotFoundError(
-                f"{self.what} run {self.out}: its replay buffer ({', '.join(missing)}) is missing; it is saved beside "
-                "the checkpoint but not in git. Continue the run where it ran, or resume with empty buffers: "
-                f"`reskill train --resume {self.out} --missing-replay-buffer empty` (recorded in summary.json)")
+        self.replay.check_restorable()
         agent.load_state_dict(payload["agent"])
         for name, opt in optimizers.items():
             opt.load_state_dict(payload["optimizers"][name])
         self.progress = payload["progress"]
         torch.set_rng_state(payload["torch_rng_state"])
-        if missing:
-            self.progress.setdefault("replay_buffer_restarts", []).append(self.progress["env_steps"])
-            warnings.warn(f"{self.what} run {self.out}: no saved replay buffer ({', '.join(missing)}); resuming at "
-                          f"{self.progress['env_steps']} env steps with empty buffers, updates held until they refill",
-                          stacklevel=2)
-        else:
-            for name, buffer in self.replay_buffers.items():
-                buffer.loads(paths[name])
+        self.replay.load(self.progress)
         return payload
 
     def replay_ready(self, update_after: int) -> bool:
-        """Whether an off-policy update may run: ``update_after`` env steps collected since its
-        buffers started empty (the run's start, or its last resume with empty buffers)."""
-        restarts = self.progress.get("replay_buffer_restarts", [])
-        return self.progress["env_steps"] - (restarts[-1] if restarts else 0) >= update_after
+        """Whether an off-policy update may run (:meth:`SavedReplayBuffers.ready`)."""
+        return self.replay.ready(self.progress, update_after)
 
     @property
     def episode_seed(self) -> int:
@@ -401,9 +377,7 @@ class RunFolder:
             raise TrainingStopped(self.out, self.progress["env_steps"], self.config.env_steps, reason)
 
     def checkpoint(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> None:
-        for name, buffer in self.replay_buffers.items():
-            (self.out / REPLAY_BUFFER).mkdir(exist_ok=True)
-            buffer.dumps(self.out / REPLAY_BUFFER / name)
+        self.replay.save()
         save_checkpoint(self.out / CHECKPOINT, agent, optimizers, self.config, self.progress)
         self._checkpointed_at = self.progress["env_steps"]
 
