@@ -125,3 +125,16 @@ def test_a_learning_curve_setting_names_skills_or_an_algorithm(tmp_path):
     # past the sweep's deadline a run is not started (it waits for the next call of the command)
     assert script.run("slippery_push", "block", 0, 1000, tmp_path, deadline=time.monotonic() - 1) is None
     assert not list(tmp_path.iterdir())
+
+
+def test_a_panel_of_many_settings_gives_each_its_own_line(tmp_path: Path, saved_figure: dict):
+    """Past ten settings the colours repeat dashed, so no two lines of a panel look alike, and the
+    legend sits below the panel rather than over its curves."""
+    for i in range(12):
+        write_run(tmp_path / "pyramid_stack" / f"block+option{i:02d}" / "seed0", 40_000, lambda s: 0.1)
+    plot_results(tmp_path, tmp_path / "results.png")
+    (lines,) = saved_figure["lines"]
+    styles = {(line.get_color(), line.get_linestyle()) for label, line in lines.items() if "option" in label}
+    assert len(styles) == 12
+    (legend_top,) = {line.axes.get_legend().get_window_extent().y1 for line in lines.values()}
+    assert legend_top < next(iter(lines.values())).axes.get_window_extent().y0

@@ -186,8 +186,15 @@ def plot_panels(
     import matplotlib.pyplot as plt
     from matplotlib.ticker import FuncFormatter
 
+    from matplotlib import cycler
+
+    # Ten colours, then the same ten dashed, then dotted: a panel of many settings (Pyramid
+    # Stack's options) still gives each setting its own line.
+    styles = cycler(linestyle=["-", "--", ":"]) * cycler(color=plt.get_cmap("tab10").colors)
     fig, axes = plt.subplots(1, len(runs), figsize=(5 * len(runs), 4), squeeze=False)
+    legends = []
     for ax, (task, settings) in zip(axes[0], runs.items()):
+        ax.set_prop_cycle(styles)
         for setting, run_dirs in settings.items():
             _plot_setting(ax, setting, run_dirs)
         _plot_references(ax, settings, (scripted or {}).get(task))
@@ -196,12 +203,15 @@ def plot_panels(
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: format_steps(x)))
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
-        ax.legend(loc="best", fontsize="small")
+        # Below the panel, not over the curves: a task with a dozen settings has a legend as tall as its axes.
+        legend = ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize="small", frameon=False)
+        legend.set_in_layout(False)  # tight_layout keeps the axes' size; savefig's bbox takes the legends in
+        legends.append(legend)
     axes[0][0].set_ylabel("success rate (deterministic policy)")
     fig.tight_layout()
     out = Path(out_png)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
+    fig.savefig(out, dpi=120, bbox_inches="tight", bbox_extra_artists=legends)
     plt.close(fig)
     return out
 
