@@ -184,9 +184,8 @@ def plot_panels(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import FuncFormatter
-
     from matplotlib import cycler
+    from matplotlib.ticker import FuncFormatter
 
     # Ten colours, then the same ten dashed, then dotted: a panel of many settings (Pyramid
     # Stack's options) still gives each setting its own line.
