@@ -136,5 +136,5 @@ def test_a_panel_of_many_settings_gives_each_its_own_line(tmp_path: Path, saved_
     (lines,) = saved_figure["lines"]
     styles = {(line.get_color(), line.get_linestyle()) for label, line in lines.items() if "option" in label}
     assert len(styles) == 12
-    (legend_top,) = {line.axes.get_legend().get_window_extent().y1 for line in lines.values()}
-    assert legend_top < next(iter(lines.values())).axes.get_window_extent().y0
+    ax = next(iter(lines.values())).axes
+    assert ax.get_legend().get_window_extent().y1 < ax.get_window_extent().y0
