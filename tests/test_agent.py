@@ -137,9 +137,11 @@ def test_the_fast_residual_sample_has_the_loss_actors_log_prob(block_skills):
 
 
 def test_the_inner_step_matches_the_torch_modules_run_step_by_step(block_skills):
-    """The skill env's numpy inner step (numpy_step.py) against a plain loop of the torch modules,
-    from the same seeds: one skill, sub-envs seeded as the env seeds them. Over more skills the two
-    drift apart from float32 rounding, amplified by the contacts, so one skill is what can match."""
+    """The skill env's numpy inner step (numpy_step.py) against the torch modules, step by step from
+    the same seeds: one skill, sub-envs seeded as the env seeds them. Each step is recomputed from
+    the env's recorded state and the simulator stepped with its recorded action, so the float32 gap
+    of numpy and torch arithmetic stays rounding: fed forward, the contacts amplify it by a factor
+    that depends on the machine's CPU."""
     import gymnasium as gym
 
     from reskill_rl.agent.skill_env import flat_state
@@ -156,20 +158,21 @@ def test_the_inner_step_matches_the_torch_modules_run_step_by_step(block_skills)
     envs = [gym.make(PUSH, disable_env_checker=True) for _ in range(2)]
     step = lambda actions: torch.stack([torch.from_numpy(flat_state(e.step(a)[0])) for e, a in zip(envs, actions)])  # noqa: E731
     state = torch.stack([torch.from_numpy(flat_state(e.reset(seed=5 + i)[0])) for i, e in enumerate(envs)])
-    close = functools.partial(torch.testing.assert_close, atol=1e-4, rtol=1e-4)
+    close = torch.testing.assert_close
     with torch.no_grad():
         z = block_skills.prior.inverse(g, state)
         close(inner[keys.SKILL_Z], z.unsqueeze(1).expand(2, 10, 4))
         noise = None
         for t in range(block_skills.horizon):
+            close(inner[keys.STATE][:, t], state)
+            state = inner[keys.STATE][:, t]
             decoded = block_skills.decoder(z, state)
             action, delta, log_prob, noise = residual.act(state, z, decoded, residual.gate.weight(), False, noise)
-            close(inner[keys.STATE][:, t], state)
             close(inner[keys.DECODED_ACTION][:, t], decoded)
             close(inner[keys.RESIDUAL][:, t], delta)
             close(inner[keys.RESIDUAL_LOG_PROB][:, t], log_prob)
             close(inner[keys.ACTION][:, t], action)
-            state = step(action.numpy())
+            state = step(inner[keys.ACTION][:, t].numpy())
             close(inner[keys.NEXT_STATE][:, t], state)
     close(inner[keys.NEXT_DECODED_ACTION][:, -1], block_skills.decoder(z, state))
 

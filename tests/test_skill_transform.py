@@ -45,28 +45,61 @@ def run_skills(env, gs, **reset_kwargs):
     return torch.stack(steps)
 
 
+def replay_actions(inner, gs, skill_model, residual):
+    """Check one path's inner steps ``inner [K, H]`` (skills ``gs [K, Z]``) against what they
+    claim, step by step from the path's own records: ``z`` the prior's map of ``g`` at the skill's
+    first state, the decoded actions the torch decoder's at the recorded states, the action and
+    log-probability the residual's, and the next state, reward and flags those of a plain env,
+    seeded as the path was, stepped with the recorded actions."""
+    env = make_env(PUSH, horizon=15)
+    td = env.reset(seed=0)
+    close = torch.testing.assert_close  # float32 defaults: rounding only, nothing chaotic in between
+    for k, g in enumerate(gs):
+        skill = inner[k][inner[k][keys.VALID].squeeze(-1)]
+        state, z = skill[keys.STATE], skill[keys.SKILL_Z]
+        close(state[0], td[keys.STATE], msg=f"skill {k}: the first state is not the env's")
+        close(z, skill_model.prior.inverse(g[None], state[:1]).expand_as(z), msg=f"skill {k}: z")
+        close(skill[keys.DECODED_ACTION], skill_model.decoder(z, state), msg=f"skill {k}: decoded_action")
+        close(skill[keys.NEXT_DECODED_ACTION], skill_model.decoder(z, skill[keys.NEXT_STATE]))
+        residual_steps = (skill[keys.DECODED_ACTION] + skill[keys.RESIDUAL_WEIGHT] * skill[keys.RESIDUAL]).clamp(-1, 1)
+        close(skill[keys.ACTION], residual_steps, msg=f"skill {k}: action")
+        loc, scale = residual(state, z, skill[keys.DECODED_ACTION])
+        log_prob = torch.distributions.Normal(loc, scale).log_prob(skill[keys.RESIDUAL]).sum(-1, keepdim=True)
+        close(skill[keys.RESIDUAL_LOG_PROB].reshape(log_prob.shape), log_prob, msg=f"skill {k}: log-prob")
+        for step in skill.unbind(0):
+            td = env.step(td.set("action", step[keys.ACTION]))
+            for key in (keys.STATE, "reward", "terminated", "truncated", keys.SUCCESS):
+                recorded = step[keys.NEXT_STATE] if key == keys.STATE else step[key]
+                close(recorded, td["next", key].reshape(recorded.shape).to(recorded.dtype), msg=f"skill {k}: {key}")
+            td = env.step_mdp(td)
+        if td["done"].any():
+            td = env.reset()
+
+
 def test_the_transform_repeats_skill_env_on_the_same_seeds_and_actions(block_skills):
-    torch.manual_seed(1)  # the residual's initial weights: unseeded, each run compared other trajectories
+    torch.manual_seed(1)  # the residual's initial weights
     residual = agent_for(block_skills, gate_center=0.0).residual  # w ~ 1: the residual acts
     gs = torch.randn(5, block_skills.z_dim, generator=torch.Generator().manual_seed(1))
     # horizon 15: the second skill ends with the episode after 5 steps
     transform = run_skills(skill_transform_env(PUSH, block_skills, residual, horizon=15), gs, seed=0)
     fast = run_skills(SkillEnv(PUSH, block_skills, residual, num_envs=1, seed=0, horizon=15), gs)[:, 0]
-    assert transform["next", keys.SKILL_LEN].flatten().tolist() == [10, 5, 10, 5, 10]
+    for path in (transform, fast):
+        assert path["next", keys.SKILL_LEN].flatten().tolist() == [10, 5, 10, 5, 10]
+        assert path["next", "done"].flatten().tolist() == [False, True, False, True, False]
     inner, fast_inner = transform["next", keys.INNER], fast["next", keys.INNER]
     assert inner.batch_size == fast_inner.batch_size == torch.Size([5, 10])
     assert set(inner.keys()) == set(fast_inner.keys())
-    # SkillEnv decodes with numpy passes, the transform with the torch modules: equal to float32
-    # rounding, which 50 contact-rich inner steps amplify. Over residual weights seeded 1 to 7 the
-    # gap in actions was 3e-6 to 2.4e-4 (1e-5 for seed 1, at assert_close's float32 default, where
-    # an unseeded run once failed in CI; seed 0 reaches 4.5e-4 in the block's velocity). A
-    # semantic difference (another seed, action or order) moves them by 1e-2 or more.
-    close = functools.partial(torch.testing.assert_close, atol=1e-4, rtol=1e-4)
-    for key in inner.keys():
-        close(inner[key], fast_inner[key], msg=key)
-    for key in ("reward", "done", "terminated", "truncated", keys.STATE, keys.SKILL_LEN, keys.SUCCESS,
-                keys.EPISODE_REWARD):
-        close(transform["next", key], fast["next", key], msg=key)
+    for key in (keys.VALID, "done", keys.RESIDUAL_WEIGHT):
+        assert torch.equal(inner[key], fast_inner[key]), key
+    # The two paths decode differently (SkillEnv with numpy passes, the transform with the torch
+    # modules), equal to float32 rounding, which contacts amplify over a skill's steps by a factor
+    # that depends on the CPU's arithmetic (1e-7 to 4.5e-4 in the state here, more on CI's
+    # machine). So each path is checked against its own records, step by step, where nothing can
+    # amplify, and the two paths against each other where nothing has yet: the same first states.
+    with torch.no_grad():
+        for path in (inner, fast_inner):
+            replay_actions(path, gs, block_skills, residual)
+    torch.testing.assert_close(inner[[0, 2, 4], 0][keys.STATE], fast_inner[[0, 2, 4], 0][keys.STATE])
 
 
 def test_the_transformed_env_passes_check_env_specs_and_skips_ended_sub_envs(block_skills):
