@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from reskill_rl import recipes
-from reskill_rl.analysis.compare import collect_runs
+from reskill_rl.analysis.compare import collect_runs, compare
 from reskill_rl.cli import main
 
 EVERY = 20_000
@@ -55,6 +55,19 @@ def test_compare_draws_a_panel_per_task_and_writes_the_table(root, tmp_path, sav
     assert "| table_cleanup | ppo | 2 | 60k | 0.00 (0.00-0.00) | 0.05 | - | - |" in lines
     assert "| table_cleanup | reskill | 2 | 100k | 0.75 (0.50-1.00) | 0.75 | 80k | - |" in lines
     assert len(lines) == 2 + 3
+
+
+def test_compare_cuts_every_run_at_the_budget_asked(root, tmp_path, saved_figure):
+    # reskill seed 0 would reach 1.00 at 100k and ppo seed 0 its 0.1; cut at 60k neither is seen
+    png = tmp_path / "cut.png"
+    assert main(["compare", str(root / "tc"), "--out", str(png), "--env-steps", "60000"]) == 0
+    (cleanup,) = saved_figure["lines"]
+    assert cleanup["reskill (2 seeds)"].get_xdata()[-1] == 60_000
+    lines = png.with_suffix(".md").read_text().splitlines()
+    assert "| table_cleanup | reskill | 2 | 60k | 0.45 (0.30-0.60) | 0.45 | - | - |" in lines
+    assert "| table_cleanup | ppo | 2 | 60k | 0.00 (0.00-0.00) | 0.00 | - | - |" in lines
+    with pytest.raises(ValueError, match="no evaluations at or below -1 env steps"):
+        compare([root / "tc"], png, max_env_steps=-1)
 
 
 def test_compare_refuses_to_average_runs_of_different_settings(root, capsys):

@@ -63,15 +63,15 @@ def _check_same_settings(task: str, method: str, members: list[tuple[dict, Path]
             raise ValueError(f"{task}/{method}: {first_dir} and {run_dir} differ in {differs}; compare them in separate calls")
 
 
-def compare_table(runs: dict[str, dict[str, list[Path]]]) -> list[dict]:
-    """One row per task and method: ``task``, ``method``, ``seeds``, ``env_steps`` (the evaluated
-    env steps all seeds reached), ``final`` and ``final_range`` (success at that step: mean, and
+def compare_table(runs: dict[str, dict[str, list[Path]]], max_env_steps: int | None = None) -> list[dict]:
+    """One row per task and method, on the evaluations at ``<= max_env_steps`` when given:
+    ``task``, ``method``, ``seeds``, ``env_steps`` (the evaluated env steps all seeds reached), ``final`` and ``final_range`` (success at that step: mean, and
     (min, max) over seeds), ``best`` (mean over seeds of each seed's best success) and ``first_at``
     (mark -> first env step where the seeds' mean success is ``>= mark``, ``None`` if never)."""
     rows = []
     for task, methods in runs.items():
         for method, run_dirs in methods.items():
-            steps, success, metrics = success_over_seeds(run_dirs)
+            steps, success, metrics = success_over_seeds(run_dirs, max_env_steps)
             mean = success.mean(0)
             first_at = {}
             for mark in MARKS:
@@ -97,11 +97,12 @@ def format_compare_table(rows: Sequence[dict]) -> str:
     return "\n".join(lines)
 
 
-def compare(paths: Sequence[str | Path], out_png: str | Path) -> tuple[Path, str]:
+def compare(paths: Sequence[str | Path], out_png: str | Path, max_env_steps: int | None = None) -> tuple[Path, str]:
     """The figure (one panel per task, written to ``out_png``) and the markdown table of the runs
-    under ``paths`` (also written beside the figure, ``.md``); returns both."""
+    under ``paths`` (also written beside the figure, ``.md``), every run cut at ``max_env_steps``
+    when given (methods compared at one budget when some trained longer); returns both."""
     runs = collect_runs(paths)
-    figure = plot_panels(runs, out_png)
-    table = format_compare_table(compare_table(runs))
+    figure = plot_panels(runs, out_png, max_env_steps=max_env_steps)
+    table = format_compare_table(compare_table(runs, max_env_steps))
     figure.with_suffix(".md").write_text(table + "\n")
     return figure, table

@@ -11,23 +11,31 @@ import numpy as np
 METRICS = "metrics.csv"
 
 
-def read_metrics(run_dir: str | Path) -> dict[str, np.ndarray]:
+def read_metrics(run_dir: str | Path, max_env_steps: int | None = None) -> dict[str, np.ndarray]:
     """``run_dir/metrics.csv`` as columns (``env_steps``, ``success_rate``, ``episode_return``,
-    ``residual_weight``, ...); ``FileNotFoundError`` naming the file if it is missing."""
+    ``residual_weight``, ...), only the evaluations at ``<= max_env_steps`` when given (a run
+    trained longer compared at another's budget); ``FileNotFoundError`` naming the file if it is
+    missing."""
     path = Path(run_dir) / METRICS
     if not path.is_file():
         raise FileNotFoundError(f"no {METRICS} in {run_dir}: is it a ReSkill run folder?")
     with path.open() as handle:
         rows = list(csv.DictReader(handle))
+    if max_env_steps is not None:
+        rows = [row for row in rows if float(row["env_steps"]) <= max_env_steps]
     if not rows:
-        raise ValueError(f"{path} has no evaluations yet")
+        raise ValueError(f"{path} has no evaluations yet" if max_env_steps is None else
+                         f"{path} has no evaluations at or below {max_env_steps} env steps")
     return {key: np.array([float(row[key]) for row in rows]) for key in rows[0]}
 
 
-def success_over_seeds(run_dirs: Sequence[str | Path]) -> tuple[np.ndarray, np.ndarray, list[dict[str, np.ndarray]]]:
-    """The runs' evaluations on the env steps all of them reached: ``steps [T]``,
-    ``success [runs, T]`` and each run's full metrics (:func:`read_metrics`)."""
-    metrics = [read_metrics(d) for d in run_dirs]
+def success_over_seeds(
+    run_dirs: Sequence[str | Path], max_env_steps: int | None = None
+) -> tuple[np.ndarray, np.ndarray, list[dict[str, np.ndarray]]]:
+    """The runs' evaluations on the env steps all of them reached (and at most ``max_env_steps``):
+    ``steps [T]``, ``success [runs, T]`` and each run's metrics up to ``max_env_steps``
+    (:func:`read_metrics`)."""
+    metrics = [read_metrics(d, max_env_steps) for d in run_dirs]
     length = min(len(m["env_steps"]) for m in metrics)
     return metrics[0]["env_steps"][:length], np.stack([m["success_rate"][:length] for m in metrics]), metrics
 

@@ -176,10 +176,11 @@ def plot_results(
 
 def plot_panels(
     runs: Mapping[str, Mapping[str, Sequence[Path]]], out_png: str | Path,
-    scripted: Mapping[str, Mapping[str, float]] | None = None,
+    scripted: Mapping[str, Mapping[str, float]] | None = None, max_env_steps: int | None = None,
 ) -> Path:
     """The figure of :func:`plot_results` for ``runs`` (task -> setting -> run folders, one per
-    seed, as :func:`find_runs` gives them); returns the PNG's path."""
+    seed, as :func:`find_runs` gives them), each curve cut at ``max_env_steps`` when given;
+    returns the PNG's path."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -195,7 +196,7 @@ def plot_panels(
     for ax, (task, settings) in zip(axes[0], runs.items()):
         ax.set_prop_cycle(styles)
         for setting, run_dirs in settings.items():
-            _plot_setting(ax, setting, run_dirs)
+            _plot_setting(ax, setting, run_dirs, max_env_steps)
         _plot_references(ax, settings, (scripted or {}).get(task))
         ax.set_title(task.replace("_", " "))
         ax.set_xlabel("env steps")
@@ -215,9 +216,10 @@ def plot_panels(
     return out
 
 
-def _plot_setting(ax, setting: str, run_dirs: Sequence[Path]) -> None:
-    """Mean success over seeds and the min-max band, truncated to the setting's shortest run."""
-    steps, success, _ = success_over_seeds(run_dirs)
+def _plot_setting(ax, setting: str, run_dirs: Sequence[Path], max_env_steps: int | None = None) -> None:
+    """Mean success over seeds and the min-max band, truncated to the setting's shortest run (and
+    to ``max_env_steps``)."""
+    steps, success, _ = success_over_seeds(run_dirs, max_env_steps)
     label = f"{setting} ({len(run_dirs)} seed{'s' if len(run_dirs) > 1 else ''})"
     (line,) = ax.plot(steps, success.mean(0), label=label)
     if len(run_dirs) > 1:

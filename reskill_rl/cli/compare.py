@@ -10,13 +10,15 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     compare.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
                          help="run folders of reskill train (any --algo), or folders holding them; a method's seeds are averaged")
     compare.add_argument("--out", required=True, help="the figure (PNG); the markdown table goes beside it (.md)")
+    compare.add_argument("--env-steps", type=int, default=None, metavar="N",
+                         help="compare on the evaluations at or below N env steps (runs trained longer are cut there)")
     compare.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from reskill_rl.analysis.compare import compare
 
-    figure, table = compare(args.run_dirs, args.out)
+    figure, table = compare(args.run_dirs, args.out, args.env_steps)
     print(table)
     print(f"\nfigure: {figure}, table: {figure.with_suffix('.md')}")
     return 0
