@@ -12,8 +12,8 @@ torch.set_num_threads(1)
 
 @pytest.fixture
 def saved_figure(monkeypatch) -> dict:
-    """What the next ``Figure.savefig`` drew, filled in as it saves: ``titles`` (one per axes) and
-    ``lines`` (per axes, each line by its legend label)."""
+    """What the next ``Figure.savefig`` drew, filled in as it saves: ``titles`` and ``ylabels`` (one
+    per axes) and ``lines`` (per axes, each line by its legend label)."""
     from matplotlib.figure import Figure
 
     seen: dict = {}
@@ -21,6 +21,7 @@ def saved_figure(monkeypatch) -> dict:
 
     def spy(fig, *args, **kwargs):
         seen["titles"] = [ax.get_title() for ax in fig.axes]
+        seen["ylabels"] = [ax.get_ylabel() for ax in fig.axes]
         seen["lines"] = [{line.get_label(): line for line in ax.get_lines()} for ax in fig.axes]
         return savefig(fig, *args, **kwargs)
 

@@ -70,6 +70,29 @@ def test_compare_cuts_every_run_at_the_budget_asked(root, tmp_path, saved_figure
         compare([root / "tc"], png, max_env_steps=-1)
 
 
+def test_compare_on_the_training_episodes_success_reads_the_logged_batches(tmp_path, saved_figure):
+    # the deterministic policy never succeeds; the exploring one does from 40k (seed 0 always, seed 1 half the time)
+    for seed, rate in ((0, 1.0), (1, 0.5)):
+        run_dir = tmp_path / "bp" / f"seed{seed}"
+        write_run(run_dir, "behaviour_prior", "slippery_push", seed, lambda s: 0.0)
+        scalars = run_dir / "logs" / "behaviour_prior_slippery_push" / "scalars" / "train"
+        scalars.mkdir(parents=True)
+        batches = range(4_000, 100_001, 4_000)  # a batch every 4k env steps, each logging its episodes' success
+        (scalars / "success_rate.csv").write_text("".join(f"{b},{rate if b > 40_000 else 0.0}\n" for b in batches))
+    png = tmp_path / "train.png"
+    assert main(["compare", str(tmp_path / "bp"), "--out", str(png), "--success", "train"]) == 0
+    (push,) = saved_figure["lines"]
+    # one point per evaluation: the mean of the batches since the one before; none before 0 steps
+    assert list(push["behaviour_prior (2 seeds)"].get_ydata()) == pytest.approx([float("nan"), 0.0, 0.0, 0.75, 0.75, 0.75],
+                                                                                  nan_ok=True)
+    assert saved_figure["ylabels"] == ["success rate (training episodes)"]
+    lines = png.with_suffix(".md").read_text().splitlines()
+    assert "| slippery_push | behaviour_prior | 2 | 100k | 0.75 (0.50-1.00) | 0.75 | 60k | - |" in lines
+    (tmp_path / "bp" / "seed1" / "logs" / "behaviour_prior_slippery_push" / "scalars" / "train" / "success_rate.csv").unlink()
+    with pytest.raises(FileNotFoundError, match=r"seed1: expected one logs/\*/scalars/train/success_rate.csv"):
+        compare([tmp_path / "bp"], png, metric="train_success_rate")
+
+
 def test_compare_refuses_to_average_runs_of_different_settings(root, capsys):
     write_run(root / "tc" / "reskill_ref" / "seed2", "reskill", "table_cleanup", 2, lambda s: 0.0, skills="block_ref")
     with pytest.raises(ValueError, match=r"differ in \['skills'\]"):

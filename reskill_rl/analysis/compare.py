@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reskill_rl.analysis.learning_curves import METRICS, success_over_seeds
+from reskill_rl.analysis.learning_curves import METRICS, SUCCESS, success_over_seeds
 from reskill_rl.analysis.results import TASK_ORDER, _markdown_row, _rate, format_steps, plot_panels
 from reskill_rl.recipes import algo_of, config_from_run
 from reskill_rl.training.runs import CONFIG
@@ -63,15 +63,19 @@ def _check_same_settings(task: str, method: str, members: list[tuple[dict, Path]
             raise ValueError(f"{task}/{method}: {first_dir} and {run_dir} differ in {differs}; compare them in separate calls")
 
 
-def compare_table(runs: dict[str, dict[str, list[Path]]], max_env_steps: int | None = None) -> list[dict]:
-    """One row per task and method, on the evaluations at ``<= max_env_steps`` when given:
+def compare_table(
+    runs: dict[str, dict[str, list[Path]]], max_env_steps: int | None = None, metric: str = SUCCESS
+) -> list[dict]:
+    """One row per task and method, on the ``metric``'s success (the deterministic policy's or the
+    training episodes', :func:`~reskill_rl.analysis.learning_curves.success_over_seeds`) at the
+    evaluations at ``<= max_env_steps`` when given:
     ``task``, ``method``, ``seeds``, ``env_steps`` (the evaluated env steps all seeds reached), ``final`` and ``final_range`` (success at that step: mean, and
     (min, max) over seeds), ``best`` (mean over seeds of each seed's best success) and ``first_at``
     (mark -> first env step where the seeds' mean success is ``>= mark``, ``None`` if never)."""
     rows = []
     for task, methods in runs.items():
         for method, run_dirs in methods.items():
-            steps, success, metrics = success_over_seeds(run_dirs, max_env_steps)
+            steps, success, metrics = success_over_seeds(run_dirs, max_env_steps, metric)
             mean = success.mean(0)
             first_at = {}
             for mark in MARKS:
@@ -79,7 +83,7 @@ def compare_table(runs: dict[str, dict[str, list[Path]]], max_env_steps: int | N
                 first_at[mark] = int(steps[hits[0]]) if hits.size else None
             rows.append({"task": task, "method": method, "seeds": len(run_dirs), "env_steps": int(steps[-1]),
                          "final": float(mean[-1]), "final_range": (float(success[:, -1].min()), float(success[:, -1].max())),
-                         "best": float(np.mean([m["success_rate"].max() for m in metrics])), "first_at": first_at})
+                         "best": float(np.mean([np.nanmax(m[metric]) for m in metrics])), "first_at": first_at})
     return rows
 
 
@@ -97,12 +101,15 @@ def format_compare_table(rows: Sequence[dict]) -> str:
     return "\n".join(lines)
 
 
-def compare(paths: Sequence[str | Path], out_png: str | Path, max_env_steps: int | None = None) -> tuple[Path, str]:
+def compare(
+    paths: Sequence[str | Path], out_png: str | Path, max_env_steps: int | None = None, metric: str = SUCCESS
+) -> tuple[Path, str]:
     """The figure (one panel per task, written to ``out_png``) and the markdown table of the runs
-    under ``paths`` (also written beside the figure, ``.md``), every run cut at ``max_env_steps``
-    when given (methods compared at one budget when some trained longer); returns both."""
+    under ``paths`` (also written beside the figure, ``.md``), on the ``metric``'s success, every
+    run cut at ``max_env_steps`` when given (methods compared at one budget when some trained
+    longer); returns both."""
     runs = collect_runs(paths)
-    figure = plot_panels(runs, out_png, max_env_steps=max_env_steps)
-    table = format_compare_table(compare_table(runs, max_env_steps))
+    figure = plot_panels(runs, out_png, max_env_steps=max_env_steps, metric=metric)
+    table = format_compare_table(compare_table(runs, max_env_steps, metric))
     figure.with_suffix(".md").write_text(table + "\n")
     return figure, table

@@ -10,12 +10,25 @@ import numpy as np
 
 METRICS = "metrics.csv"
 
+SUCCESS = "success_rate"
+"""``metrics.csv``'s success: the deterministic policy's, on the seeded evaluation episodes."""
 
-def read_metrics(run_dir: str | Path, max_env_steps: int | None = None) -> dict[str, np.ndarray]:
+TRAIN_SUCCESS = "train_success_rate"
+"""The exploring policy's success, on the training episodes (what the paper's curves show: the
+reference code logs only training episodes): at each evaluation's env step, the mean of the
+``train/success_rate`` the run logged per batch since the evaluation before (:func:`read_metrics`
+with ``train_success=True``); NaN where no batch ended an episode (the evaluation at 0 steps)."""
+
+SUCCESS_LABELS = {SUCCESS: "success rate (deterministic policy)", TRAIN_SUCCESS: "success rate (training episodes)"}
+
+
+def read_metrics(
+    run_dir: str | Path, max_env_steps: int | None = None, train_success: bool = False
+) -> dict[str, np.ndarray]:
     """``run_dir/metrics.csv`` as columns (``env_steps``, ``success_rate``, ``episode_return``,
     ``residual_weight``, ...), only the evaluations at ``<= max_env_steps`` when given (a run
-    trained longer compared at another's budget); ``FileNotFoundError`` naming the file if it is
-    missing."""
+    trained longer compared at another's budget), plus :data:`TRAIN_SUCCESS` if
+    ``train_success``; ``FileNotFoundError`` naming the file if it is missing."""
     path = Path(run_dir) / METRICS
     if not path.is_file():
         raise FileNotFoundError(f"no {METRICS} in {run_dir}: is it a ReSkill run folder?")
@@ -26,18 +39,41 @@ def read_metrics(run_dir: str | Path, max_env_steps: int | None = None) -> dict[
     if not rows:
         raise ValueError(f"{path} has no evaluations yet" if max_env_steps is None else
                          f"{path} has no evaluations at or below {max_env_steps} env steps")
-    return {key: np.array([float(row[key]) for row in rows]) for key in rows[0]}
+    metrics = {key: np.array([float(row[key]) for row in rows]) for key in rows[0]}
+    if train_success:
+        metrics[TRAIN_SUCCESS] = _train_success_at(run_dir, metrics["env_steps"])
+    return metrics
+
+
+def _train_success_at(run_dir: str | Path, eval_steps: np.ndarray) -> np.ndarray:
+    """:data:`TRAIN_SUCCESS` ``[T]`` at ``eval_steps [T]``, from the CSV logger's
+    ``logs/*/scalars/train/success_rate.csv`` (rows ``env_steps,rate``, one per batch that ended
+    an episode)."""
+    found = sorted(Path(run_dir).glob("logs/*/scalars/train/success_rate.csv"))
+    if len(found) != 1:
+        raise FileNotFoundError(f"{run_dir}: expected one logs/*/scalars/train/success_rate.csv (the CSV logger's "
+                                f"training success), found {len(found)}")
+    logged = np.loadtxt(found[0], delimiter=",", ndmin=2).reshape(-1, 2)
+    out = np.full(len(eval_steps), np.nan)
+    for i, step in enumerate(eval_steps):
+        after = eval_steps[i - 1] if i else -np.inf
+        window = logged[(logged[:, 0] > after) & (logged[:, 0] <= step), 1]
+        if window.size:
+            out[i] = window.mean()
+    return out
 
 
 def success_over_seeds(
-    run_dirs: Sequence[str | Path], max_env_steps: int | None = None
+    run_dirs: Sequence[str | Path], max_env_steps: int | None = None, metric: str = SUCCESS
 ) -> tuple[np.ndarray, np.ndarray, list[dict[str, np.ndarray]]]:
     """The runs' evaluations on the env steps all of them reached (and at most ``max_env_steps``):
-    ``steps [T]``, ``success [runs, T]`` and each run's metrics up to ``max_env_steps``
-    (:func:`read_metrics`)."""
-    metrics = [read_metrics(d, max_env_steps) for d in run_dirs]
+    ``steps [T]``, ``success [runs, T]`` (``metric``: :data:`SUCCESS` or :data:`TRAIN_SUCCESS`)
+    and each run's metrics up to ``max_env_steps`` (:func:`read_metrics`)."""
+    if metric not in SUCCESS_LABELS:
+        raise ValueError(f"no success metric {metric!r}; one of {list(SUCCESS_LABELS)}")
+    metrics = [read_metrics(d, max_env_steps, train_success=metric == TRAIN_SUCCESS) for d in run_dirs]
     length = min(len(m["env_steps"]) for m in metrics)
-    return metrics[0]["env_steps"][:length], np.stack([m["success_rate"][:length] for m in metrics]), metrics
+    return metrics[0]["env_steps"][:length], np.stack([m[metric][:length] for m in metrics]), metrics
 
 
 def plot_learning_curves(

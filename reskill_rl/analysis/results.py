@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reskill_rl.analysis.learning_curves import read_metrics, success_over_seeds
+from reskill_rl.analysis.learning_curves import SUCCESS, SUCCESS_LABELS, read_metrics, success_over_seeds
 
 TASK_ORDER = ("slippery_push", "table_cleanup", "pyramid_stack", "complex_hook")
 """Panels and table rows come in this order; other tasks follow alphabetically."""
@@ -177,10 +177,12 @@ def plot_results(
 def plot_panels(
     runs: Mapping[str, Mapping[str, Sequence[Path]]], out_png: str | Path,
     scripted: Mapping[str, Mapping[str, float]] | None = None, max_env_steps: int | None = None,
+    metric: str = SUCCESS,
 ) -> Path:
     """The figure of :func:`plot_results` for ``runs`` (task -> setting -> run folders, one per
-    seed, as :func:`find_runs` gives them), each curve cut at ``max_env_steps`` when given;
-    returns the PNG's path."""
+    seed, as :func:`find_runs` gives them), each curve the ``metric``'s
+    (:func:`~reskill_rl.analysis.learning_curves.success_over_seeds`) cut at ``max_env_steps``
+    when given; returns the PNG's path."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -196,7 +198,7 @@ def plot_panels(
     for ax, (task, settings) in zip(axes[0], runs.items()):
         ax.set_prop_cycle(styles)
         for setting, run_dirs in settings.items():
-            _plot_setting(ax, setting, run_dirs, max_env_steps)
+            _plot_setting(ax, setting, run_dirs, max_env_steps, metric)
         _plot_references(ax, settings, (scripted or {}).get(task))
         ax.set_title(task.replace("_", " "))
         ax.set_xlabel("env steps")
@@ -207,7 +209,7 @@ def plot_panels(
         legend = ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize="small", frameon=False)
         legend.set_in_layout(False)  # tight_layout keeps the axes' size; savefig's bbox takes the legends in
         legends.append(legend)
-    axes[0][0].set_ylabel("success rate (deterministic policy)")
+    axes[0][0].set_ylabel(SUCCESS_LABELS[metric])
     fig.tight_layout()
     out = Path(out_png)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -216,10 +218,10 @@ def plot_panels(
     return out
 
 
-def _plot_setting(ax, setting: str, run_dirs: Sequence[Path], max_env_steps: int | None = None) -> None:
+def _plot_setting(ax, setting: str, run_dirs: Sequence[Path], max_env_steps: int | None, metric: str) -> None:
     """Mean success over seeds and the min-max band, truncated to the setting's shortest run (and
     to ``max_env_steps``)."""
-    steps, success, _ = success_over_seeds(run_dirs, max_env_steps)
+    steps, success, _ = success_over_seeds(run_dirs, max_env_steps, metric)
     label = f"{setting} ({len(run_dirs)} seed{'s' if len(run_dirs) > 1 else ''})"
     (line,) = ax.plot(steps, success.mean(0), label=label)
     if len(run_dirs) > 1:
