@@ -471,3 +471,35 @@ def test_the_residual_std_can_start_per_action_dimension(block_skills):
     assert config.ll.std_range == [0.05, 1.0]  # the rest of the residual's defaults stay
     with pytest.raises(ValueError, match="one per action dimension"):
         Agent(block_skills, ReSkillConfig.for_task("pyramid_stack", ll={"init_log_std": [-1.6, -0.5]}))
+
+
+def test_a_std_pushed_past_its_range_stays_on_the_bound_and_can_come_back():
+    """The PPO update projects each log-std into its range. Clamped only in the forward pass (zero
+    gradient outside the range), a std that starts at the top, as the behaviour prior's 1.0 does,
+    and is pushed up by one update never moves again."""
+    from tensordict import TensorDict
+    from tensordict.nn import TensorDictModule
+    from torch import nn
+
+    from reskill_rl.agent.networks import GaussianHead, StateMLP, gaussian_actor
+    from reskill_rl.modules import StateNormalizer
+    from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
+    from reskill_rl.training.reskill_config import PPOConfig
+
+    torch.manual_seed(0)
+    head = GaussianHead(StateMLP(StateNormalizer(3), 0, 2, out_init_scale=0.01), init_log_std=0.0, std_range=(0.2, 1.0))
+    actor = gaussian_actor(head, [keys.STATE], "action", "action_log_prob")
+    critic = TensorDictModule(nn.Linear(3, 1), [keys.STATE], ["state_value"])
+    batch = TensorDict({keys.STATE: torch.randn(64, 3), "action": torch.randn(64, 2), "advantage": torch.randn(64, 1),
+                        "value_target": torch.randn(64, 1)}, batch_size=[64])
+    with torch.no_grad():
+        batch["action_log_prob"] = actor.get_dist(batch).log_prob(batch["action"])
+
+    def update(entropy_coeff: float) -> torch.Tensor:
+        cfg = PPOConfig(epochs=2, minibatches=1, entropy_coeff=entropy_coeff)
+        loss, _ = make_loss(actor, critic, cfg, "action", "action_log_prob")
+        ppo_update(loss, make_optimizer(actor, critic, cfg), batch.clone(), cfg)
+        return head.log_std.detach().clone()
+
+    assert torch.equal(update(entropy_coeff=10.0), torch.zeros(2))  # pushed up: held on the bound, log(1.0)
+    assert (update(entropy_coeff=-10.0) < -1e-4).all()  # pushed down: it moves

@@ -91,6 +91,25 @@ class GaussianHead(nn.Module):
         scale = self.log_std.clamp(*self.log_std_range).exp().expand_as(loc)
         return loc, scale
 
+    @torch.no_grad()
+    def project_log_std_(self) -> None:
+        """Clamp the ``log_std`` parameter itself into ``std_range``, after each optimiser step.
+
+        The forward pass's clamp alone (the reference's ``clip(exp(log_std), 0.2, 1.0)``) has a
+        gradient of 0 outside the range, so a parameter that one step pushes past a bound stays
+        there for good: the behaviour prior's PPO, which starts at std 1.0, the top, kept std 1.0
+        on every dimension for all of a 1M-step run (log_std 0.0003-0.0018 at the end). On the
+        bound the clamp's gradient is 1, so a projected parameter can move back.
+        """
+        self.log_std.clamp_(*self.log_std_range)
+
+
+def project_log_stds_(module: nn.Module) -> None:
+    """:meth:`GaussianHead.project_log_std_` for every :class:`GaussianHead` in ``module``."""
+    for head in module.modules():
+        if isinstance(head, GaussianHead):
+            head.project_log_std_()
+
 
 class ResidualPolicy(nn.Module):
     """The low-level policy ``pi_LL(delta | s_t, z, a'_t)`` and the gate ``w`` that scales it.

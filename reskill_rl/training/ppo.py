@@ -11,6 +11,7 @@ from torchrl.data import SamplerWithoutReplacement, TensorDictReplayBuffer, Tens
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
+from reskill_rl.agent.networks import project_log_stds_
 from reskill_rl.training.reskill_config import PPOConfig
 
 
@@ -33,8 +34,9 @@ def make_optimizer(actor, value, cfg: PPOConfig) -> torch.optim.Adam:
 
 def ppo_update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, batch: TensorDictBase, cfg: PPOConfig) -> dict[str, float]:
     """Up to ``cfg.epochs`` passes of ``cfg.minibatches`` minibatches over ``batch`` (flat, advantages
-    already computed), stopping once ``kl_approx > 1.5 * cfg.target_kl``; returns the mean of each
-    loss output and ``epochs``, the passes made."""
+    already computed), stopping once ``kl_approx > 1.5 * cfg.target_kl``, each step followed by
+    projecting the actor's log-stds into their range (:func:`~reskill_rl.agent.networks.project_log_stds_`);
+    returns the mean of each loss output and ``epochs``, the passes made."""
     batch = batch.reshape(-1)
     size = max(1, math.ceil(batch.numel() / cfg.minibatches))
     # compilable: plain tensors for the buffer's counters instead of multiprocessing.Values, each of
@@ -58,6 +60,7 @@ def ppo_update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, batch: Tenso
             total.backward()
             torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
             optimizer.step()
+            project_log_stds_(loss.actor_network)
             for key, value in out.items():
                 if value.numel() == 1:
                     totals[key] = totals.get(key, 0.0) + float(value.detach())
