@@ -68,9 +68,9 @@ def compare_table(
 ) -> list[dict]:
     """One row per task and method, on the ``metric``'s success (the deterministic policy's or the
     training episodes', :func:`~reskill_rl.analysis.learning_curves.success_over_seeds`) at the
-    evaluations at ``<= max_env_steps`` when given:
-    ``task``, ``method``, ``seeds``, ``env_steps`` (the evaluated env steps all seeds reached), ``final`` and ``final_range`` (success at that step: mean, and
-    (min, max) over seeds), ``best`` (mean over seeds of each seed's best success) and ``first_at``
+    evaluations at ``<= max_env_steps`` when given: ``task``, ``method``, ``seeds``, ``env_steps``
+    (the evaluated env steps all seeds reached), ``final`` and ``final_range`` (success at that
+    step: mean, and (min, max) over seeds), ``best`` (mean over seeds of each seed's best success) and ``first_at``
     (mark -> first env step where the seeds' mean success is ``>= mark``, ``None`` if never)."""
     rows = []
     for task, methods in runs.items():

@@ -99,7 +99,7 @@ def plot_learning_curves(
     if target is not None:
         ax.axhline(target, color="grey", lw=0.8, ls="--")
     ax.set_xlabel("env steps")
-    ax.set_ylabel("success rate (deterministic policy)")
+    ax.set_ylabel(SUCCESS_LABELS[SUCCESS])
     ax.set_ylim(-0.02, 1.02)
     weight_ax.set_ylabel("residual weight w (dotted)")
     weight_ax.set_ylim(-0.02, 1.02)
