@@ -99,3 +99,20 @@ def test_compare_refuses_to_average_runs_of_different_settings(root, capsys):
         collect_runs([root / "tc"])
     assert main(["compare", str(root / "nowhere"), "--out", str(root / "x.png")]) == 2
     assert "no run folder" in capsys.readouterr().err
+
+
+def test_a_label_files_a_folders_runs_apart_from_their_algorithms_other_runs(root, tmp_path, saved_figure):
+    # the same config as tc/reskill's seeds (runs made before a fix, say): unlabelled they would be averaged as seeds
+    write_run(tmp_path / "old" / "seed0", "reskill", "table_cleanup", 0, lambda s: 0.0)
+    assert set(collect_runs([root / "tc", tmp_path / "old"])["table_cleanup"]["reskill"]) == {
+        root / "tc" / "reskill" / "seed0", root / "tc" / "reskill" / "seed1", tmp_path / "old" / "seed0"}
+    png = tmp_path / "labelled.png"
+    assert main(["compare", str(root / "tc"), f"reskill before the fix={tmp_path / 'old'}", "--out", str(png)]) == 0
+    (cleanup,) = saved_figure["lines"]
+    assert set(cleanup) == {"ppo (2 seeds)", "reskill (2 seeds)", "reskill before the fix (1 seed)", "untrained policy"}
+    assert "| table_cleanup | reskill before the fix | 1 | 100k | 0.00 (0.00-0.00) | 0.00 | - | - |" in png.with_suffix(".md").read_text()
+    eq = tmp_path / "a=b"  # an existing folder whose name holds "=" is a path, not a label
+    write_run(eq / "seed0", "ppo", "slippery_push", 0, lambda s: 0.0)
+    assert list(collect_runs([eq])["slippery_push"]) == ["ppo"]
+    with pytest.raises(FileNotFoundError, match="no run folder .*nowhere"):
+        collect_runs([f"label={tmp_path / 'nowhere'}"])

@@ -1,11 +1,11 @@
 """``reskill compare``: methods side by side, in the layout of the paper's Figure 5.
 
 Run folders (any recipe's, ``reskill train --algo``) are grouped by task and method, read from
-each folder's ``config.json`` (``task``; the method is
-:func:`reskill_rl.recipes.algo_of`) and compared on ``metrics.csv``: success rate (share of
-evaluation episodes, in [0, 1]) against env steps, mean and min-max band over seeds, one panel
-per task, and a markdown table of final and best success and of the first env step at which the
-seeds' mean success reaches 0.5 and 0.9.
+each folder's ``config.json`` (``task``; the method is :func:`reskill_rl.recipes.algo_of`, or a
+label given as ``LABEL=PATH``) and compared on ``metrics.csv``: success rate (share of evaluation
+episodes, in [0, 1]) against env steps, mean and min-max band over seeds, one panel per task, and
+a markdown table of final and best success and of the first env step at which the seeds' mean
+success reaches 0.5 and 0.9.
 """
 
 from __future__ import annotations
@@ -27,22 +27,36 @@ _PER_RUN = ("seed", "env_steps", "workers")
 """Settings that may differ between the seeds of one method."""
 
 
+def split_label(path: str | Path) -> tuple[str | None, Path]:
+    """``"LABEL=PATH"`` -> ``("LABEL", Path("PATH"))``; a plain path (or an existing folder whose name
+    holds ``=``) -> ``(None, path)``."""
+    text = str(path)
+    label, sep, rest = text.partition("=")
+    if not sep or Path(text).is_dir() or not label or not rest:
+        return None, Path(text)
+    return label, Path(rest)
+
+
 def collect_runs(paths: Sequence[str | Path]) -> dict[str, dict[str, list[Path]]]:
     """Task -> method -> run folders (by seed): each path is a run folder (it holds ``config.json``
-    and ``metrics.csv``) or a folder searched for run folders. Tasks come in the order of the
-    results figure, methods by name. ``ValueError`` when two runs of one method and task differ in
-    more than their seed and budget (they would be averaged as seeds) or when no run is found."""
-    found: list[Path] = []
-    for path in map(Path, paths):
+    and ``metrics.csv``) or a folder searched for run folders, optionally as ``LABEL=PATH``: its
+    runs are then filed under the method ``LABEL`` instead of their algorithm's name (two variants
+    of one algorithm, such as runs made before and after a fix, are otherwise averaged as seeds
+    when their configs agree). Tasks come in the order of the results figure, methods by name.
+    ``ValueError`` when two runs of one method and task differ in more than their seed and budget
+    (they would be averaged as seeds) or when no run is found."""
+    found: dict[Path, str | None] = {}
+    for label, path in map(split_label, paths):
         if not path.is_dir():
             raise FileNotFoundError(f"no run folder {path}")
-        found += [path] if (path / CONFIG).is_file() else sorted(p.parent for p in path.rglob(CONFIG))
+        for run_dir in [path] if (path / CONFIG).is_file() else sorted(p.parent for p in path.rglob(CONFIG)):
+            found.setdefault(run_dir, label)
     runs: dict[str, dict[str, list[tuple[dict, Path]]]] = {}
-    for run_dir in dict.fromkeys(found):
+    for run_dir, label in found.items():
         if not (run_dir / METRICS).is_file():
             continue
         config = config_from_run(run_dir).to_dict()  # settings newer than the run take their defaults
-        runs.setdefault(config["task"], {}).setdefault(algo_of(config), []).append((config, run_dir))
+        runs.setdefault(config["task"], {}).setdefault(label or algo_of(config), []).append((config, run_dir))
     if not runs:
         raise ValueError(f"no run folder (config.json and metrics.csv) in {', '.join(map(str, paths))}")
     ordered: dict[str, dict[str, list[Path]]] = {}

@@ -8,7 +8,8 @@ import argparse
 def add_parser(commands: argparse._SubParsersAction) -> None:
     compare = commands.add_parser("compare", help="success against env steps per method, one panel per task (Figure 5), and a table")
     compare.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
-                         help="run folders of reskill train (any --algo), or folders holding them; a method's seeds are averaged")
+                         help="run folders of reskill train (any --algo), or folders holding them; a method's seeds are averaged. "
+                              "LABEL=PATH files PATH's runs under the method LABEL instead of their algorithm")
     compare.add_argument("--out", required=True, help="the figure (PNG); the markdown table goes beside it (.md)")
     compare.add_argument("--env-steps", type=int, default=None, metavar="N",
                          help="compare on the evaluations at or below N env steps (runs trained longer are cut there)")
