@@ -86,6 +86,7 @@ def test_compare_on_the_training_episodes_success_reads_the_logged_batches(tmp_p
     assert list(push["behaviour_prior (2 seeds)"].get_ydata()) == pytest.approx([float("nan"), 0.0, 0.0, 0.75, 0.75, 0.75],
                                                                                   nan_ok=True)
     assert saved_figure["ylabels"] == ["success rate (training episodes)"]
+    assert set(push) == {"behaviour_prior (2 seeds)", "untrained policy (deterministic evaluation)"}
     lines = png.with_suffix(".md").read_text().splitlines()
     assert "| slippery_push | behaviour_prior | 2 | 100k | 0.75 (0.50-1.00) | 0.75 | 60k | - |" in lines
     (tmp_path / "bp" / "seed1" / "logs" / "behaviour_prior_slippery_push" / "scalars" / "train" / "success_rate.csv").unlink()

@@ -199,7 +199,7 @@ def plot_panels(
         ax.set_prop_cycle(styles)
         for setting, run_dirs in settings.items():
             _plot_setting(ax, setting, run_dirs, max_env_steps, metric)
-        _plot_references(ax, settings, (scripted or {}).get(task))
+        _plot_references(ax, settings, (scripted or {}).get(task), metric)
         ax.set_title(task.replace("_", " "))
         ax.set_xlabel("env steps")
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: format_steps(x)))
@@ -228,10 +228,13 @@ def _plot_setting(ax, setting: str, run_dirs: Sequence[Path], max_env_steps: int
         ax.fill_between(steps, success.min(0), success.max(0), color=line.get_color(), alpha=0.2)
 
 
-def _plot_references(ax, settings: Mapping[str, Sequence[Path]], scripted: Mapping[str, float] | None) -> None:
-    """The untrained policy's success (dashed grey) and the best scripted controller's (dotted black)."""
+def _plot_references(ax, settings: Mapping[str, Sequence[Path]], scripted: Mapping[str, float] | None,
+                     metric: str = SUCCESS) -> None:
+    """The untrained policy's success at its first (deterministic) evaluation (dashed grey; so
+    labelled on a figure of another ``metric``) and the best scripted controller's (dotted black)."""
     untrained = np.mean([read_metrics(d)["success_rate"][0] for dirs in settings.values() for d in dirs])
-    ax.axhline(untrained, color="grey", ls="--", lw=1, label="untrained policy")
+    label = "untrained policy" if metric == SUCCESS else "untrained policy (deterministic evaluation)"
+    ax.axhline(untrained, color="grey", ls="--", lw=1, label=label)
     if scripted:
         label, success = max(scripted.items(), key=lambda item: item[1])
         ax.axhline(success, color="black", ls=":", lw=1.2, label=f"scripted {label}")
