@@ -10,14 +10,16 @@ from tensordict import TensorDict
 from torchrl.collectors import Collector
 from torchrl.data import Bounded, Composite, LazyTensorStorage, TensorDictReplayBuffer, Unbounded
 from torchrl.envs import EnvBase
-from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.envs.utils import ExplorationType, exploration_type, set_exploration_type
 from torchrl.objectives import SoftUpdate
 
 from reskill_rl import keys, recipes
 from reskill_rl.cli import main
 from reskill_rl.recipes import behaviour_prior, ppo, sac, spirl
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
+from reskill_rl.training.flat import flat_evaluator
 from reskill_rl.training.reskill_config import PPOConfig
+from reskill_rl.training.runs import EVAL_SEED_OFFSET
 
 TINY = {"env": {"horizon": 20}, "env_steps": 400, "num_envs": 2, "eval_every": 200, "eval_episodes": 2, "checkpoint_every": 200}
 TINY_ALGO = {"ppo": {"frames_per_batch": 200, "normalizer_steps": 40},
@@ -87,6 +89,14 @@ def test_a_baseline_runs_end_to_end_and_resumes(tmp_path, capsys, algo):
     assert summary["algo"] == algo and summary["env_steps"] == 400 and summary["updates"] > 0
     assert {"task", "final_success_rate", "best_success_rate", "wall_time_s", "seed"} <= set(summary)
     payload = torch.load(run / "checkpoint.pt", weights_only=True)
+    # the checkpoint's policy, evaluated on seed 0's evaluation episodes, gives the run's last evaluation
+    last = (run / "metrics.csv").read_text().splitlines()[-1].split(",")
+    capsys.readouterr()
+    assert main(["evaluate", str(run), "--episodes", "2", "--seed", str(EVAL_SEED_OFFSET)]) == 0
+    assert (f"{algo} at 400 env steps, deterministic policy: success {float(last[1]):.2f}, return {float(last[2]):.1f} "
+            "over 2 episodes") in capsys.readouterr().out
+    assert main(["evaluate", str(run), "--episodes", "2", "--sample"]) == 0 and "sampled policy" in capsys.readouterr().out
+    assert main(["evaluate", str(run), "--outcomes"]) == 2 and f"read ReSkill runs; {run} is a {algo} run" in capsys.readouterr().err
     assert main(argv) == 2 and "already holds" in capsys.readouterr().err
     assert main(["train", "--resume", str(run), "--env-steps", "600"]) == 0  # the algo comes from config.json
     assert rows(run) == [0, 200, 400, 600]
@@ -98,6 +108,20 @@ def test_a_baseline_runs_end_to_end_and_resumes(tmp_path, capsys, algo):
         torch.testing.assert_close(value, payload["agent"][name])
     actor = [k for k in payload["agent"] if k.startswith(("actor.", "low.actor.", "high.actor.")) and "normalizer" not in k]
     assert any(not torch.equal(payload["agent"][k], resumed["agent"][k]) for k in actor)
+
+
+@pytest.mark.parametrize("exploration", [ExplorationType.DETERMINISTIC, ExplorationType.RANDOM])
+def test_an_evaluator_runs_its_policy_deterministic_or_sampling_on_seeded_episodes(exploration):
+    config = recipes.config_for("ppo", "slippery_push", **TINY)
+    seen = []
+
+    def policy(td):  # records the exploration type each call runs under
+        seen.append(exploration_type())
+        return td.set("action", torch.zeros(*td.batch_size, 4))
+
+    result = flat_evaluator(config, policy)(3, 7, exploration)  # 3 episodes on 2 envs: 2 rounds of 2, 1 dropped
+    assert seen == [exploration] * (2 * config.episode_steps)
+    assert set(result) == {"success_rate", "episode_return"} and 0.0 <= result["success_rate"] <= 1.0
 
 
 @pytest.mark.parametrize("algo", list(TINY_ALGO))

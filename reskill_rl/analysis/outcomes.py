@@ -40,8 +40,10 @@ class EpisodeEnds:
 
 
 @torch.no_grad()
-def episode_outcomes(env: SkillEnv, policy: TensorDictModuleBase, episodes: int, seed: int) -> EpisodeEnds:
-    """How each of ``episodes`` deterministic episodes seeded ``seed + i`` ended, in order.
+def episode_outcomes(env: SkillEnv, policy: TensorDictModuleBase, episodes: int, seed: int,
+                     exploration: ExplorationType = ExplorationType.DETERMINISTIC) -> EpisodeEnds:
+    """How each of ``episodes`` deterministic episodes (``exploration=ExplorationType.RANDOM``: of
+    the sampling policy) seeded ``seed + i`` ended, in order.
 
     ``env`` must run fixed-length episodes (every task here does: they end at the time limit);
     its sub-envs play episodes ``seed + r * num_envs + i`` in round ``r``, as in ``evaluate``.
@@ -53,7 +55,7 @@ def episode_outcomes(env: SkillEnv, policy: TensorDictModuleBase, episodes: int,
         env.set_seed(seed + r * env.num_envs)
         tensordict = env.reset()
         episode_return = torch.zeros(env.num_envs)
-        with set_exploration_type(ExplorationType.DETERMINISTIC):
+        with set_exploration_type(exploration):
             for _ in range(skills_per_episode):
                 stepped = env.step(policy(tensordict))
                 episode_return += stepped.get(("next", "reward")).reshape(-1)

@@ -94,6 +94,9 @@ def check_inputs(config: BehaviourPriorConfig) -> BehaviourPrior:
 train = functools.partial(ppo.train, make_agent=BehaviourPriorAgent, check_inputs=check_inputs)
 """Train per a :class:`BehaviourPriorConfig` (:func:`reskill_rl.recipes.ppo.train` with this agent)."""
 
+evaluator = functools.partial(ppo.evaluator, make_agent=BehaviourPriorAgent)
+"""A checkpoint's evaluation (:func:`reskill_rl.recipes.ppo.evaluator` with this agent)."""
+
 
 if __name__ == "__main__":
     from reskill_rl.recipes import recipe_main

@@ -56,8 +56,8 @@ from reskill_rl.agent.networks import StateMLP
 from reskill_rl.envs.fetch_base import FetchTaskEnv
 from reskill_rl.envs.registration import env_class
 from reskill_rl.modules import StateNormalizer
-from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
+from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size
 
 LEVELS = ("low", "high")
 """HAC's two levels, the keys of the recipe's losses, optimisers and buffers."""
@@ -306,6 +306,16 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
                 scalars.update(update_levels(losses, optimizers, targets, buffers, config.updates_per_batch))
             run.end_batch(data, scalars, data.numel(), run_evaluation, agent, optimizers, updated)
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
+
+
+def evaluator(config: HACConfig, agent_state: dict[str, Any]) -> Evaluator:
+    """The evaluation of a checkpoint's agent (``agent_state``: both levels with their losses'
+    target copies); sampling (``ExplorationType.RANDOM``) adds HAC's exploration noise and subgoal tests."""
+    agent = HACAgent(*flat_dims(config), config)
+    for level in LEVELS:
+        getattr(agent, level).make_loss(config)
+    agent.load_state_dict(agent_state)
+    return flat_evaluator(config, agent.policy(config))
 
 
 if __name__ == "__main__":

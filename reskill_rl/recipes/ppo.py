@@ -31,10 +31,10 @@ from torchrl.modules import ValueOperator
 from reskill_rl import keys
 from reskill_rl.agent.networks import GaussianHead, StateMLP, gaussian_actor
 from reskill_rl.modules import StateNormalizer
-from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
+from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.reskill_config import PPOConfig, _from_dict
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size
 
 ACTION_LOG_PROB = "action_log_prob"
 """Log-probability of the sampled ``action`` under the collecting policy, float32 ``[]``."""
@@ -135,6 +135,13 @@ def train(config: PPORecipeConfig, out: str | Path, *, resume: bool = False, log
             collector.update_policy_weights_()
             run.end_batch(data, scalars, data.numel(), run_evaluation, agent, optimizers)
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
+
+
+def evaluator(config: PPORecipeConfig, agent_state: dict[str, Any], make_agent: Callable[..., PPOAgent] = PPOAgent) -> Evaluator:
+    """The evaluation of a checkpoint's agent (``agent_state``, built by ``make_agent`` as in :func:`train`)."""
+    agent = make_agent(config, *flat_dims(config))
+    agent.load_state_dict(agent_state)
+    return flat_evaluator(config, agent.policy)
 
 
 if __name__ == "__main__":

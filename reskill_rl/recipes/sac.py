@@ -35,8 +35,8 @@ from torchrl.objectives import SACLoss, SoftUpdate
 from reskill_rl import keys
 from reskill_rl.agent.networks import StateMLP
 from reskill_rl.modules import StateNormalizer
-from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, make_flat_env
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
+from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size
 
 """The run folder's sub-folder holding the replay buffer at the last checkpoint."""
 
@@ -205,6 +205,14 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
                 collector.update_policy_weights_()
             run.end_batch(data, scalars, data.numel(), run_evaluation, agent, optimizers, updated)
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
+
+
+def evaluator(config: SACRecipeConfig, agent_state: dict[str, Any]) -> Evaluator:
+    """The evaluation of a checkpoint's agent (``agent_state``: the actor, the loss's Q-nets and temperature)."""
+    agent = SACAgent(*flat_dims(config), config)
+    agent.make_loss(config)
+    agent.load_state_dict(agent_state)
+    return flat_evaluator(config, agent.actor)
 
 
 if __name__ == "__main__":

@@ -34,6 +34,7 @@ from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import Tensor, nn
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs.utils import ExplorationType
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
 
@@ -44,7 +45,7 @@ from reskill_rl.modules import ConditionalRealNVP, SkillModel
 from reskill_rl.recipes.sac import SACSettings, make_optimizer, sac_update
 from reskill_rl.training.reskill import check_inputs, evaluate
 from reskill_rl.training.reskill_config import RecipeConfig
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size
 
 TRANSITION_KEYS = (keys.STATE, keys.HL_ACTION, ("next", keys.STATE), ("next", "reward"), ("next", "done"),
                    ("next", "terminated"), ("next", keys.SKILL_LEN))
@@ -138,6 +139,11 @@ class SPiRLAgent(nn.Module):
         _ = self.loss.target_entropy  # registers its lazily made buffer now, so a checkpoint loads into a fresh loss
 
 
+def make_skill_env(config: SPiRLConfig, skill_model: SkillModel, seed: int, num_envs: int) -> SkillEnv:
+    """SPiRL's skill env: actions are skill latents ``z`` (no flow), decoded with no residual."""
+    return SkillEnv(config.env_id, skill_model, None, num_envs=num_envs, use_prior=False, seed=seed, **config.env)
+
+
 def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
           progress_bar: bool = True, missing_replay_buffer: str = "refuse") -> dict[str, Any]:
     """Train SPiRL per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
@@ -155,12 +161,9 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
     target = SoftUpdate(agent.loss, tau=config.tau)
     progress = run.progress
 
-    def skill_env(seed: int, num_envs: int) -> SkillEnv:
-        return SkillEnv(config.env_id, skill_model, None, num_envs=num_envs, use_prior=False, seed=seed, **config.env)
-
-    env = skill_env(run.episode_seed, config.num_envs)
+    env = make_skill_env(config, skill_model, run.episode_seed, config.num_envs)
     eval_seed = config.seed + EVAL_SEED_OFFSET
-    eval_env = skill_env(eval_seed, eval_batch_size(config.eval_episodes, config.num_envs))
+    eval_env = make_skill_env(config, skill_model, eval_seed, eval_batch_size(config.eval_episodes, config.num_envs))
     run.open_log(logger, exp_name=f"spirl_{config.task}")
     horizon = skill_model.horizon
     remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / horizon / config.frames_per_batch) * config.frames_per_batch
@@ -187,6 +190,22 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
                 collector.update_policy_weights_()
             run.end_batch(data, scalars, steps, run_evaluation, agent, optimizers, updated)
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo, skills=config.skills)
+
+
+def evaluator(config: SPiRLConfig, agent_state: dict[str, Any]) -> Evaluator:
+    """The evaluation of a checkpoint's agent (``agent_state``) on the run's skills."""
+    skill_model = check_inputs(config)
+    agent = SPiRLAgent(skill_model, config)
+    agent.load_state_dict(agent_state)
+
+    def run_evaluation(episodes: int, seed: int, exploration: ExplorationType) -> dict[str, float]:
+        env = make_skill_env(config, skill_model, seed, eval_batch_size(episodes, config.num_envs))
+        try:
+            return evaluate(env, agent.actor, episodes, seed, exploration)
+        finally:
+            env.close()
+
+    return run_evaluation
 
 
 if __name__ == "__main__":

@@ -16,12 +16,13 @@ from dataclasses import dataclass
 import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType
 
 from reskill_rl import keys
 from reskill_rl.envs.torchrl_env import make_env
 from reskill_rl.modules import StateNormalizer
 from reskill_rl.training.reskill_config import RecipeConfig
-from reskill_rl.training.runs import evaluate_episodes
+from reskill_rl.training.runs import Evaluator, eval_batch_size, evaluate_episodes
 
 
 @dataclass
@@ -58,3 +59,25 @@ def evaluate_flat(env: EnvBase, policy: TensorDictModuleBase, episodes: int, see
     ``episode_steps`` steps, episode ``i`` seeded ``seed + i``: success rate and mean episode
     return (:func:`~reskill_rl.training.runs.evaluate_episodes`)."""
     return evaluate_episodes(env, policy, episodes, seed, episode_steps)
+
+
+def flat_dims(config: FlatConfig) -> tuple[int, int]:
+    """``(state_dim, action_dim)`` of the task's TorchRL env, read from a one-env instance's specs."""
+    env = make_flat_env(config, 0, 1)
+    try:
+        return env.observation_spec[keys.STATE].shape[-1], env.action_spec.shape[-1]
+    finally:
+        env.close()
+
+
+def flat_evaluator(config: FlatConfig, policy: TensorDictModuleBase) -> Evaluator:
+    """The :data:`~reskill_rl.training.runs.Evaluator` of a flat recipe's trained ``policy``: its
+    episodes in the task env, ``config.num_envs`` at most at once, as its training evaluated them."""
+    def evaluate(episodes: int, seed: int, exploration: ExplorationType) -> dict[str, float]:
+        env = make_flat_env(config, seed, eval_batch_size(episodes, config.num_envs))
+        try:
+            return evaluate_episodes(env, policy, episodes, seed, config.episode_steps, exploration)
+        finally:
+            env.close()
+
+    return evaluate

@@ -29,6 +29,7 @@ from typing import Any
 import torch
 from torch import nn
 from torchrl.collectors import Collector, MultiAsyncCollector, MultiSyncCollector
+from torchrl.envs.utils import ExplorationType
 from torchrl.modules import ValueOperator
 
 from reskill_rl import keys
@@ -168,11 +169,13 @@ def _worker_env(config: ReSkillConfig, skill_model: SkillModel, seed: int) -> Sk
 
 
 # -- evaluation -----------------------------------------------------------------------------------
-def evaluate(env: SkillEnv, policy: ReSkillPolicy, episodes: int, seed: int) -> dict[str, float]:
-    """Deterministic policy (``g`` and the residual at their means, the gate as it is now) on
-    ``episodes`` episodes seeded ``seed + i``: success rate (``is_success`` at the episode's
-    last step) and mean episode return (:func:`~reskill_rl.training.runs.evaluate_episodes`)."""
-    return evaluate_episodes(env, policy, episodes, seed, math.ceil(env.episode_steps / env.horizon))
+def evaluate(env: SkillEnv, policy: ReSkillPolicy, episodes: int, seed: int,
+             exploration: ExplorationType = ExplorationType.DETERMINISTIC) -> dict[str, float]:
+    """Deterministic policy (``g`` and the residual at their means, the gate as it is now; or
+    sampled, ``exploration=ExplorationType.RANDOM``) on ``episodes`` episodes seeded ``seed + i``:
+    success rate (``is_success`` at the episode's last step) and mean episode return
+    (:func:`~reskill_rl.training.runs.evaluate_episodes`)."""
+    return evaluate_episodes(env, policy, episodes, seed, math.ceil(env.episode_steps / env.horizon), exploration)
 
 
 @torch.no_grad()

@@ -96,8 +96,10 @@ def shut_down(collector) -> None:
 
 
 @torch.no_grad()
-def evaluate_episodes(env: EnvBase, policy: Callable, episodes: int, seed: int, steps: int) -> dict[str, float]:
-    """The deterministic policy (each distribution's mode) on ``episodes`` episodes of ``steps``
+def evaluate_episodes(env: EnvBase, policy: Callable, episodes: int, seed: int, steps: int,
+                      exploration: ExplorationType = ExplorationType.DETERMINISTIC) -> dict[str, float]:
+    """The deterministic policy (each distribution's mode; ``exploration=ExplorationType.RANDOM``:
+    the exploring policy, sampling as in training) on ``episodes`` episodes of ``steps``
     env calls (env steps for a task env, skills for a skill env), ``n = env.batch_size.numel()``
     at a time, round ``k`` seeded ``seed + k * n`` (episode ``i`` is seeded ``seed + i``): success
     rate (``is_success`` at each episode's last step) and mean episode return."""
@@ -105,13 +107,19 @@ def evaluate_episodes(env: EnvBase, policy: Callable, episodes: int, seed: int, 
     n = env.batch_size.numel()
     for r in range(math.ceil(episodes / n)):
         env.set_seed(seed + r * n)
-        with set_exploration_type(ExplorationType.DETERMINISTIC):
+        with set_exploration_type(exploration):
             rollout = env.rollout(steps, policy, break_when_any_done=False)
         ended = finished_episodes(rollout)
         successes.append(ended["success"].float())
         returns.append(ended["episode_return"])
     success, ret = torch.cat(successes)[:episodes], torch.cat(returns)[:episodes]
     return {"success_rate": float(success.mean()), "episode_return": float(ret.mean())}
+
+
+Evaluator = Callable[[int, int, ExplorationType], dict[str, float]]
+"""A trained run's evaluation, ``(episodes, seed, exploration) -> {"success_rate", "episode_return"}``
+on episodes seeded ``seed + i`` (:func:`evaluate_episodes`), in envs it makes and closes; each
+baseline recipe's ``evaluator(config, agent_state)`` builds one from a checkpoint (``reskill evaluate``)."""
 
 
 def eval_batch_size(episodes: int, num_envs: int) -> int:
