@@ -8,7 +8,8 @@ recipe (the high level's initial Gaussian over the prior's base space; the resid
 initial mean, about 0, with the given std, its gate fully open) runs the same seeded episodes
 stochastically, as a first training batch would, and the table reports the share of episodes
 with any reward, the rewarded steps per episode and the success test at the last step. The
-measurement behind ``reskill_rl/recipes/late_gate.yaml`` (docs/agent.md).
+measurement behind ``reskill_rl/recipes/late_gate.yaml`` (docs/agent.md); with ``--no-prior``,
+the same for the ``reskill_no_prior`` ablation's untrained agent (docs/baselines.md).
 """
 
 from __future__ import annotations
@@ -27,13 +28,14 @@ from reskill_rl.training.reskill_config import ReSkillConfig
 
 @torch.no_grad()
 def untrained_reward(task: str, skills: str, residual_std: float | None, episodes: int, seed: int,
-                     overlays: tuple[str, ...] = ()) -> dict[str, float]:
+                     overlays: tuple[str, ...] = (), prior: bool = True) -> dict[str, float]:
     """Rewarded-episode share, rewarded steps per episode and final success of the untrained
     agent on ``episodes`` episodes seeded ``seed + i``; ``residual_std=None``: residual off.
-    ``overlays``: yaml files applied over the task's recipe, as ``reskill train --config``."""
+    ``overlays``: yaml files applied over the task's recipe, as ``reskill train --config``;
+    ``prior=False``: the ``reskill_no_prior`` ablation's agent (its Gaussian over the latent ``z``)."""
     torch.manual_seed(seed)
     overrides = dict(residual=False) if residual_std is None else dict(ll={"init_log_std": math.log(residual_std)})
-    config = ReSkillConfig.for_task(task, overlays, skills=skills, **overrides)
+    config = ReSkillConfig.for_task(task, overlays, skills=skills, prior=prior, **overrides)
     skill_model, _ = load_skill_model(skills_path(config))
     agent = Agent(skill_model, config)
     agent.residual.gate.set_env_steps(10**12)  # fully on (w = 1) where the residual is enabled
@@ -63,14 +65,16 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=400)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--config", action="append", default=[], help="a yaml overlay of the recipe (repeatable)")
+    parser.add_argument("--no-prior", action="store_true", help="the reskill_no_prior ablation's untrained agent")
     args = parser.parse_args()
     torch.set_num_threads(1)
     settings = {"residual off": None} | {f"residual std {std}": float(std) for std in args.residual_std.split(",")}
     overlays = "".join(f", {path}" for path in args.config)
-    print(f"{args.task}, skills {args.skills}{overlays}, {args.episodes} episodes per setting\n")
+    ablation = ", no prior" if args.no_prior else ""
+    print(f"{args.task}, skills {args.skills}{overlays}{ablation}, {args.episodes} episodes per setting\n")
     print("| setting | rewarded episodes | rewarded steps per episode | success at the end |\n|---|---|---|---|")
     for name, std in settings.items():
-        row = untrained_reward(args.task, args.skills, std, args.episodes, args.seed, tuple(args.config))
+        row = untrained_reward(args.task, args.skills, std, args.episodes, args.seed, tuple(args.config), not args.no_prior)
         print(f"| {name} | {row['rewarded_episodes']:.3f} | {row['rewarded_steps']:.3f} | {row['success']:.3f} |", flush=True)
 
 
