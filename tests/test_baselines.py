@@ -124,6 +124,23 @@ def test_an_evaluator_runs_its_policy_deterministic_or_sampling_on_seeded_episod
     assert set(result) == {"success_rate", "episode_return"} and 0.0 <= result["success_rate"] <= 1.0
 
 
+def test_evaluate_seeds_the_noise_it_samples(tmp_path, capsys, monkeypatch):
+    run = tmp_path / "run"
+    assert main(["train", "--algo", "ppo", "--task", "slippery_push", "--out", str(run), "--config", overlay(tmp_path, "ppo"),
+                 "--env-steps", "200"]) == 0
+
+    def noisy_evaluator(config, agent_state):  # a stand-in whose numbers are draws of torch's generator
+        return lambda episodes, seed, exploration: {"success_rate": float(torch.rand(())), "episode_return": float(torch.randn(()))}
+
+    monkeypatch.setattr(ppo, "evaluator", noisy_evaluator)
+    printed = []
+    for seed in (5, 5, 6):
+        capsys.readouterr()
+        assert main(["evaluate", str(run), "--sample", "--seed", str(seed)]) == 0
+        printed.append(capsys.readouterr().out)
+    assert printed[0] == printed[1] != printed[2]
+
+
 @pytest.mark.parametrize("algo", list(TINY_ALGO))
 def test_a_baseline_run_has_no_dead_ends(tmp_path, capsys, algo):
     """docs/reliability.md for every recipe (runs.RunFolder): an --out that is a file and a bad task

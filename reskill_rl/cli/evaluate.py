@@ -16,8 +16,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     evaluate.add_argument("--episodes", type=int, default=50)
     evaluate.add_argument("--seed", type=int, default=2_000_003, help="first episode's seed (apart from training's)")
     evaluate.add_argument("--sample", action="store_true",
-                          help="the exploring policy, sampling its actions as in training, instead of the deterministic "
-                               "one (each distribution's mode) that training's evaluations run")
+                          help="the exploring policy, sampling its actions as in training (seeded by --seed), instead of "
+                               "the deterministic one (each distribution's mode) that training's evaluations run")
     evaluate.add_argument("--video", default=None, help="write one deterministic episode as a GIF here (ReSkill runs)")
     evaluate.add_argument("--outcomes", action="store_true",
                           help="also say how each episode ended (the task's words: e.g. Pyramid Stack's 'held in the air'; "
@@ -33,6 +33,7 @@ def run(args: argparse.Namespace) -> int:
     from reskill_rl.training.runs import CHECKPOINT, CONFIG, read_checkpoint
 
     torch.set_num_threads(1)
+    torch.manual_seed(args.seed)  # a sampled evaluation draws the same noise for the same --seed
     exploration = ExplorationType.RANDOM if args.sample else ExplorationType.DETERMINISTIC
     policy_words = "sampled" if args.sample else "deterministic"
     config = config_from_run(args.run_dir) if (Path(args.run_dir) / CONFIG).is_file() else None
