@@ -84,8 +84,9 @@ def compare_table(
     training episodes', :func:`~reskill_rl.analysis.learning_curves.success_over_seeds`) at the
     evaluations at ``<= max_env_steps`` when given: ``task``, ``method``, ``seeds``, ``env_steps``
     (the evaluated env steps all seeds reached), ``final`` and ``final_range`` (success at that
-    step: mean, and (min, max) over seeds), ``best`` (mean over seeds of each seed's best success) and ``first_at``
-    (mark -> first env step where the seeds' mean success is ``>= mark``, ``None`` if never)."""
+    step: mean, and (min, max) over seeds), ``best`` (mean over seeds of each seed's best
+    success) and ``first_at`` (mark -> first env step where the seeds' mean success is
+    ``>= mark``, ``None`` if never)."""
     rows = []
     for task, methods in runs.items():
         for method, run_dirs in methods.items():

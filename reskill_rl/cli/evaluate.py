@@ -36,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
     torch.manual_seed(args.seed)  # a sampled evaluation draws the same noise for the same --seed
     exploration = ExplorationType.RANDOM if args.sample else ExplorationType.DETERMINISTIC
     policy_words = "sampled" if args.sample else "deterministic"
+    # no config.json: the ReSkill path, whose loader names the missing checkpoint and how to make one
     config = config_from_run(args.run_dir) if (Path(args.run_dir) / CONFIG).is_file() else None
     algo = "reskill" if config is None else algo_of(config.to_dict())
     if algo in RESKILL_ALGOS:
