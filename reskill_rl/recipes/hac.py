@@ -56,8 +56,8 @@ from reskill_rl.agent.networks import StateMLP
 from reskill_rl.envs.fetch_base import FetchTaskEnv
 from reskill_rl.envs.registration import env_class
 from reskill_rl.modules import StateNormalizer
-from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size
+from reskill_rl.training.flat import FlatConfig, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size, evaluate_episodes
 
 LEVELS = ("low", "high")
 """HAC's two levels, the keys of the recipe's losses, optimisers and buffers."""
@@ -289,7 +289,7 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
     remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
 
     def run_evaluation() -> dict[str, float]:
-        return evaluate_flat(eval_env, eval_policy, config.eval_episodes, eval_seed, config.episode_steps)
+        return evaluate_episodes(eval_env, eval_policy, config.eval_episodes, eval_seed, config.episode_steps)
 
     if not resume:
         run.evaluate_if_due(run_evaluation, force=True)

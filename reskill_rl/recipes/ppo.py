@@ -31,10 +31,10 @@ from torchrl.modules import ValueOperator
 from reskill_rl import keys
 from reskill_rl.agent.networks import GaussianHead, StateMLP, gaussian_actor
 from reskill_rl.modules import StateNormalizer
-from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
+from reskill_rl.training.flat import FlatConfig, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.reskill_config import PPOConfig, _from_dict
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size, evaluate_episodes
 
 ACTION_LOG_PROB = "action_log_prob"
 """Log-probability of the sampled ``action`` under the collecting policy, float32 ``[]``."""
@@ -120,7 +120,7 @@ def train(config: PPORecipeConfig, out: str | Path, *, resume: bool = False, log
     remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
 
     def run_evaluation() -> dict[str, float]:
-        return evaluate_flat(eval_env, agent.policy, config.eval_episodes, eval_seed, config.episode_steps)
+        return evaluate_episodes(eval_env, agent.policy, config.eval_episodes, eval_seed, config.episode_steps)
 
     if not resume:
         run.evaluate_if_due(run_evaluation, force=True)

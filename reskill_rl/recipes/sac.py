@@ -35,8 +35,8 @@ from torchrl.objectives import SACLoss, SoftUpdate
 from reskill_rl import keys
 from reskill_rl.agent.networks import StateMLP
 from reskill_rl.modules import StateNormalizer
-from reskill_rl.training.flat import FlatConfig, evaluate_flat, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size
+from reskill_rl.training.flat import FlatConfig, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
+from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size, evaluate_episodes
 
 """The run folder's sub-folder holding the replay buffer at the last checkpoint."""
 
@@ -186,7 +186,7 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
     remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
 
     def run_evaluation() -> dict[str, float]:
-        return evaluate_flat(eval_env, agent.actor, config.eval_episodes, eval_seed, config.episode_steps)
+        return evaluate_episodes(eval_env, agent.actor, config.eval_episodes, eval_seed, config.episode_steps)
 
     if not resume:
         run.evaluate_if_due(run_evaluation, force=True)

@@ -54,14 +54,6 @@ def fit_normalizer(normalizer: StateNormalizer, env: EnvBase, steps: int) -> Sta
     return normalizer.fit(rollout.get(keys.STATE))
 
 
-def evaluate_flat(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed: int, episode_steps: int,
-                  exploration: ExplorationType = ExplorationType.DETERMINISTIC) -> dict[str, float]:
-    """The deterministic policy (the distribution's mode; or sampled, ``ExplorationType.RANDOM``)
-    on ``episodes`` episodes of ``episode_steps`` steps, episode ``i`` seeded ``seed + i``:
-    success rate and mean episode return (:func:`~reskill_rl.training.runs.evaluate_episodes`)."""
-    return evaluate_episodes(env, policy, episodes, seed, episode_steps, exploration)
-
-
 def flat_dims(config: FlatConfig) -> tuple[int, int]:
     """``(state_dim, action_dim)`` of the task's TorchRL env, read from a one-env instance's specs."""
     env = make_flat_env(config, 0, 1)
@@ -77,7 +69,7 @@ def flat_evaluator(config: FlatConfig, policy: TensorDictModuleBase) -> Evaluato
     def evaluate(episodes: int, seed: int, exploration: ExplorationType) -> dict[str, float]:
         env = make_flat_env(config, seed, eval_batch_size(episodes, config.num_envs))
         try:
-            return evaluate_flat(env, policy, episodes, seed, config.episode_steps, exploration)
+            return evaluate_episodes(env, policy, episodes, seed, config.episode_steps, exploration)
         finally:
             env.close()
 
