@@ -38,8 +38,6 @@ from reskill_rl.modules import StateNormalizer
 from reskill_rl.training.flat import FlatConfig, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
 from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size, evaluate_episodes
 
-"""The run folder's sub-folder holding the replay buffer at the last checkpoint."""
-
 TRANSITION_KEYS = (keys.STATE, "action", ("next", keys.STATE), ("next", "reward"), ("next", "done"), ("next", "terminated"))
 """What the replay buffer keeps of each collected step."""
 
