@@ -309,19 +309,52 @@ def spirl_batch():
     return model, env.rollout(4, break_when_any_done=False).select(*spirl.TRANSITION_KEYS).reshape(-1)
 
 
-def test_spirl_log_prob_is_the_log_ratio_to_the_skill_prior(spirl_batch):
+def log_ratio(dist, model, z, state):
+    """``log pi(z|s) - log p(z|s)`` summed over the latent's dimensions, computed here from scratch."""
+    return torch.distributions.Normal(dist.mean, dist.stddev).log_prob(z).sum(-1) - model.prior.log_prob(z, state)
+
+
+def test_spirl_log_prob_is_the_log_ratio_to_the_skill_prior_per_latent_dimension(spirl_batch):
     model, batch = spirl_batch
     agent = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32]))
     dist = agent.actor.get_dist(batch)
     z = dist.sample()
-    gaussian = torch.distributions.Normal(dist.mean, dist.stddev).log_prob(z).sum(-1)
-    torch.testing.assert_close(dist.log_prob(z), gaussian - model.prior.log_prob(z, batch[keys.STATE]))
-    far = z + 1e3  # far outside the prior's support: the ratio is clamped, as SPiRL clamps its divergence
-    unclamped = torch.distributions.Normal(dist.mean, dist.stddev).log_prob(far).sum(-1) - model.prior.log_prob(far, batch[keys.STATE])
-    assert (unclamped.abs() > 100).all()
-    torch.testing.assert_close(dist.log_prob(far), unclamped.clamp(-100.0, 100.0))
-    tight = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32], max_divergence=2.0)).actor.get_dist(batch)
-    assert tight.log_prob(z).abs().max() <= 2.0
+    state = batch[keys.STATE]
+    torch.testing.assert_close(dist.log_prob(z), log_ratio(dist, model, z, state) / model.z_dim)  # SPiRL's kl.mean(-1)
+    total = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32], divergence_per_dim=False)).actor.get_dist(batch)
+    torch.testing.assert_close(total.log_prob(z), log_ratio(total, model, z, state))
+    tight = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32], max_divergence=0.5)).actor.get_dist(batch)
+    assert tight.log_prob(z).abs().max() <= 0.5
+
+
+def test_spirl_clamps_the_divergence_but_passes_its_gradient(spirl_batch):
+    """A policy far outside the prior's support: the divergence of its reparameterised samples is
+    clamped, as SPiRL clamps it, while its gradient is the unclamped one, so a step down it moves
+    the policy back toward the prior (SPiRL's torch.clamp would pass none)."""
+    model, batch = spirl_batch
+    agent = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32]))
+    state = batch[keys.STATE]
+    start = agent.actor.get_dist(batch)
+    scale = start.stddev.detach()
+    torch.manual_seed(0)
+    noise = torch.randn_like(scale)
+
+    def divergence(loc, clamped=True):
+        dist = spirl.PriorRatioNormal(loc, scale, state, model.prior)
+        z = loc + scale * noise  # the reparameterised sample SAC draws
+        return dist.log_prob(z) if clamped else log_ratio(dist, model, z, state) / model.z_dim
+
+    far = start.mean.detach() + 30.0
+    loc, reference = far.clone().requires_grad_(True), far.clone().requires_grad_(True)
+    clamped, unclamped = divergence(loc), divergence(reference, clamped=False)
+    assert (unclamped > 100).all()
+    torch.testing.assert_close(clamped, unclamped.clamp(-100.0, 100.0))
+    clamped.sum().backward()
+    unclamped.sum().backward()
+    assert loc.grad.abs().min() > 0
+    torch.testing.assert_close(loc.grad, reference.grad)
+    with torch.no_grad():
+        assert divergence(far - 1e-3 * loc.grad, clamped=False).mean() < unclamped.mean()
 
 
 @pytest.mark.parametrize("offset, direction", [(-3.0, 1.0), (3.0, -1.0)])

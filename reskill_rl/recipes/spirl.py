@@ -6,12 +6,13 @@
 A high-level SAC picks a skill latent ``z`` every H env steps; the skill model's closed-loop
 decoder executes it, with no residual. SAC's entropy bonus becomes a divergence to the learned
 skill prior, ``KL(pi(z|s) || p(z|s))``, here the real NVP prior's density, estimated by Monte
-Carlo from the one reparameterised sample SAC draws: ``log pi(z|s) - log p(z|s)``. The
-temperature alpha is learned toward a target divergence (SPiRL's kitchen and block configs: 5).
+Carlo from the one reparameterised sample SAC draws: ``log pi(z|s) - log p(z|s)``, averaged over
+the latent's Z dimensions as SPiRL's analytic KL is (``kl.mean(-1)``). The temperature alpha is
+learned toward a target divergence per dimension (SPiRL's kitchen and block configs: 5).
 
     env        SkillEnv(use_prior=False, no residual): action z [Z] -> H decoded env steps, summed reward
     modules    Gaussian actor over z (state-dependent std) whose log_prob is the log-ratio to the prior
-               (:class:`PriorRatioNormal`), Q(s, z), MLPs over the skill model's state normaliser
+               (:class:`PriorRatioNormal`, per latent dimension), Q(s, z), MLPs over the skill model's state normaliser
     collector  Collector(env, actor, frames_per_batch skills)
     buffer     TensorDictReplayBuffer(LazyTensorStorage(buffer_size)) of skill transitions
     loss       TorchRL's SACLoss on that actor: actor alpha * (log pi - log p) - Q, target
@@ -62,12 +63,19 @@ class SPiRLConfig(SACSettings, RecipeConfig):
 
     Attributes:
         skills: a shipped skill model or a ``skills.pt`` (``None``: the task family's default).
-        target_divergence: the KL ``alpha`` steers toward (nats).
-        max_divergence: each sample's log-ratio ``log pi - log p`` is clamped to
-            ``[-max_divergence, max_divergence]`` (SPiRL's ``max_divergence_range``, 100): far
-            from the prior's support the flow's log-density has no floor, and one such sample
-            times a large ``alpha`` swamps the Q-targets (seed 0 on Slippery Push without the
-            clamp: Q-loss from 1e3 to 3e4 after 700k env steps, alpha from 1 to 17, success to 0).
+        target_divergence: the divergence ``alpha`` steers toward (nats, per latent dimension
+            unless ``divergence_per_dim`` is off).
+        divergence_per_dim: the divergence is the log-ratio divided by Z, as SPiRL's analytic KL
+            is averaged over the latent's dimensions (``kl.mean(-1)``), so that its target (5)
+            means what it does there. ``False``: the total log-ratio, as this recipe had it
+            before 2026-12-20 (``benchmarks/results/slippery_push/spirl_total_kl``: with Z = 4
+            the same target is 4x tighter; alpha rose all run, to 4 at 440k on seed 1).
+        max_divergence: each sample's divergence is clamped to ``[-max_divergence,
+            max_divergence]`` (SPiRL's ``max_divergence_range``, 100): far from the prior's
+            support the flow's log-density has no floor, and one such sample times a large
+            ``alpha`` swamps the Q-targets (seed 0 on Slippery Push without the clamp: Q-loss from
+            1e3 to 3e4 after 700k env steps, alpha from 1 to 17, success to 0). The clamp bounds
+            the value only: its gradient is the unclamped one (:class:`PriorRatioNormal`).
     """
 
     ALGO = "spirl"
@@ -78,6 +86,7 @@ class SPiRLConfig(SACSettings, RecipeConfig):
     update_after: int = 5_000
     alpha_init: float = 0.1
     target_divergence: float = 5.0
+    divergence_per_dim: bool = True
     max_divergence: float = 100.0
 
     def __post_init__(self):
@@ -93,26 +102,38 @@ Config = SPiRLConfig
 
 class PriorRatioNormal(IndependentNormal):
     """The high-level policy ``pi(z|s) = N(loc, scale)`` over ``z [..., Z]``, whose :meth:`log_prob`
-    is the log-ratio to the skill prior, ``log pi(z|s) - log p(z|s)`` ``[...]``: on a sample of
-    ``pi`` it is the one-sample Monte-Carlo estimate of ``KL(pi || p)``, so TorchRL's ``SACLoss``
-    reading it as a log-probability optimises SPiRL's objective. Sampling, the mean (the
-    deterministic action) and the reparameterisation are the Gaussian's.
+    is the log-ratio to the skill prior, ``log pi(z|s) - log p(z|s)`` ``[...]`` (divided by Z with
+    ``per_dim``): on a sample of ``pi`` it is the one-sample Monte-Carlo estimate of ``KL(pi || p)``
+    (per dimension), so TorchRL's ``SACLoss`` reading it as a log-probability optimises SPiRL's
+    objective. Sampling, the mean (the deterministic action) and the reparameterisation are the
+    Gaussian's.
+
+    Its value is clamped to ``[-max_divergence, max_divergence]``, as SPiRL clamps its divergence,
+    but its gradient is that of the unclamped ratio. SPiRL's ``torch.clamp`` passes no gradient
+    beyond the bound, which against a flow is a trap: seed 0 on Slippery Push (total KL, target 5)
+    had every sample at the clamp from 357k env steps on, so nothing pulled the policy back
+    toward the prior while alpha, its loss reading a divergence of 100 against a target of 5, rose
+    without bound (8e4 at 680k) and the Q-loss with it (1e30). Written by hand (a straight-through
+    clamp) because neither TorchRL nor torch has one.
 
     Args:
         loc, scale: ``[..., Z]``. state: the raw states ``[..., S]`` the prior is conditioned on.
         prior: the skill model's flow (frozen); ``prior.log_prob(z, state)`` is ``log p(z|s)``.
-        max_divergence: the log-ratio is clamped to ``[-max_divergence, max_divergence]``, as
-            SPiRL clamps its divergence (``SPiRLConfig.max_divergence``).
+        max_divergence: the bound (``SPiRLConfig.max_divergence``).
+        per_dim: divide the log-ratio by Z (``SPiRLConfig.divergence_per_dim``).
     """
 
     def __init__(self, loc: Tensor, scale: Tensor, state: Tensor, prior: ConditionalRealNVP,
-                 max_divergence: float = 100.0) -> None:
+                 max_divergence: float = 100.0, per_dim: bool = True) -> None:
         super().__init__(loc, scale, tanh_loc=False)
-        self.state, self.prior, self.max_divergence = state, prior, max_divergence
+        self.state, self.prior, self.max_divergence, self.per_dim = state, prior, max_divergence, per_dim
 
     def log_prob(self, value: Tensor) -> Tensor:
         ratio = super().log_prob(value) - self.prior.log_prob(value, self.state)
-        return ratio.clamp(-self.max_divergence, self.max_divergence)
+        if self.per_dim:
+            ratio = ratio / value.shape[-1]
+        clamped = ratio.detach().clamp(-self.max_divergence, self.max_divergence)
+        return clamped + (ratio - ratio.detach())  # exactly the clamped value; the ratio's gradient
 
 
 class SPiRLAgent(nn.Module):
@@ -129,7 +150,8 @@ class SPiRLAgent(nn.Module):
         self.actor = ProbabilisticActor(
             TensorDictModule(trunk, in_keys=[keys.STATE], out_keys=["loc", "scale"]),
             in_keys={"loc": "loc", "scale": "scale", "state": keys.STATE}, out_keys=[keys.HL_ACTION],
-            distribution_class=PriorRatioNormal, distribution_kwargs={"prior": skill_model.prior, "max_divergence": config.max_divergence})
+            distribution_class=PriorRatioNormal, distribution_kwargs={"prior": skill_model.prior, "max_divergence": config.max_divergence,
+                                 "per_dim": config.divergence_per_dim})
         self.qvalue = ValueOperator(StateMLP(norm, z_dim, 1, config.hidden, config.activation),
                                     in_keys=[keys.STATE, keys.HL_ACTION], out_keys=["state_action_value"])
         self.loss = SACLoss(self.actor, self.qvalue, num_qvalue_nets=2, loss_function="l2", alpha_init=config.alpha_init,

@@ -11,8 +11,9 @@ gamma: 0.99                # per skill
 tau: 0.005
 lr: 0.0003
 alpha_init: 0.1
-target_divergence: 5.0     # SPiRL's kitchen and block-stacking configs
-max_divergence: 100.0      # each sample's log pi - log p clamped to +-100 (SPiRL's max_divergence_range)
+target_divergence: 5.0     # SPiRL's kitchen and block-stacking configs, per latent dimension
+divergence_per_dim: true   # the KL averaged over z's dimensions, as SPiRL's analytic KL (kl.mean(-1))
+max_divergence: 100.0      # each sample's divergence clamped to +-100 (SPiRL's max_divergence_range), gradient passed
 hidden: [256, 256]
 activation: relu
 eval_every: 20000
