@@ -15,8 +15,8 @@ learned toward a target divergence per dimension (SPiRL's kitchen and block conf
                (:class:`PriorRatioNormal`, per latent dimension), Q(s, z), MLPs over the skill model's state normaliser
     collector  Collector(env, actor, frames_per_batch skills)
     buffer     TensorDictReplayBuffer(LazyTensorStorage(buffer_size)) of skill transitions
-    loss       TorchRL's SACLoss on that actor: actor alpha * (log pi - log p) - Q, target
-               Q' - alpha * (log pi' - log p'), alpha's loss -log(alpha) * (KL - target): SPiRL's
+    loss       TorchRL's SACLoss on that actor, D = (log pi - log p) / Z: actor alpha * D - Q, target
+               Q' - alpha * D', alpha's loss -log(alpha) * (D - target): SPiRL's
     loop       per batch: extend, utd_ratio x skills updates; evaluate / log / checkpoint when due
 
 gamma discounts per skill, as SPiRL's high level does. Settings: ``reskill_rl/recipes/spirl.yaml``.
