@@ -11,6 +11,7 @@ from torchrl.collectors import Collector
 from torchrl.data import Bounded, Composite, LazyTensorStorage, TensorDictReplayBuffer, Unbounded
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, exploration_type, set_exploration_type
+from torchrl.modules import TanhNormal
 from torchrl.objectives import SoftUpdate
 
 from reskill_rl import keys, recipes
@@ -310,51 +311,55 @@ def spirl_batch():
 
 
 def log_ratio(dist, model, z, state):
-    """``log pi(z|s) - log p(z|s)`` summed over the latent's dimensions, computed here from scratch."""
-    return torch.distributions.Normal(dist.mean, dist.stddev).log_prob(z).sum(-1) - model.prior.log_prob(z, state)
+    """``log pi(z|s) - log p(z|s)`` summed over the latent's dimensions, from the policy's own
+    tanh-Gaussian density (TorchRL's ``TanhNormal``) rather than through the recipe's override."""
+    return TanhNormal.log_prob(dist, z) - model.prior.log_prob(z, state)
 
 
-def test_spirl_log_prob_is_the_log_ratio_to_the_skill_prior_per_latent_dimension(spirl_batch):
+def test_spirl_log_prob_is_the_divergence_to_the_skill_prior_per_latent_dimension(spirl_batch):
     model, batch = spirl_batch
     agent = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32]))
     dist = agent.actor.get_dist(batch)
     z = dist.sample()
+    assert z.abs().max() < 2.0  # z = 2 tanh(u), SPiRL's max_action_range
     state = batch[keys.STATE]
     torch.testing.assert_close(dist.log_prob(z), log_ratio(dist, model, z, state) / model.z_dim)  # SPiRL's kl.mean(-1)
+    z_reparam, divergence = dist.rsample_and_log_prob()  # what SACLoss calls
+    torch.testing.assert_close(divergence, log_ratio(dist, model, z_reparam, state) / model.z_dim, rtol=1e-4, atol=1e-4)
     total = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32], divergence_per_dim=False)).actor.get_dist(batch)
     torch.testing.assert_close(total.log_prob(z), log_ratio(total, model, z, state))
     tight = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32], max_divergence=0.5)).actor.get_dist(batch)
     assert tight.log_prob(z).abs().max() <= 0.5
+    wide = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32], latent_range=5.0)).actor.get_dist(batch)
+    assert wide.rsample().abs().max() < 5.0
 
 
 def test_spirl_clamps_the_divergence_but_passes_its_gradient(spirl_batch):
-    """A policy far outside the prior's support: the divergence of its reparameterised samples is
+    """A policy whose samples lie where the prior has almost no density: the divergence is
     clamped, as SPiRL clamps it, while its gradient is the unclamped one, so a step down it moves
     the policy back toward the prior (SPiRL's torch.clamp would pass none)."""
     model, batch = spirl_batch
-    agent = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32]))
     state = batch[keys.STATE]
-    start = agent.actor.get_dist(batch)
-    scale = start.stddev.detach()
+    scale = torch.full((len(batch), model.z_dim), 0.01)
     torch.manual_seed(0)
     noise = torch.randn_like(scale)
 
-    def divergence(loc, clamped=True):
-        dist = spirl.PriorRatioNormal(loc, scale, state, model.prior)
-        z = loc + scale * noise  # the reparameterised sample SAC draws
+    def divergence(loc, clamped=True, bound=1.0):
+        dist = spirl.PriorRatioTanhNormal(loc, scale, state, model.prior, max_divergence=bound)
+        z = dist.transforms[0](loc + scale * noise)  # the reparameterised sample SAC draws
         return dist.log_prob(z) if clamped else log_ratio(dist, model, z, state) / model.z_dim
 
-    far = start.mean.detach() + 30.0
+    far = torch.full((len(batch), model.z_dim), 2.0)  # z near the range's corner, 1.9 in every dimension
     loc, reference = far.clone().requires_grad_(True), far.clone().requires_grad_(True)
     clamped, unclamped = divergence(loc), divergence(reference, clamped=False)
-    assert (unclamped > 100).all()
-    torch.testing.assert_close(clamped, unclamped.clamp(-100.0, 100.0))
+    assert (unclamped > 1.0).all()
+    torch.testing.assert_close(clamped, unclamped.clamp(-1.0, 1.0))
     clamped.sum().backward()
     unclamped.sum().backward()
-    assert loc.grad.abs().min() > 0
+    assert loc.grad.abs().max() > 0
     torch.testing.assert_close(loc.grad, reference.grad)
     with torch.no_grad():
-        assert divergence(far - 1e-3 * loc.grad, clamped=False).mean() < unclamped.mean()
+        assert divergence(far - 1e-2 * loc.grad, clamped=False).mean() < unclamped.mean()
 
 
 @pytest.mark.parametrize("offset, direction", [(-3.0, 1.0), (3.0, -1.0)])

@@ -11,8 +11,8 @@ the latent's Z dimensions as SPiRL's analytic KL is (``kl.mean(-1)``). The tempe
 learned toward a target divergence per dimension (SPiRL's kitchen and block configs: 5).
 
     env        SkillEnv(use_prior=False, no residual): action z [Z] -> H decoded env steps, summed reward
-    modules    Gaussian actor over z (state-dependent std) whose log_prob is the log-ratio to the prior
-               (:class:`PriorRatioNormal`, per latent dimension), Q(s, z), MLPs over the skill model's state normaliser
+    modules    tanh-Gaussian actor over z in [-2, 2] (state-dependent std) whose log_prob is the divergence
+               to the prior (:class:`PriorRatioTanhNormal`), Q(s, z), MLPs over the skill model's state normaliser
     collector  Collector(env, actor, frames_per_batch skills)
     buffer     TensorDictReplayBuffer(LazyTensorStorage(buffer_size)) of skill transitions
     loss       TorchRL's SACLoss on that actor, D = (log pi - log p) / Z: actor alpha * D - Q, target
@@ -36,7 +36,7 @@ from torch import Tensor, nn
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs.utils import ExplorationType
-from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
+from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
 
 from reskill_rl import keys
@@ -75,7 +75,12 @@ class SPiRLConfig(SACSettings, RecipeConfig):
             support the flow's log-density has no floor, and one such sample times a large
             ``alpha`` swamps the Q-targets (seed 0 on Slippery Push without the clamp: Q-loss from
             1e3 to 3e4 after 700k env steps, alpha from 1 to 17, success to 0). The clamp bounds
-            the value only: its gradient is the unclamped one (:class:`PriorRatioNormal`).
+            the value only: its gradient is the unclamped one (:class:`PriorRatioTanhNormal`).
+        latent_range: the high level's ``z`` is ``latent_range * tanh(u)`` (SPiRL's
+            ``max_action_range``, 2, for its unit-variance prior; the skill VAE's latent prior is a
+            unit Gaussian too). Unbounded, the policy went where the critic extrapolates: seed 0 on
+            Slippery Push with the per-dimension divergence had it at 64 nats per dimension and
+            the Q-loss at 2e5 by 140k env steps (``benchmarks/results/slippery_push/spirl_unsquashed``).
     """
 
     ALGO = "spirl"
@@ -88,56 +93,73 @@ class SPiRLConfig(SACSettings, RecipeConfig):
     target_divergence: float = 5.0
     divergence_per_dim: bool = True
     max_divergence: float = 100.0
+    latent_range: float = 2.0
 
     def __post_init__(self):
         super().__post_init__()
         self.check_sac_settings(self.num_envs, "SPiRL")
         if not self.max_divergence > 0:
             raise ValueError(f"bad SPiRL config: max_divergence must be > 0, got {self.max_divergence!r}")
+        if not self.latent_range > 0:
+            raise ValueError(f"bad SPiRL config: latent_range must be > 0, got {self.latent_range!r}")
 
 
 Config = SPiRLConfig
 """The recipe's config, by the name :mod:`reskill_rl.recipes` looks up."""
 
 
-class PriorRatioNormal(IndependentNormal):
-    """The high-level policy ``pi(z|s) = N(loc, scale)`` over ``z [..., Z]``, whose :meth:`log_prob`
-    is the log-ratio to the skill prior, ``log pi(z|s) - log p(z|s)`` ``[...]`` (divided by Z with
-    ``per_dim``): on a sample of ``pi`` it is the one-sample Monte-Carlo estimate of ``KL(pi || p)``
-    (per dimension), so TorchRL's ``SACLoss`` reading it as a log-probability optimises SPiRL's
-    objective. Sampling, the mean (the deterministic action) and the reparameterisation are the
-    Gaussian's.
+class PriorRatioTanhNormal(TanhNormal):
+    """The high-level policy over ``z [..., Z]``: ``z = latent_range * tanh(u)``, ``u ~ N(loc, scale)``
+    (TorchRL's ``TanhNormal``; SPiRL squashes its high-level actions the same way,
+    ``max_action_range`` 2 against its unit-variance prior). Its log-probability is replaced by the
+    divergence to the skill prior, ``D = (log pi(z|s) - log p(z|s)) / Z`` ``[...]`` (not divided by
+    Z without ``per_dim``): on a sample of ``pi`` it is the one-sample Monte-Carlo estimate of
+    ``KL(pi || p)`` per latent dimension, as SPiRL's analytic KL is averaged over them, so TorchRL's
+    ``SACLoss`` reading it as a log-probability optimises SPiRL's objective. Sampling, the
+    deterministic action (``latent_range * tanh(loc)``) and the reparameterisation are the
+    ``TanhNormal``'s.
 
-    Its value is clamped to ``[-max_divergence, max_divergence]``, as SPiRL clamps its divergence,
-    but its gradient is that of the unclamped ratio. SPiRL's ``torch.clamp`` passes no gradient
-    beyond the bound, which against a flow is a trap: seed 0 on Slippery Push (total KL, target 5)
-    had every sample at the clamp from 357k env steps on, so nothing pulled the policy back
-    toward the prior while alpha, its loss reading a divergence of 100 against a target of 5, rose
-    without bound (8e4 at 680k) and the Q-loss with it (1e30). Written by hand (a straight-through
-    clamp) because neither TorchRL nor torch has one.
+    ``D`` is clamped to ``[-max_divergence, max_divergence]``, as SPiRL clamps its divergence, but
+    its gradient is that of the unclamped ``D``. SPiRL's ``torch.clamp`` passes no gradient beyond
+    the bound, which against a flow is a trap: seed 0 on Slippery Push (unsquashed, total KL) had
+    every sample at the clamp from 357k env steps on, so nothing pulled the policy back toward the
+    prior while alpha, its loss reading 100 against a target of 5, rose without bound (8e4 at
+    680k) and the Q-loss with it (1e30). Written by hand (a straight-through clamp) because
+    neither TorchRL nor torch has one.
 
     Args:
-        loc, scale: ``[..., Z]``. state: the raw states ``[..., S]`` the prior is conditioned on.
+        loc, scale: ``[..., Z]``, of ``u``. state: the raw states ``[..., S]`` the prior is
+            conditioned on.
         prior: the skill model's flow (frozen); ``prior.log_prob(z, state)`` is ``log p(z|s)``.
-        max_divergence: the bound (``SPiRLConfig.max_divergence``).
-        per_dim: divide the log-ratio by Z (``SPiRLConfig.divergence_per_dim``).
+        latent_range: the bound on ``|z|`` (``SPiRLConfig.latent_range``).
+        max_divergence: the clamp's bound (``SPiRLConfig.max_divergence``).
+        per_dim: divide by Z (``SPiRLConfig.divergence_per_dim``).
     """
 
     def __init__(self, loc: Tensor, scale: Tensor, state: Tensor, prior: ConditionalRealNVP,
-                 max_divergence: float = 100.0, per_dim: bool = True) -> None:
-        super().__init__(loc, scale, tanh_loc=False)
+                 latent_range: float = 2.0, max_divergence: float = 100.0, per_dim: bool = True) -> None:
+        super().__init__(loc, scale, low=-latent_range, high=latent_range)
         self.state, self.prior, self.max_divergence, self.per_dim = state, prior, max_divergence, per_dim
 
-    def log_prob(self, value: Tensor) -> Tensor:
-        ratio = super().log_prob(value) - self.prior.log_prob(value, self.state)
+    def divergence(self, z: Tensor, log_pi: Tensor) -> Tensor:
+        """``D [...]`` of latents ``z [..., Z]`` whose log-probability under the policy is ``log_pi [...]``."""
+        ratio = log_pi - self.prior.log_prob(z, self.state)
         if self.per_dim:
-            ratio = ratio / value.shape[-1]
+            ratio = ratio / z.shape[-1]
         clamped = ratio.detach().clamp(-self.max_divergence, self.max_divergence)
         return clamped + (ratio - ratio.detach())  # exactly the clamped value; the ratio's gradient
 
+    def log_prob(self, value: Tensor) -> Tensor:
+        return self.divergence(value, super().log_prob(value))
+
+    def rsample_and_log_prob(self, sample_shape: torch.Size | tuple[int, ...] = ()) -> tuple[Tensor, Tensor]:
+        """A reparameterised sample and its ``D``, scored on the pre-tanh draw itself (``SACLoss``'s path)."""
+        z, log_pi = super().rsample_and_log_prob(sample_shape)
+        return z, self.divergence(z, log_pi)
+
 
 class SPiRLAgent(nn.Module):
-    """The actor (``state [S] -> g = z [Z]``, :class:`PriorRatioNormal`), the Q-network
+    """The actor (``state [S] -> g = z [Z]``, :class:`PriorRatioTanhNormal`), the Q-network
     (``(state, g) -> state_action_value [1]``) and :attr:`loss`, TorchRL's ``SACLoss`` over them
     with ``target_entropy = -target_divergence`` (its two Q-nets, targets and ``log_alpha`` are in
     this module's ``state_dict``). The skill model's flow is read, never trained."""
@@ -150,8 +172,9 @@ class SPiRLAgent(nn.Module):
         self.actor = ProbabilisticActor(
             TensorDictModule(trunk, in_keys=[keys.STATE], out_keys=["loc", "scale"]),
             in_keys={"loc": "loc", "scale": "scale", "state": keys.STATE}, out_keys=[keys.HL_ACTION],
-            distribution_class=PriorRatioNormal, distribution_kwargs={"prior": skill_model.prior, "max_divergence": config.max_divergence,
-                                 "per_dim": config.divergence_per_dim})
+            distribution_class=PriorRatioTanhNormal,
+            distribution_kwargs={"prior": skill_model.prior, "latent_range": config.latent_range,
+                                 "max_divergence": config.max_divergence, "per_dim": config.divergence_per_dim})
         self.qvalue = ValueOperator(StateMLP(norm, z_dim, 1, config.hidden, config.activation),
                                     in_keys=[keys.STATE, keys.HL_ACTION], out_keys=["state_action_value"])
         self.loss = SACLoss(self.actor, self.qvalue, num_qvalue_nets=2, loss_function="l2", alpha_init=config.alpha_init,
