@@ -344,8 +344,8 @@ def test_spirl_clamps_the_divergence_but_passes_its_gradient(spirl_batch):
     torch.manual_seed(0)
     noise = torch.randn_like(scale)
 
-    def divergence(loc, clamped=True, bound=1.0):
-        dist = spirl.PriorRatioTanhNormal(loc, scale, state, model.prior, max_divergence=bound)
+    def divergence(loc, clamped=True):
+        dist = spirl.PriorRatioTanhNormal(loc, scale, state, model.prior, max_divergence=1.0)
         z = dist.transforms[0](loc + scale * noise)  # the reparameterised sample SAC draws
         return dist.log_prob(z) if clamped else log_ratio(dist, model, z, state) / model.z_dim
 
