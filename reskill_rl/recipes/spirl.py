@@ -14,7 +14,8 @@ learned toward a target divergence per dimension (SPiRL's kitchen and block conf
     modules    tanh-Gaussian actor over z in [-2, 2] (state-dependent std) whose log_prob is the divergence
                to the prior (:class:`PriorRatioTanhNormal`), Q(s, z), MLPs over the skill model's state normaliser
     collector  Collector(env, actor, frames_per_batch skills)
-    buffer     TensorDictReplayBuffer(LazyTensorStorage(buffer_size)) of skill transitions
+    buffer     TensorDictReplayBuffer(LazyTensorStorage(buffer_size)) of skill transitions, the time
+               limit terminal as SPiRL's sampler makes it (:func:`skill_transitions`)
     loss       TorchRL's SACLoss on that actor, D = (log pi - log p) / Z: actor alpha * D - Q, target
                Q' - alpha * D', alpha's loss -log(alpha) * (D - target): SPiRL's
     loop       per batch: extend, utd_ratio x skills updates; evaluate / log / checkpoint when due
@@ -31,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import Tensor, nn
 from torchrl.collectors import Collector
@@ -81,6 +83,14 @@ class SPiRLConfig(SACSettings, RecipeConfig):
             unit Gaussian too). Unbounded, the policy went where the critic extrapolates: seed 0 on
             Slippery Push with the per-dimension divergence had it at 64 nats per dimension and
             the Q-loss at 2e5 by 140k env steps (``benchmarks/results/slippery_push/spirl_unsquashed``).
+        timeout_is_terminal: the Q-target does not bootstrap past an episode's time limit, as
+            SPiRL's sampler forces ``done`` at the timeout (:func:`skill_transitions`). ``False``:
+            TorchRL's convention, bootstrapping through truncation, as this recipe had it until
+            2026-12-20 (``benchmarks/results/slippery_push/spirl_timeout_bootstrapped``): with
+            gamma 0.99 per skill the critic then values Slippery Push's 10-skill episodes as 100
+            skills of reward and divergence penalty. Q rose to 700-20000 against returns of at
+            most 100, and on seed 0 alpha and the Q-loss fed each other (alpha 0.2 to 92, Q-loss
+            1e3 to 1e8) while the divergence held its target.
     """
 
     ALGO = "spirl"
@@ -94,6 +104,7 @@ class SPiRLConfig(SACSettings, RecipeConfig):
     divergence_per_dim: bool = True
     max_divergence: float = 100.0
     latent_range: float = 2.0
+    timeout_is_terminal: bool = True
 
     def __post_init__(self):
         super().__post_init__()
@@ -184,6 +195,18 @@ class SPiRLAgent(nn.Module):
         _ = self.loss.target_entropy  # registers its lazily made buffer now, so a checkpoint loads into a fresh loss
 
 
+def skill_transitions(data: TensorDictBase, timeout_is_terminal: bool = True) -> TensorDictBase:
+    """The replay buffer's rows of a collected batch ``data [num_envs, T]``: its :data:`TRANSITION_KEYS`,
+    ``[num_envs * T]``. With ``timeout_is_terminal``, ``("next", "terminated")`` is ``("next", "done")``,
+    so the TD(0) target of a skill that hit the time limit is its reward alone: SPiRL's sampler
+    forces ``done`` at the timeout, and its settings (gamma 0.99 per skill, target 5) are tuned so.
+    ``data`` is not changed."""
+    rows = data.select(*TRANSITION_KEYS).reshape(-1)
+    if timeout_is_terminal:
+        rows.set(("next", "terminated"), rows.get(("next", "done")).clone())
+    return rows
+
+
 def make_skill_env(config: SPiRLConfig, skill_model: SkillModel, seed: int, num_envs: int) -> SkillEnv:
     """SPiRL's skill env: actions are skill latents ``z`` (no flow), decoded with no residual."""
     return SkillEnv(config.env_id, skill_model, None, num_envs=num_envs, use_prior=False, seed=seed, **config.env)
@@ -224,7 +247,7 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
         for data in batches:
             steps = int(data.get(("next", keys.SKILL_LEN)).sum())  # data: [num_envs, T] skills
             progress["env_steps"] += steps
-            buffer.extend(data.select(*TRANSITION_KEYS).reshape(-1))
+            buffer.extend(skill_transitions(data, config.timeout_is_terminal))
             scalars: dict[str, float] = {}
             updated = run.replay_ready(config.update_after)
             if updated:
