@@ -199,7 +199,7 @@ def skill_transitions(data: TensorDictBase, timeout_is_terminal: bool = True) ->
     """The replay buffer's rows of a collected batch ``data [num_envs, T]``: its :data:`TRANSITION_KEYS`,
     ``[num_envs * T]``. With ``timeout_is_terminal``, ``("next", "terminated")`` is ``("next", "done")``,
     so the TD(0) target of a skill that hit the time limit is its reward alone: SPiRL's sampler
-    forces ``done`` at the timeout, and its settings (gamma 0.99 per skill, target 5) are tuned so.
+    forces ``done`` at the timeout, and its settings (gamma 0.99 per skill, target 5) were chosen with it.
     ``data`` is not changed."""
     rows = data.select(*TRANSITION_KEYS).reshape(-1)
     if timeout_is_terminal:
