@@ -362,32 +362,30 @@ def test_spirl_clamps_the_divergence_but_passes_its_gradient(spirl_batch):
         assert divergence(far - 1e-2 * loc.grad, clamped=False).mean() < unclamped.mean()
 
 
-def test_spirl_stores_the_time_limit_as_terminal_as_spirls_sampler_does():
-    """A rollout through Slippery Push's time limit (10 skills): the stored last skill is terminal,
-    so its TD(0) target is its reward alone; TorchRL's convention (the option off) bootstraps it."""
+def test_spirl_stops_its_target_at_the_time_limit_as_spirls_sampler_does():
+    """A rollout through Slippery Push's time limit (10 skills): the TD(0) target of the last skill
+    is its reward alone; with the option off (TorchRL's convention) it bootstraps."""
     from reskill_rl.agent.skill_env import SkillEnv
     from reskill_rl.shipped import load_shipped_skills
 
     model = load_shipped_skills("block")[0]
     torch.manual_seed(0)
     env = SkillEnv("reskill/SlipperyPush-v0", model, None, num_envs=1, seed=0, use_prior=False)
-    data = env.rollout(10, break_when_any_done=False)
-    truncated = data.get(("next", "truncated")).reshape(-1)
+    rollout = env.rollout(10, break_when_any_done=False)
+    truncated = rollout.get(("next", "truncated")).reshape(-1)
+    data = rollout.select(*spirl.TRANSITION_KEYS).reshape(-1)  # what the replay buffer stores
     assert truncated[-1] and not truncated[:-1].any() and not data.get(("next", "terminated")).any()
-    stored = spirl.skill_transitions(data)
-    assert stored.get(("next", "terminated")).reshape(-1).tolist() == truncated.tolist()
-    assert not data.get(("next", "terminated")).any()  # the batch itself is left as collected
-    assert not spirl.skill_transitions(data, timeout_is_terminal=False).get(("next", "terminated")).any()
+    reward = data.get(("next", "reward")).reshape(-1)
 
-    estimator = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32])).loss.value_estimator  # SACLoss's TD(0)
-
-    def targets(rows):  # with every next skill's soft value at 100, as SACLoss sets it before estimating
+    def targets(timeout_is_terminal):  # SACLoss's TD(0), every next skill's soft value at 100 as SACLoss sets it
+        config = spirl.SPiRLConfig(hidden=[32, 32], timeout_is_terminal=timeout_is_terminal)
+        estimator = spirl.SPiRLAgent(model, config).loss.value_estimator
+        rows = data.clone()
         rows.set(("next", estimator.tensor_keys.value), torch.full_like(rows.get(("next", "reward")), 100.0))
         return estimator.value_estimate(rows).reshape(-1)
 
-    reward = stored.get(("next", "reward")).reshape(-1)
-    torch.testing.assert_close(targets(stored.clone()), torch.where(truncated, reward, reward + 0.99 * 100.0))
-    torch.testing.assert_close(targets(spirl.skill_transitions(data, timeout_is_terminal=False)), reward + 0.99 * 100.0)
+    torch.testing.assert_close(targets(True), torch.where(truncated, reward, reward + 0.99 * 100.0))
+    torch.testing.assert_close(targets(False), reward + 0.99 * 100.0)
 
 
 @pytest.mark.parametrize("offset, direction", [(-3.0, 1.0), (3.0, -1.0)])

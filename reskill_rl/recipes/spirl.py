@@ -14,10 +14,10 @@ learned toward a target divergence per dimension (SPiRL's kitchen and block conf
     modules    tanh-Gaussian actor over z in [-2, 2] (state-dependent std) whose log_prob is the divergence
                to the prior (:class:`PriorRatioTanhNormal`), Q(s, z), MLPs over the skill model's state normaliser
     collector  Collector(env, actor, frames_per_batch skills)
-    buffer     TensorDictReplayBuffer(LazyTensorStorage(buffer_size)) of skill transitions, the time
-               limit terminal as SPiRL's sampler makes it (:func:`skill_transitions`)
+    buffer     TensorDictReplayBuffer(LazyTensorStorage(buffer_size)) of skill transitions
     loss       TorchRL's SACLoss on that actor, D = (log pi - log p) / Z: actor alpha * D - Q, target
-               Q' - alpha * D', alpha's loss -log(alpha) * (D - target): SPiRL's
+               Q' - alpha * D' cut at every episode end, the time limit too, as SPiRL's sampler
+               has it, alpha's loss -log(alpha) * (D - target): SPiRL's
     loop       per batch: extend, utd_ratio x skills updates; evaluate / log / checkpoint when due
 
 gamma discounts per skill, as SPiRL's high level does. Settings: ``reskill_rl/recipes/spirl.yaml``.
@@ -32,7 +32,6 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import Tensor, nn
 from torchrl.collectors import Collector
@@ -84,7 +83,7 @@ class SPiRLConfig(SACSettings, RecipeConfig):
             Slippery Push with the per-dimension divergence had it at 64 nats per dimension and
             the Q-loss at 2e5 by 140k env steps (``benchmarks/results/slippery_push/spirl_unsquashed``).
         timeout_is_terminal: the Q-target does not bootstrap past an episode's time limit, as
-            SPiRL's sampler forces ``done`` at the timeout (:func:`skill_transitions`). ``False``:
+            SPiRL's sampler forces ``done`` at the timeout (``SACLoss`` reads ``done`` as terminal). ``False``:
             TorchRL's convention, bootstrapping through truncation, as this recipe had it until
             2026-12-20 (``benchmarks/results/slippery_push/spirl_timeout_bootstrapped``): with
             gamma 0.99 per skill the critic then values Slippery Push's 10-skill episodes as 100
@@ -192,19 +191,9 @@ class SPiRLAgent(nn.Module):
                             target_entropy=-float(config.target_divergence))
         self.loss.set_keys(action=keys.HL_ACTION)
         self.loss.make_value_estimator(gamma=config.gamma)
+        if config.timeout_is_terminal:  # SPiRL's sampler forces done at the timeout: TD(0) stops at any episode end
+            self.loss.set_keys(terminated="done")
         _ = self.loss.target_entropy  # registers its lazily made buffer now, so a checkpoint loads into a fresh loss
-
-
-def skill_transitions(data: TensorDictBase, timeout_is_terminal: bool = True) -> TensorDictBase:
-    """The replay buffer's rows of a collected batch ``data [num_envs, T]``: its :data:`TRANSITION_KEYS`,
-    ``[num_envs * T]``. With ``timeout_is_terminal``, ``("next", "terminated")`` is ``("next", "done")``,
-    so the TD(0) target of a skill that hit the time limit is its reward alone: SPiRL's sampler
-    forces ``done`` at the timeout, and its settings (gamma 0.99 per skill, target 5) were chosen with it.
-    ``data`` is not changed."""
-    rows = data.select(*TRANSITION_KEYS).reshape(-1)
-    if timeout_is_terminal:
-        rows.set(("next", "terminated"), rows.get(("next", "done")).clone())
-    return rows
 
 
 def make_skill_env(config: SPiRLConfig, skill_model: SkillModel, seed: int, num_envs: int) -> SkillEnv:
@@ -247,7 +236,7 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
         for data in batches:
             steps = int(data.get(("next", keys.SKILL_LEN)).sum())  # data: [num_envs, T] skills
             progress["env_steps"] += steps
-            buffer.extend(skill_transitions(data, config.timeout_is_terminal))
+            buffer.extend(data.select(*TRANSITION_KEYS).reshape(-1))
             scalars: dict[str, float] = {}
             updated = run.replay_ready(config.update_after)
             if updated:
