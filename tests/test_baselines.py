@@ -2,7 +2,9 @@
 
 import io
 import json
+import pickle
 import shutil
+from pathlib import Path
 
 import pytest
 import torch
@@ -194,6 +196,51 @@ def test_an_off_policy_resume_without_its_replay_buffer_is_refused_or_goes_on_em
         progress = torch.load(run / "checkpoint.pt", weights_only=True)["progress"]
         updates_before = torch.load(io.BytesIO(before), weights_only=True)["progress"]["updates"]
         assert progress["updates"] - updates_before == len(range(500, 601, 20))
+
+
+class TouchWhenUnpickled:
+    """Unpickling this creates the file ``path``: a stand-in for a pickle that runs code."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def __reduce__(self):
+        return Path.touch, (self.path,)
+
+
+def test_an_off_policy_resume_refuses_a_replay_buffer_that_would_run_code_or_cannot_be_read(tmp_path, capsys):
+    """TorchRL's ``ReplayBuffer.loads`` unpickles ``prefetch.pkl``: one that refers to a function is
+    refused unread (the function never runs), and so is a buffer cut short, each naming the file or
+    folder, the checkpoint and metrics unchanged."""
+    run = tmp_path / "run"
+    assert main(["train", "--algo", "sac", "--task", "slippery_push", "--out", str(run), "--config", overlay(tmp_path, "sac")]) == 0
+    before = (run / "checkpoint.pt").read_bytes()
+    prefetch = run / "replay_buffer" / "prefetch.pkl"
+    plain = prefetch.read_bytes()
+    ran = tmp_path / "ran"
+    payload = pickle.dumps(TouchWhenUnpickled(ran))
+    pickle.loads(payload)  # the payload is live: unpickled, it runs Path.touch
+    assert ran.exists()
+    ran.unlink()
+    prefetch.write_bytes(payload)
+    capsys.readouterr()
+    assert main(["train", "--resume", str(run), "--env-steps", "600"]) == 2
+    error = " ".join(capsys.readouterr().err.split())
+    assert f"{prefetch} is not a pickle of plain data" in error and "pathlib" in error and "--missing-replay-buffer empty" in error
+    assert not ran.exists() and (run / "checkpoint.pt").read_bytes() == before and rows(run) == [0, 200, 400]
+
+    prefetch.write_bytes(plain)
+    state = run / "replay_buffer" / "storage" / "state.memmap"
+    full = state.read_bytes()
+    state.write_bytes(full[:100])  # a copy cut short: TorchRL would read zeros for the rest
+    assert main(["train", "--resume", str(run), "--env-steps", "600"]) == 2
+    error = " ".join(capsys.readouterr().err.split())
+    assert f"{state} is 100 bytes, where" in error and f"makes it {len(full)} bytes" in error and "incomplete" in error
+    assert (run / "checkpoint.pt").read_bytes() == before and rows(run) == [0, 200, 400]
+
+    state.write_bytes(full)  # restored, the run goes on with its buffer
+    assert main(["train", "--resume", str(run), "--env-steps", "600"]) == 0 and rows(run) == [0, 200, 400, 600]
+    assert "replay_buffer_restarts" not in json.loads((run / "summary.json").read_text())
 
 
 def test_missing_replay_buffer_is_only_for_resuming_an_off_policy_run(tmp_path, capsys):
