@@ -21,6 +21,7 @@ from reskill_rl.cli import main
 from reskill_rl.recipes import behaviour_prior, ppo, sac, spirl
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.flat import flat_evaluator
+from reskill_rl.training.replay import SAVED_AT, SavedReplayBuffers
 from reskill_rl.training.reskill_config import PPOConfig
 from reskill_rl.training.runs import EVAL_SEED_OFFSET
 
@@ -241,6 +242,37 @@ def test_an_off_policy_resume_refuses_a_replay_buffer_that_would_run_code_or_can
     state.write_bytes(full)  # restored, the run goes on with its buffer
     assert main(["train", "--resume", str(run), "--env-steps", "600"]) == 0 and rows(run) == [0, 200, 400, 600]
     assert "replay_buffer_restarts" not in json.loads((run / "summary.json").read_text())
+
+
+def test_a_replay_buffer_save_is_atomic_with_the_checkpoint_after_it(tmp_path):
+    """Wherever a kill falls in a save, the resume refills the buffer saved with the checkpoint on
+    disk: the new save before the checkpoint of its step is written, the previous one (kept as
+    ``replay_buffer.prev``) where the kill came first; a buffer of another step is refused."""
+    def transitions(n):
+        return TensorDict({"x": torch.arange(n, dtype=torch.float32)}, [n])
+
+    def restored(env_steps):  # the length of a fresh buffer refilled for the checkpoint at env_steps
+        fresh = TensorDictReplayBuffer(storage=LazyTensorStorage(100))
+        SavedReplayBuffers(tmp_path, {"": fresh}).load({"env_steps": env_steps})
+        return len(fresh)
+
+    live = TensorDictReplayBuffer(storage=LazyTensorStorage(100))
+    live.extend(transitions(10))
+    saved = SavedReplayBuffers(tmp_path, {"": live})
+    saved.save(10)
+    saved.checkpoint_written()
+    live.extend(transitions(5))
+    saved.save(15)  # killed here, before the checkpoint at 15: the one at 10 is on disk
+    assert restored(10) == 10 and restored(15) == 15
+    (tmp_path / "replay_buffer").rename(tmp_path / "replay_buffer.tmp")  # killed between the two renames
+    assert restored(10) == 10
+    (tmp_path / "replay_buffer.tmp").rename(tmp_path / "replay_buffer")
+    saved.checkpoint_written()  # the checkpoint at 15 written: the save at 10 is gone
+    assert not (tmp_path / "replay_buffer.prev").exists() and restored(15) == 15
+    with pytest.raises(FileNotFoundError, match="the one there was saved at 15 env steps, the checkpoint at 10"):
+        restored(10)
+    (tmp_path / "replay_buffer" / SAVED_AT).unlink()  # saved before the tags: taken as it is
+    assert restored(10) == 15
 
 
 def test_missing_replay_buffer_is_only_for_resuming_an_off_policy_run(tmp_path, capsys):

@@ -263,7 +263,7 @@ class RunFolder:
         state, and refill the replay buffers saved with it (``missing_replay_buffer`` says what
         happens without them); returns the checkpoint's payload."""
         payload = read_checkpoint(self.out / CHECKPOINT, self.what)
-        self.replay.check_restorable()
+        self.replay.check_restorable(payload["progress"]["env_steps"])
         agent.load_state_dict(payload["agent"])
         for name, opt in optimizers.items():
             opt.load_state_dict(payload["optimizers"][name])
@@ -385,8 +385,9 @@ class RunFolder:
             raise TrainingStopped(self.out, self.progress["env_steps"], self.config.env_steps, reason)
 
     def checkpoint(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> None:
-        self.replay.save()
+        self.replay.save(self.progress["env_steps"])
         save_checkpoint(self.out / CHECKPOINT, agent, optimizers, self.config, self.progress)
+        self.replay.checkpoint_written()
         self._checkpointed_at = self.progress["env_steps"]
 
     def checkpoint_if_due(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> None:
