@@ -19,8 +19,8 @@ def test_quick_bench_produces_every_stage_and_valid_json(tmp_path, capsys):
     for name, row in rows.items():
         for field in ("steps_per_s", "baseline_steps_per_s", "ratio"):
             assert isinstance(row[field], float) and math.isfinite(row[field]) and row[field] > 0, (name, field)
-    assert {"ratio_same_actions", "num_envs"} <= set(rows["skill_env"])
-    assert rows["skill_env"]["replay_exact"]  # the same-actions baseline really replayed the same trajectories
+    assert {"ratio_same_actions", "ratio_same_actions_interleaved", "num_envs"} <= set(rows["skill_env"])
+    assert rows["skill_env"]["replay_exact"]  # both same-actions baselines really replayed the same trajectories
     assert result["meta"]["date"] and result["meta"]["cpus"] >= 1
     assert "skill_env" in capsys.readouterr().out  # the table
 

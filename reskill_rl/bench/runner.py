@@ -202,6 +202,8 @@ def _notes(row: dict[str, Any]) -> str:
         notes.append(row["unit"])
     if "ratio_same_actions" in row:
         notes.append(f"same actions: {row['same_actions_steps_per_s']:.0f}/s, ratio {row['ratio_same_actions']:.2f}")
+    if "ratio_same_actions_interleaved" in row:
+        notes.append(f"interleaved {row['same_actions_interleaved_steps_per_s']:.0f}/s, ratio {row['ratio_same_actions_interleaved']:.2f}")
     if "steady_ratio" in row:
         notes.append(f"steady {row['steady_per_worker_steps_per_s']:.0f}/s per worker, ratio {row['steady_ratio']:.2f}")
         notes.append(f"{row['not_collecting_s']:.1f} s not collecting")
