@@ -7,7 +7,7 @@ step ``t`` of every sub-env, then ``t + 1``). Skills push the block and make con
 simulator itself is slower on them than on random actions; the same-actions ratios isolate the
 cost of the decoder, the residual and the bookkeeping. Stepping ``N`` simulations in turn is
 itself slower than stepping one at a time (each step finds less of its simulation in the core's
-caches: about 6% at 8 sub-envs, measured on this project's 2-core machine), so the interleaved
+caches: 6-8% at 8 sub-envs, measured on this project's 2-core machine), so the interleaved
 replay is the bound of any skill env that batches its closed-loop decoder over sub-envs, and
 ``ratio_same_actions_interleaved`` is what the skill env's own work costs.
 
