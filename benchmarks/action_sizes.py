@@ -41,7 +41,10 @@ def action_sizes(run_dir: str, episodes: int, seed: int, window: int) -> dict[st
     n = env.batch_size.numel()
     out = {}
     try:
-        for name, exploration in (("deterministic", ExplorationType.DETERMINISTIC), ("sampled", ExplorationType.RANDOM)):
+        for name, exploration in (
+            ("deterministic", ExplorationType.DETERMINISTIC),
+            ("sampled", ExplorationType.RANDOM),
+        ):
             torch.manual_seed(seed)
             success, sizes = [], []
             for r in range(-(-episodes // n)):
@@ -51,7 +54,7 @@ def action_sizes(run_dir: str, episodes: int, seed: int, window: int) -> dict[st
                 success.append(rollout["next", "is_success"][:, -1].float().reshape(-1))
                 sizes.append(rollout["action"][..., :3].norm(dim=-1))  # [n, T]
             size = torch.cat(sizes)[:episodes].mean(0)
-            windows = [float(size[t:t + window].mean()) for t in range(0, len(size), window)]
+            windows = [float(size[t : t + window].mean()) for t in range(0, len(size), window)]
             out[name] = (float(torch.cat(success)[:episodes].mean()), windows)
     finally:
         env.close()
@@ -68,8 +71,10 @@ def main() -> None:
     torch.set_num_threads(1)
     for run_dir in args.run_dirs:
         for name, (success, windows) in action_sizes(run_dir, args.episodes, args.seed, args.window).items():
-            print(f"{run_dir} {name:>13}: success {success:.2f}, |action xyz| per {args.window} steps "
-                  + " ".join(f"{w:.2f}" for w in windows))
+            print(
+                f"{run_dir} {name:>13}: success {success:.2f}, |action xyz| per {args.window} steps "
+                + " ".join(f"{w:.2f}" for w in windows)
+            )
 
 
 if __name__ == "__main__":

@@ -23,13 +23,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="reskill/FetchBlockSkills-v0", choices=sorted(CONTROLLERS))
     parser.add_argument("--episodes", type=int, default=600, help="episodes per worker per round")
-    parser.add_argument("--rounds", type=int, default=1, help="rounds (1 worker, replay, all workers); medians are printed")
+    parser.add_argument(
+        "--rounds", type=int, default=1, help="rounds (1 worker, replay, all workers); medians are printed"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     rows = bench_collect(0.0, args.rounds, episodes=args.episodes, env_id=args.env)
     raw = rows[next(iter(rows))]["baseline_steps_per_s"]
     print(f"raw {args.env} step, replaying the collected actions: {raw:.0f} steps/s (1 process)")
-    print(f"{'workers':>7s} {'wall steps/s':>13s} {'vs raw':>7s} {'per worker':>11s} {'vs raw':>7s} {'not collecting s':>17s}")
+    print(
+        f"{'workers':>7s} {'wall steps/s':>13s} {'vs raw':>7s} {'per worker':>11s} {'vs raw':>7s} {'not collecting s':>17s}"
+    )
     for row in rows.values():
         print(
             f"{row['workers']:7d} {row['steps_per_s']:13.0f} {row['ratio']:7.2f} {row['steady_per_worker_steps_per_s']:11.0f} "

@@ -54,10 +54,14 @@ def main() -> None:
         rates["skill_env"].add(*skills())
     print(f"{'row':44s} {'env steps/s':>11s} {'baseline':>16s} {'ratio':>6s}")
     print(f"{REFERENCE + ' raw':44s} {rates['fetch'].median:11.0f}")
-    print(f"{KITCHEN + ' raw':44s} {rates['kitchen'].median:11.0f} {REFERENCE + ' raw':>16s} "
-          f"{paired_ratio(rates['kitchen'], rates['fetch']):6.2f}")
-    print(f"{f'SkillEnv, {NUM_ENVS} kitchen envs':44s} {rates['skill_env'].median:11.0f} {'kitchen raw':>16s} "
-          f"{paired_ratio(rates['skill_env'], rates['kitchen']):6.2f}")
+    print(
+        f"{KITCHEN + ' raw':44s} {rates['kitchen'].median:11.0f} {REFERENCE + ' raw':>16s} "
+        f"{paired_ratio(rates['kitchen'], rates['fetch']):6.2f}"
+    )
+    print(
+        f"{f'SkillEnv, {NUM_ENVS} kitchen envs':44s} {rates['skill_env'].median:11.0f} {'kitchen raw':>16s} "
+        f"{paired_ratio(rates['skill_env'], rates['kitchen']):6.2f}"
+    )
     skill_env.close()
 
 

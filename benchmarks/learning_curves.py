@@ -58,8 +58,15 @@ def setting_arguments(setting: str) -> list[str]:
     return arguments
 
 
-def run(task: str, setting: str, seed: int, env_steps: int, root: Path, missing_replay_buffer: str = "refuse",
-        deadline: float | None = None) -> dict | None:
+def run(
+    task: str,
+    setting: str,
+    seed: int,
+    env_steps: int,
+    root: Path,
+    missing_replay_buffer: str = "refuse",
+    deadline: float | None = None,
+) -> dict | None:
     """Train (or resume, or skip) one run; returns its summary, or ``None`` if it stopped at the
     sweep's ``deadline`` (``time.monotonic()``; passed on as ``--time-limit``, so the run checkpoints
     first) or was not started for want of time. ``missing_replay_buffer`` is passed to the resume of
@@ -81,8 +88,12 @@ def run(task: str, setting: str, seed: int, env_steps: int, root: Path, missing_
             command += ["--time-limit", f"{left:.0f}"]
         folder.parent.mkdir(parents=True, exist_ok=True)
         with open(f"{folder}.log", "a") as log:
-            code = subprocess.run([sys.executable, "-m", "reskill_rl.cli", "train", *command, "--env-steps", str(env_steps)],
-                                  stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ, OMP_NUM_THREADS="1")).returncode
+            code = subprocess.run(
+                [sys.executable, "-m", "reskill_rl.cli", "train", *command, "--env-steps", str(env_steps)],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=dict(os.environ, OMP_NUM_THREADS="1"),
+            ).returncode
         if code == STOPPED:
             return None
         if code:
@@ -109,24 +120,36 @@ def main() -> None:
     parser.add_argument("--env-steps", type=int, default=1_000_000)
     parser.add_argument("--parallel", type=int, default=2)
     parser.add_argument("--root", type=Path, default=Path("benchmarks/results"))
-    parser.add_argument("--missing-replay-buffer", choices=("refuse", "empty"), default="refuse",
-                        help="resuming sac, spirl or hac without the replay buffer (git-ignored): refuse, or go on "
-                             "with an empty one, recorded in summary.json")
-    parser.add_argument("--time-limit", metavar="DURATION", type=duration_s, default=None,
-                        help="stop the whole sweep after this long (90m, 2h): running runs checkpoint and stop, "
-                             "the rest wait for the next call of the same command")
+    parser.add_argument(
+        "--missing-replay-buffer",
+        choices=("refuse", "empty"),
+        default="refuse",
+        help="resuming sac, spirl or hac without the replay buffer (git-ignored): refuse, or go on "
+        "with an empty one, recorded in summary.json",
+    )
+    parser.add_argument(
+        "--time-limit",
+        metavar="DURATION",
+        type=duration_s,
+        default=None,
+        help="stop the whole sweep after this long (90m, 2h): running runs checkpoint and stop, "
+        "the rest wait for the next call of the same command",
+    )
     args = parser.parse_args()
     deadline = None if args.time_limit is None else time.monotonic() + args.time_limit
     jobs = [job for spec in args.runs for job in parse_job(spec)]
     with ThreadPoolExecutor(args.parallel) as pool:
-        summaries = list(pool.map(lambda job: run(*job, args.env_steps, args.root, args.missing_replay_buffer, deadline),
-                                  jobs))
+        summaries = list(
+            pool.map(lambda job: run(*job, args.env_steps, args.root, args.missing_replay_buffer, deadline), jobs)
+        )
     for (task, setting, seed), summary in zip(jobs, summaries):
         if summary is None:
             print(f"{task}/{setting} seed {seed}: stopped at the time limit; the same command continues it")
             continue
-        print(f"{task}/{setting} seed {seed}: final success {summary['final_success_rate']:.2f}, best "
-              f"{summary['best_success_rate']:.2f}, {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min")
+        print(
+            f"{task}/{setting} seed {seed}: final success {summary['final_success_rate']:.2f}, best "
+            f"{summary['best_success_rate']:.2f}, {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min"
+        )
 
 
 if __name__ == "__main__":

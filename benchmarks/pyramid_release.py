@@ -32,7 +32,6 @@ import contextlib
 import math
 
 import gymnasium as gym
-
 import mujoco
 import numpy as np
 import torch
@@ -143,8 +142,12 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--skills", type=int, default=16, help="prior skills tried from each held state")
     parser.add_argument("--seed", type=int, default=0, help="seed of the g draws")
-    parser.add_argument("--gripper-std", type=float, default=None,
-                        help="also sample the agent's skill with this residual std on the gripper, fresh and held")
+    parser.add_argument(
+        "--gripper-std",
+        type=float,
+        default=None,
+        help="also sample the agent's skill with this residual std on the gripper, fresh and held",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     agent, skill_model, config, _ = load_agent(args.run_dir)
@@ -161,7 +164,9 @@ def main() -> None:
     stacked = {mode: [] for mode in ("prior", "opened", "still and open")}
     released, own = [], []
     noisy = {"fresh": [], "held": []} if args.gripper_std is not None and config.residual else {}
-    own_env = make_skill_env(config, skill_model, agent.residual if config.residual else None, args.seed, num_envs=args.skills)
+    own_env = make_skill_env(
+        config, skill_model, agent.residual if config.residual else None, args.seed, num_envs=args.skills
+    )
     for state in states:
         own += [o == "stacked" for o in agent_skills(agent, own_env, state)]
         for kind, outcomes in noisy.items():

@@ -150,7 +150,9 @@ def main() -> None:
         times[name] = (inv, dec, n_prior)
 
     print(f"training throughput, batch {BATCH}, H={HORIZON}, S={STATE_DIM}, joint VAE + prior Adam step")
-    print(f"{'architecture':16s} {'prior params':>12s} {'threads':>7s} {'windows/s':>10s} {'epoch (1.2M win)':>17s} {'ratio':>6s}")
+    print(
+        f"{'architecture':16s} {'prior params':>12s} {'threads':>7s} {'windows/s':>10s} {'epoch (1.2M win)':>17s} {'ratio':>6s}"
+    )
     for (name, threads), rate in rates.items():
         ratio = rate / rates["reference", threads]
         print(
@@ -185,6 +187,7 @@ def main() -> None:
                 std = values.std().item() if len(runs) > 1 else 0.0
                 cells.append(f"{values.mean().item():9.4f} +-{std:6.4f}")
             print(f"{name:16s} " + " ".join(f"{c:>17s}" for c in cells))
+
 
 if __name__ == "__main__":
     main()

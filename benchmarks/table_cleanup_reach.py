@@ -51,10 +51,21 @@ def main() -> None:
             rows.append((name, tray_reach(env, agent.policy, args.episodes, args.seed).summary()))
         finally:
             env.close()
-    columns = ["lift_p50_cm", "lift_p95_cm", "lift_max_cm", "near_tray", "near_lift_p95_cm", "near_lift_max_cm",
-               "clears_rim", "rewarded_episodes", "success"]
-    print(f"skills {args.skills}, {rows[0][1]['episodes']} episodes per setting; "
-          f"the block's centre must rise {rows[0][1]['lift_to_clear_cm']:.1f} cm to clear the rim\n")
+    columns = [
+        "lift_p50_cm",
+        "lift_p95_cm",
+        "lift_max_cm",
+        "near_tray",
+        "near_lift_p95_cm",
+        "near_lift_max_cm",
+        "clears_rim",
+        "rewarded_episodes",
+        "success",
+    ]
+    print(
+        f"skills {args.skills}, {rows[0][1]['episodes']} episodes per setting; "
+        f"the block's centre must rise {rows[0][1]['lift_to_clear_cm']:.1f} cm to clear the rim\n"
+    )
     print("| setting | " + " | ".join(columns) + " |")
     print("|---|" + "---|" * len(columns))
     for name, summary in rows:

@@ -27,8 +27,15 @@ from reskill_rl.training.reskill_config import ReSkillConfig
 
 
 @torch.no_grad()
-def untrained_reward(task: str, skills: str, residual_std: float | None, episodes: int, seed: int,
-                     overlays: tuple[str, ...] = (), prior: bool = True) -> dict[str, float]:
+def untrained_reward(
+    task: str,
+    skills: str,
+    residual_std: float | None,
+    episodes: int,
+    seed: int,
+    overlays: tuple[str, ...] = (),
+    prior: bool = True,
+) -> dict[str, float]:
     """Rewarded-episode share, rewarded steps per episode and final success of the untrained
     agent on ``episodes`` episodes seeded ``seed + i``; ``residual_std=None``: residual off.
     ``overlays``: yaml files applied over the task's recipe, as ``reskill train --config``;
@@ -45,7 +52,9 @@ def untrained_reward(task: str, skills: str, residual_std: float | None, episode
         for r in range(math.ceil(episodes / env.num_envs)):
             env.set_seed(seed + r * env.num_envs)
             with set_exploration_type(ExplorationType.RANDOM):
-                rollout = env.rollout(math.ceil(env.episode_steps / env.horizon), agent.policy, break_when_any_done=False)
+                rollout = env.rollout(
+                    math.ceil(env.episode_steps / env.horizon), agent.policy, break_when_any_done=False
+                )
             inner = rollout.get(("next", keys.INNER))  # [N, T, H]
             valid = inner.get(keys.VALID).squeeze(-1).flatten(1)
             rewards.append((inner.get("reward").squeeze(-1).flatten(1) * valid).sum(1))
@@ -53,15 +62,20 @@ def untrained_reward(task: str, skills: str, residual_std: float | None, episode
     finally:
         env.close()
     reward, success = torch.cat(rewards)[:episodes], torch.cat(successes)[:episodes]
-    return {"rewarded_episodes": float((reward > 0).float().mean()), "rewarded_steps": float(reward.mean()),
-            "success": float(success.mean())}
+    return {
+        "rewarded_episodes": float((reward > 0).float().mean()),
+        "rewarded_steps": float(reward.mean()),
+        "success": float(success.mean()),
+    }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", default="pyramid_stack")
     parser.add_argument("--skills", default="block_ref", help="shipped skill model name or path")
-    parser.add_argument("--residual-std", default="0.2", help="comma-separated residual stds to compare with residual off")
+    parser.add_argument(
+        "--residual-std", default="0.2", help="comma-separated residual stds to compare with residual off"
+    )
     parser.add_argument("--episodes", type=int, default=400)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--config", action="append", default=[], help="a yaml overlay of the recipe (repeatable)")
@@ -74,8 +88,13 @@ def main() -> None:
     print(f"{args.task}, skills {args.skills}{overlays}{ablation}, {args.episodes} episodes per setting\n")
     print("| setting | rewarded episodes | rewarded steps per episode | success at the end |\n|---|---|---|---|")
     for name, std in settings.items():
-        row = untrained_reward(args.task, args.skills, std, args.episodes, args.seed, tuple(args.config), not args.no_prior)
-        print(f"| {name} | {row['rewarded_episodes']:.3f} | {row['rewarded_steps']:.3f} | {row['success']:.3f} |", flush=True)
+        row = untrained_reward(
+            args.task, args.skills, std, args.episodes, args.seed, tuple(args.config), not args.no_prior
+        )
+        print(
+            f"| {name} | {row['rewarded_episodes']:.3f} | {row['rewarded_steps']:.3f} | {row['success']:.3f} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

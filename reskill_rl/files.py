@@ -12,8 +12,9 @@ from __future__ import annotations
 import json
 import os
 import re
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 TMP_SUFFIX = ".tmp"
 
@@ -65,8 +66,9 @@ def remove_stale_tmp(folder: str | os.PathLike) -> list[Path]:
     return stale
 
 
-def load_weights_only(path: str | os.PathLike, what: str, error: type[Exception] = ValueError,
-                      map_location: Any = "cpu") -> Any:
+def load_weights_only(
+    path: str | os.PathLike, what: str, error: type[Exception] = ValueError, map_location: Any = "cpu"
+) -> Any:
     """``torch.load(path, weights_only=True)``, its failures as one line of ``error`` naming ``what`` and ``path``.
 
     A file that holds pickled Python objects (a whole ``nn.Module``, a foreign training script's
@@ -89,8 +91,12 @@ def load_weights_only(path: str | os.PathLike, what: str, error: type[Exception]
     except pickle.UnpicklingError as err:
         found = re.search(r"Unsupported global: GLOBAL (\S+)", str(err))
         holds = f" ({found.group(1)})" if found else ""
-        raise error(f"cannot read {what} {path}: it holds pickled Python objects{holds}, not only weights; "
-                    "reskill_rl loads checkpoints with weights_only=True and does not run code from a file") from err
+        raise error(
+            f"cannot read {what} {path}: it holds pickled Python objects{holds}, not only weights; "
+            "reskill_rl loads checkpoints with weights_only=True and does not run code from a file"
+        ) from err
     except Exception as err:  # truncated zip, not a torch file: torch raises several types
         first_sentence = str(err).strip().split("\n")[0].split(". ")[0]  # torch adds paragraphs of advice
-        raise error(f"cannot read {what} {path} (truncated or not a torch file): {type(err).__name__}: {first_sentence}") from err
+        raise error(
+            f"cannot read {what} {path} (truncated or not a torch file): {type(err).__name__}: {first_sentence}"
+        ) from err

@@ -36,8 +36,9 @@ def import_ray():
     try:
         import ray
     except ImportError as error:
-        raise RayUnavailableError(f"--backend ray needs Ray, which is not installed ({error}); install it with "
-                                  f"`{INSTALL_HINT}`") from error
+        raise RayUnavailableError(
+            f"--backend ray needs Ray, which is not installed ({error}); install it with `{INSTALL_HINT}`"
+        ) from error
     return ray
 
 
@@ -50,14 +51,18 @@ def check_address(address: str | None, timeout: float = 5.0) -> None:
     target = address.removeprefix("ray://")
     host, _, port = target.rpartition(":")
     if not host or not port.isdigit():
-        raise RayUnavailableError(f"--address {address!r} is not host:port (e.g. 10.0.0.1:6379, the head node's "
-                                  "`ray start --head` address), ray://host:10001 or auto")
+        raise RayUnavailableError(
+            f"--address {address!r} is not host:port (e.g. 10.0.0.1:6379, the head node's "
+            "`ray start --head` address), ray://host:10001 or auto"
+        )
     try:
         with socket.create_connection((host, int(port)), timeout=timeout):
             pass
     except OSError as error:
-        raise RayUnavailableError(f"cannot reach the Ray cluster at {address} ({error}); start one there with "
-                                  "`ray start --head`, or drop --address for a local Ray") from error
+        raise RayUnavailableError(
+            f"cannot reach the Ray cluster at {address} ({error}); start one there with "
+            "`ray start --head`, or drop --address for a local Ray"
+        ) from error
 
 
 @contextlib.contextmanager
@@ -85,7 +90,9 @@ def connect(address: str | None = None, num_cpus: int | None = None) -> Iterator
     try:
         ray.init(**kwargs)
     except ConnectionError as error:
-        raise RayUnavailableError(f"cannot connect to the Ray cluster at {address} ({' '.join(str(error).split())})") from error
+        raise RayUnavailableError(
+            f"cannot connect to the Ray cluster at {address} ({' '.join(str(error).split())})"
+        ) from error
     try:
         yield ray
     finally:

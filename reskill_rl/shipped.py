@@ -13,7 +13,12 @@ from reskill_rl.modules import BehaviourPrior, SkillModel, load_behaviour_prior,
 
 SKILLS_DIR = Path(__file__).parent / "assets" / "skills"
 FAMILIES = {
-    "block": ("reskill/FetchBlockSkills-v0", "reskill/SlipperyPush-v0", "reskill/TableCleanup-v0", "reskill/PyramidStack-v0"),
+    "block": (
+        "reskill/FetchBlockSkills-v0",
+        "reskill/SlipperyPush-v0",
+        "reskill/TableCleanup-v0",
+        "reskill/PyramidStack-v0",
+    ),
     "hook": ("reskill/FetchHookSkills-v0", "reskill/ComplexHook-v0"),
     "kitchen": ("reskill/FrankaKitchen-v0",),
 }
@@ -61,7 +66,9 @@ def shipped_skills_path(name: str) -> Path:
 
 def shipped_behaviour_prior_path(name: str) -> Path:
     """Path of the shipped behaviour prior ``name`` (a key of :data:`BEHAVIOUR_PRIORS`)."""
-    return _shipped_path(name, BEHAVIOUR_PRIORS, "behaviour prior", "reskill train-skills --kind behaviour-prior", "behaviour_prior.pt")
+    return _shipped_path(
+        name, BEHAVIOUR_PRIORS, "behaviour prior", "reskill train-skills --kind behaviour-prior", "behaviour_prior.pt"
+    )
 
 
 def resolve_skills(skills: str | None, env_id: str) -> Path:
@@ -80,9 +87,13 @@ def resolve_behaviour_prior(prior: str | None, env_id: str) -> Path:
         family = family_of(env_id)
         prior = f"behaviour_{family}"
         if prior not in BEHAVIOUR_PRIORS:
-            raise ValueError(f"no behaviour prior is shipped for the {family} tasks ({env_id}); train one with "
-                             "`reskill train-skills --kind behaviour-prior` and pass its behaviour_prior.pt")
-    return _resolve(prior, env_id, BEHAVIOUR_PRIORS, shipped_behaviour_prior_path, "behaviour prior", "behaviour_prior.pt")
+            raise ValueError(
+                f"no behaviour prior is shipped for the {family} tasks ({env_id}); train one with "
+                "`reskill train-skills --kind behaviour-prior` and pass its behaviour_prior.pt"
+            )
+    return _resolve(
+        prior, env_id, BEHAVIOUR_PRIORS, shipped_behaviour_prior_path, "behaviour prior", "behaviour_prior.pt"
+    )
 
 
 def _resolve(name: str | None, env_id: str, registry: dict[str, str], shipped_path, what: str, file: str) -> Path:
@@ -91,8 +102,10 @@ def _resolve(name: str | None, env_id: str, registry: dict[str, str], shipped_pa
     family = family_of(env_id)
     if name is None:
         if family not in registry:
-            raise ValueError(f"no {what} is shipped for the {family} tasks ({env_id}); make one (docs/{family}.md) "
-                             f"and pass its {file}")
+            raise ValueError(
+                f"no {what} is shipped for the {family} tasks ({env_id}); make one (docs/{family}.md) "
+                f"and pass its {file}"
+            )
         return shipped_path(family)
     if name in registry:
         if registry[name] != family:
@@ -100,7 +113,9 @@ def _resolve(name: str | None, env_id: str, registry: dict[str, str], shipped_pa
         return shipped_path(name)
     path = Path(name)
     if not path.is_file():
-        raise FileNotFoundError(f"no {what} checkpoint at {path}: give a path to a {file} or a shipped name ({sorted(registry)})")
+        raise FileNotFoundError(
+            f"no {what} checkpoint at {path}: give a path to a {file} or a shipped name ({sorted(registry)})"
+        )
     return path
 
 

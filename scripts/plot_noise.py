@@ -23,7 +23,9 @@ from reskill_rl.envs import BLOCK_LAYOUT  # noqa: E402
 
 SETTINGS = {
     "reference noise (default)": PerlinNoiseConfig(),
-    "amplitude 0.5, time scale 0.005, random offset": PerlinNoiseConfig(amplitude=0.5, time_scale=0.005, random_offset=True),
+    "amplitude 0.5, time scale 0.005, random offset": PerlinNoiseConfig(
+        amplitude=0.5, time_scale=0.005, random_offset=True
+    ),
 }
 
 

@@ -25,23 +25,44 @@ BOXES = {  # name -> (x, y, label): the diagram's boxes, centres in axes units
     "sum": (0.50, 0.17, "$a_t = \\mathrm{clip}(a'_t + w\\,\\delta_t)$"),
     "env": (0.85, 0.17, "env\n(MuJoCo Fetch)"),
 }
-ARROWS = [("hl", "prior", "g"), ("prior", "decoder", "z"), ("decoder", "sum", "$a'_t$"),
-          ("decoder", "residual", "z, $a'_t$"), ("residual", "sum", "$w\\,\\delta_t$"), ("sum", "env", "$a_t$")]
+ARROWS = [
+    ("hl", "prior", "g"),
+    ("prior", "decoder", "z"),
+    ("decoder", "sum", "$a'_t$"),
+    ("decoder", "residual", "z, $a'_t$"),
+    ("residual", "sum", "$w\\,\\delta_t$"),
+    ("sum", "env", "$a_t$"),
+]
 
 
 def draw_levels(ax) -> None:
     """The two levels: the high level picks a skill, decoder and gated residual act for H steps."""
     for x, y, label in BOXES.values():
-        ax.add_patch(FancyBboxPatch((x - 0.14, y - 0.085), 0.28, 0.17, boxstyle="round,pad=0.01", fc="#eef3fb", ec="#335"))
+        ax.add_patch(
+            FancyBboxPatch((x - 0.14, y - 0.085), 0.28, 0.17, boxstyle="round,pad=0.01", fc="#eef3fb", ec="#335")
+        )
         ax.text(x, y, label, ha="center", va="center", fontsize=8.5)
     for a, b, label in ARROWS:
         (xa, ya, _), (xb, yb, _) = BOXES[a], BOXES[b]
-        start = (xa + 0.14 * np.sign(xb - xa) * (abs(xb - xa) > 0.01), ya - 0.085 * np.sign(ya - yb) * (abs(yb - ya) > 0.01))
-        end = (xb - 0.14 * np.sign(xb - xa) * (abs(xb - xa) > 0.01), yb + 0.085 * np.sign(ya - yb) * (abs(yb - ya) > 0.01))
+        start = (
+            xa + 0.14 * np.sign(xb - xa) * (abs(xb - xa) > 0.01),
+            ya - 0.085 * np.sign(ya - yb) * (abs(yb - ya) > 0.01),
+        )
+        end = (
+            xb - 0.14 * np.sign(xb - xa) * (abs(xb - xa) > 0.01),
+            yb + 0.085 * np.sign(ya - yb) * (abs(yb - ya) > 0.01),
+        )
         ax.add_patch(FancyArrowPatch(start, end, arrowstyle="-|>", mutation_scale=12, color="#335"))
         ax.text((start[0] + end[0]) / 2 + 0.01, (start[1] + end[1]) / 2 + 0.015, label, fontsize=8, color="#a33")
-    ax.annotate("$s_t$ every step, $s_0$ at each skill's start", xy=(0.85, 0.27), xytext=(0.85, 0.62), ha="center",
-                fontsize=8, arrowprops=dict(arrowstyle="<|-", color="#777"), color="#555")
+    ax.annotate(
+        "$s_t$ every step, $s_0$ at each skill's start",
+        xy=(0.85, 0.27),
+        xytext=(0.85, 0.62),
+        ha="center",
+        fontsize=8,
+        arrowprops=dict(arrowstyle="<|-", color="#777"),
+        color="#555",
+    )
     ax.set_xlim(0, 1)
     ax.set_ylim(0.05, 0.92)
     ax.axis("off")

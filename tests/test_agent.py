@@ -46,8 +46,9 @@ def test_gate_follows_the_logistic_formula():
 
 def test_skill_env_specs_and_the_summed_reward(block_skills):
     # a generous success radius on a normal table, so that some inner steps are rewarded
-    env = SkillEnv(PUSH, block_skills, residual_policy(block_skills), num_envs=2, seed=0,
-                   friction=1.0, distance_threshold=0.3)
+    env = SkillEnv(
+        PUSH, block_skills, residual_policy(block_skills), num_envs=2, seed=0, friction=1.0, distance_threshold=0.3
+    )
     check_env_specs(env)
     rollout = env.rollout(6, break_when_any_done=False)
     inner = rollout["next", keys.INNER]
@@ -222,8 +223,15 @@ def test_skill_env_rejects_a_wrong_state_size_and_action_shape(block_skills):
 
 
 def tiny_config(**overrides):
-    values = dict(env_steps=400, num_envs=2, skills_per_batch=20, eval_every=200, eval_episodes=2,
-                  checkpoint_every=200, env={"horizon": 50})
+    values = dict(
+        env_steps=400,
+        num_envs=2,
+        skills_per_batch=20,
+        eval_every=200,
+        eval_episodes=2,
+        checkpoint_every=200,
+        env={"horizon": 50},
+    )
     values.update(overrides)
     return ReSkillConfig.for_task("slippery_push", **values)
 
@@ -237,8 +245,15 @@ def test_both_batches_have_the_documented_keys_and_shapes(block_skills):
     assert data.batch_size == torch.Size([2, 10])  # num_envs x skills per env
     hl = high_level_batch(data)
     assert keys.INNER not in hl.keys() and keys.INNER not in hl["next"].keys()
-    for key in (keys.STATE, keys.HL_ACTION, keys.HL_ACTION_LOG_PROB, ("next", keys.STATE), ("next", keys.SKILL_LEN),
-                ("next", "reward"), ("next", "done")):
+    for key in (
+        keys.STATE,
+        keys.HL_ACTION,
+        keys.HL_ACTION_LOG_PROB,
+        ("next", keys.STATE),
+        ("next", keys.SKILL_LEN),
+        ("next", "reward"),
+        ("next", "done"),
+    ):
         assert key in hl.keys(include_nested=True), key
     ll = low_level_batch(data)
     assert ll.batch_size == torch.Size([2, 100])
@@ -258,8 +273,9 @@ def test_residual_weights_reach_the_collector_workers(block_skills, path):
     agent = Agent(block_skills, config)
     if path == "skill_transform":  # the workers' envs hold no residual of their own: they must read the synced policy's
         factory = functools.partial(skill_transform_env, PUSH, block_skills, None, seed=0, horizon=50)
-        collector = MultiSyncCollector([factory] * 2, agent.policy, frames_per_batch=8, total_frames=24,
-                                       auto_register_policy_transforms=False)
+        collector = MultiSyncCollector(
+            [factory] * 2, agent.policy, frames_per_batch=8, total_frames=24, auto_register_policy_transforms=False
+        )
     else:
         collector = make_collector(config, block_skills, agent, total_skills=48)
     # async: each worker may have one batch under way when the weights change, begun with the old
@@ -354,15 +370,24 @@ def _logged(out, name):
 def test_reskill_learns_a_nearby_goal(tmp_path):
     """Slippery Push made easy (normal friction, an 8 cm goal, 30-step episodes), 30k env steps:
     both critics learn to predict returns and the deterministic policy's success rises."""
-    config = ReSkillConfig.for_task("slippery_push", env_steps=30_000, seed=0, num_envs=8, skills_per_batch=160,
-                                    eval_every=5_000, eval_episodes=16,
-                                    env={"horizon": 30, "friction": 1.0, "distance_threshold": 0.08})
+    config = ReSkillConfig.for_task(
+        "slippery_push",
+        env_steps=30_000,
+        seed=0,
+        num_envs=8,
+        skills_per_batch=160,
+        eval_every=5_000,
+        eval_episodes=16,
+        env={"horizon": 30, "friction": 1.0, "distance_threshold": 0.08},
+    )
     out = tmp_path / "run"
     train_reskill(config, out, progress_bar=False)
     ll_ev, hl_ev = _logged(out, "ll/explained_variance"), _logged(out, "hl/explained_variance")
     assert ll_ev[:2].mean() < 0.2 and ll_ev[-6:].mean() > 0.45, ll_ev
     assert hl_ev[-8:].mean() > hl_ev[:2].mean() + 0.1, hl_ev
-    success = torch.tensor([row["success_rate"] for row in read_checkpoint(out / "checkpoint.pt")["progress"]["evaluations"]])
+    success = torch.tensor(
+        [row["success_rate"] for row in read_checkpoint(out / "checkpoint.pt")["progress"]["evaluations"]]
+    )
     assert success[1:].mean() > success[0] + 0.05, success
 
 
@@ -410,8 +435,9 @@ def test_a_partial_residual_section_keeps_the_residual_defaults():
 
 
 FETCH_TASKS = ("slippery_push", "table_cleanup", "pyramid_stack", "complex_hook")
-OVERLAYS = sorted(path for path in RECIPES_DIR.glob("*.yaml")
-                  if path.stem not in TASK_IDS and not path.with_suffix(".py").is_file())
+OVERLAYS = sorted(
+    path for path in RECIPES_DIR.glob("*.yaml") if path.stem not in TASK_IDS and not path.with_suffix(".py").is_file()
+)
 """ReSkill overlays: the yamls of reskill_rl/recipes/ that are neither a task's recipe nor an
 algorithm's settings (those sit beside their recipe module, e.g. ppo.yaml and ppo.py)."""
 
@@ -490,8 +516,15 @@ def test_a_std_pushed_past_its_range_stays_on_the_bound_and_can_come_back():
     head = GaussianHead(StateMLP(StateNormalizer(3), 0, 2, out_init_scale=0.01), init_log_std=0.0, std_range=(0.2, 1.0))
     actor = gaussian_actor(head, [keys.STATE], "action", "action_log_prob")
     critic = TensorDictModule(nn.Linear(3, 1), [keys.STATE], ["state_value"])
-    batch = TensorDict({keys.STATE: torch.randn(64, 3), "action": torch.randn(64, 2), "advantage": torch.randn(64, 1),
-                        "value_target": torch.randn(64, 1)}, batch_size=[64])
+    batch = TensorDict(
+        {
+            keys.STATE: torch.randn(64, 3),
+            "action": torch.randn(64, 2),
+            "advantage": torch.randn(64, 1),
+            "value_target": torch.randn(64, 1),
+        },
+        batch_size=[64],
+    )
     with torch.no_grad():
         batch["action_log_prob"] = actor.get_dist(batch).log_prob(batch["action"])
 

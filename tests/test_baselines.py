@@ -19,20 +19,45 @@ from torchrl.objectives import SoftUpdate
 from reskill_rl import keys, recipes
 from reskill_rl.cli import main
 from reskill_rl.recipes import behaviour_prior, ppo, sac, spirl
-from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.flat import flat_evaluator
+from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.replay import SAVED_AT, SavedReplayBuffers
 from reskill_rl.training.reskill_config import PPOConfig
 from reskill_rl.training.runs import EVAL_SEED_OFFSET
 
-TINY = {"env": {"horizon": 20}, "env_steps": 400, "num_envs": 2, "eval_every": 200, "eval_episodes": 2, "checkpoint_every": 200}
-TINY_ALGO = {"ppo": {"frames_per_batch": 200, "normalizer_steps": 40},
-             "behaviour_prior": {"frames_per_batch": 200},
-             "sac": {"num_envs": 1, "frames_per_batch": 20, "init_random_frames": 100, "update_after": 100, "batch_size": 32,
-                     "buffer_size": 1000, "hidden": [32, 32], "normalizer_steps": 40},
-             "spirl": {"frames_per_batch": 4, "update_after": 100, "batch_size": 16, "buffer_size": 1000, "hidden": [32, 32]},
-             "hac": {"frames_per_batch": 20, "update_after": 100, "batch_size": 32, "buffer_size": 1000, "updates_per_batch": 5,
-                     "hidden": [32, 32], "normalizer_steps": 40}}
+TINY = {
+    "env": {"horizon": 20},
+    "env_steps": 400,
+    "num_envs": 2,
+    "eval_every": 200,
+    "eval_episodes": 2,
+    "checkpoint_every": 200,
+}
+TINY_ALGO = {
+    "ppo": {"frames_per_batch": 200, "normalizer_steps": 40},
+    "behaviour_prior": {"frames_per_batch": 200},
+    "sac": {
+        "num_envs": 1,
+        "frames_per_batch": 20,
+        "init_random_frames": 100,
+        "update_after": 100,
+        "batch_size": 32,
+        "buffer_size": 1000,
+        "hidden": [32, 32],
+        "normalizer_steps": 40,
+    },
+    "spirl": {"frames_per_batch": 4, "update_after": 100, "batch_size": 16, "buffer_size": 1000, "hidden": [32, 32]},
+    "hac": {
+        "frames_per_batch": 20,
+        "update_after": 100,
+        "batch_size": 32,
+        "buffer_size": 1000,
+        "updates_per_batch": 5,
+        "hidden": [32, 32],
+        "normalizer_steps": 40,
+    },
+}
+
 
 class PointReach(EnvBase):
     """A dense-reward sanity task: a point in the plane moves by ``0.1 * action`` toward a fixed goal,
@@ -52,7 +77,9 @@ class PointReach(EnvBase):
         n = self.batch_size[0]
         self.pos = torch.rand(n, 2, generator=self.rng) * 2 - 1
         self.t = torch.zeros(n, dtype=torch.long)
-        return TensorDict({keys.STATE: self._state(), **self._flags(torch.zeros(n, 1, dtype=torch.bool))}, self.batch_size)
+        return TensorDict(
+            {keys.STATE: self._state(), **self._flags(torch.zeros(n, 1, dtype=torch.bool))}, self.batch_size
+        )
 
     def _step(self, tensordict):
         self.pos = (self.pos + 0.1 * tensordict["action"].clamp(-1, 1)).clamp(-1, 1)
@@ -97,10 +124,17 @@ def test_a_baseline_runs_end_to_end_and_resumes(tmp_path, capsys, algo):
     last = (run / "metrics.csv").read_text().splitlines()[-1].split(",")
     capsys.readouterr()
     assert main(["evaluate", str(run), "--episodes", "2", "--seed", str(EVAL_SEED_OFFSET)]) == 0
-    assert (f"{algo} at 400 env steps, deterministic policy: success {float(last[1]):.2f}, return {float(last[2]):.1f} "
-            "over 2 episodes") in capsys.readouterr().out
-    assert main(["evaluate", str(run), "--episodes", "2", "--sample"]) == 0 and "sampled policy" in capsys.readouterr().out
-    assert main(["evaluate", str(run), "--outcomes"]) == 2 and f"read ReSkill runs; {run} is a {algo} run" in capsys.readouterr().err
+    assert (
+        f"{algo} at 400 env steps, deterministic policy: success {float(last[1]):.2f}, return {float(last[2]):.1f} "
+        "over 2 episodes"
+    ) in capsys.readouterr().out
+    assert (
+        main(["evaluate", str(run), "--episodes", "2", "--sample"]) == 0 and "sampled policy" in capsys.readouterr().out
+    )
+    assert (
+        main(["evaluate", str(run), "--outcomes"]) == 2
+        and f"read ReSkill runs; {run} is a {algo} run" in capsys.readouterr().err
+    )
     assert main(argv) == 2 and "already holds" in capsys.readouterr().err
     assert main(["train", "--resume", str(run), "--env-steps", "600"]) == 0  # the algo comes from config.json
     assert rows(run) == [0, 200, 400, 600]
@@ -110,7 +144,9 @@ def test_a_baseline_runs_end_to_end_and_resumes(tmp_path, capsys, algo):
     state = {k: v for k, v in resumed["agent"].items() if k.startswith("normalizer.")}
     for name, value in state.items():
         torch.testing.assert_close(value, payload["agent"][name])
-    actor = [k for k in payload["agent"] if k.startswith(("actor.", "low.actor.", "high.actor.")) and "normalizer" not in k]
+    actor = [
+        k for k in payload["agent"] if k.startswith(("actor.", "low.actor.", "high.actor.")) and "normalizer" not in k
+    ]
     assert any(not torch.equal(payload["agent"][k], resumed["agent"][k]) for k in actor)
 
 
@@ -130,11 +166,30 @@ def test_an_evaluator_runs_its_policy_deterministic_or_sampling_on_seeded_episod
 
 def test_evaluate_seeds_the_noise_it_samples(tmp_path, capsys, monkeypatch):
     run = tmp_path / "run"
-    assert main(["train", "--algo", "ppo", "--task", "slippery_push", "--out", str(run), "--config", overlay(tmp_path, "ppo"),
-                 "--env-steps", "200"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                "ppo",
+                "--task",
+                "slippery_push",
+                "--out",
+                str(run),
+                "--config",
+                overlay(tmp_path, "ppo"),
+                "--env-steps",
+                "200",
+            ]
+        )
+        == 0
+    )
 
     def noisy_evaluator(config, agent_state):  # a stand-in whose numbers are draws of torch's generator
-        return lambda episodes, seed, exploration: {"success_rate": float(torch.rand(())), "episode_return": float(torch.randn(()))}
+        return lambda episodes, seed, exploration: {
+            "success_rate": float(torch.rand(())),
+            "episode_return": float(torch.randn(())),
+        }
 
     monkeypatch.setattr(ppo, "evaluator", noisy_evaluator)
     printed = []
@@ -157,7 +212,10 @@ def test_a_baseline_run_has_no_dead_ends(tmp_path, capsys, algo):
     assert main([*argv, str(tmp_path / "a_file")]) == 2 and "is a file, not a" in capsys.readouterr().err
     bad = tmp_path / "bad.yaml"
     bad.write_text(json.dumps({**json.loads(open(config).read()), "env": {"horizon": 20, "fricton": 0.1}}))
-    assert main(["train", "--algo", algo, "--task", "slippery_push", "--config", str(bad), "--out", str(tmp_path / "bad")]) == 2
+    assert (
+        main(["train", "--algo", algo, "--task", "slippery_push", "--config", str(bad), "--out", str(tmp_path / "bad")])
+        == 2
+    )
     assert "fricton" in capsys.readouterr().err and not (tmp_path / "bad").exists()
     run = tmp_path / "run"
     assert main([*argv, str(run)]) == 0
@@ -179,7 +237,12 @@ def test_an_off_policy_resume_without_its_replay_buffer_is_refused_or_goes_on_em
     naming it, with nothing changed; ``--missing-replay-buffer empty`` goes on, warned, the restart
     recorded in the summary, and updates wait ``update_after`` env steps for the buffer to refill."""
     run = tmp_path / "run"
-    assert main(["train", "--algo", algo, "--task", "slippery_push", "--out", str(run), "--config", overlay(tmp_path, algo)]) == 0
+    assert (
+        main(
+            ["train", "--algo", algo, "--task", "slippery_push", "--out", str(run), "--config", overlay(tmp_path, algo)]
+        )
+        == 0
+    )
     assert (run / "replay_buffer").is_dir()
     shutil.rmtree(run / "replay_buffer")
     before = (run / "checkpoint.pt").read_bytes()
@@ -191,7 +254,9 @@ def test_an_off_policy_resume_without_its_replay_buffer_is_refused_or_goes_on_em
     with pytest.warns(UserWarning, match="resuming at 400 env steps with empty buffers"):
         assert main(["train", "--resume", str(run), "--env-steps", "600", "--missing-replay-buffer", "empty"]) == 0
     summary = json.loads((run / "summary.json").read_text())
-    assert summary["env_steps"] == 600 and summary["replay_buffer_restarts"] == [400] and rows(run) == [0, 200, 400, 600]
+    assert (
+        summary["env_steps"] == 600 and summary["replay_buffer_restarts"] == [400] and rows(run) == [0, 200, 400, 600]
+    )
     assert (run / "replay_buffer").is_dir()  # saved again with the new checkpoint
     if algo == "sac":  # 20-step batches after 400: updates wait for 100 env steps, i.e. start at 500
         progress = torch.load(run / "checkpoint.pt", weights_only=True)["progress"]
@@ -214,7 +279,22 @@ def test_an_off_policy_resume_refuses_a_replay_buffer_that_would_run_code_or_can
     refused unread (the function never runs), and so is a buffer cut short, each naming the file or
     folder, the checkpoint and metrics unchanged."""
     run = tmp_path / "run"
-    assert main(["train", "--algo", "sac", "--task", "slippery_push", "--out", str(run), "--config", overlay(tmp_path, "sac")]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                "sac",
+                "--task",
+                "slippery_push",
+                "--out",
+                str(run),
+                "--config",
+                overlay(tmp_path, "sac"),
+            ]
+        )
+        == 0
+    )
     before = (run / "checkpoint.pt").read_bytes()
     prefetch = run / "replay_buffer" / "prefetch.pkl"
     plain = prefetch.read_bytes()
@@ -227,7 +307,11 @@ def test_an_off_policy_resume_refuses_a_replay_buffer_that_would_run_code_or_can
     capsys.readouterr()
     assert main(["train", "--resume", str(run), "--env-steps", "600"]) == 2
     error = " ".join(capsys.readouterr().err.split())
-    assert f"{prefetch} is not a pickle of plain data" in error and "pathlib" in error and "--missing-replay-buffer empty" in error
+    assert (
+        f"{prefetch} is not a pickle of plain data" in error
+        and "pathlib" in error
+        and "--missing-replay-buffer empty" in error
+    )
     assert not ran.exists() and (run / "checkpoint.pt").read_bytes() == before and rows(run) == [0, 200, 400]
 
     prefetch.write_bytes(plain)
@@ -248,6 +332,7 @@ def test_a_replay_buffer_save_is_atomic_with_the_checkpoint_after_it(tmp_path):
     """Wherever a kill falls in a save, the resume refills the buffer saved with the checkpoint on
     disk: the new save before the checkpoint of its step is written, the previous one (kept as
     ``replay_buffer.prev``) where the kill came first; a buffer of another step is refused."""
+
     def transitions(n):
         return TensorDict({"x": torch.arange(n, dtype=torch.float32)}, [n])
 
@@ -277,30 +362,70 @@ def test_a_replay_buffer_save_is_atomic_with_the_checkpoint_after_it(tmp_path):
 
 def test_missing_replay_buffer_is_only_for_resuming_an_off_policy_run(tmp_path, capsys):
     run = tmp_path / "run"
-    assert main(["train", "--algo", "ppo", "--task", "slippery_push", "--out", str(run), "--config", overlay(tmp_path, "ppo"),
-                 "--missing-replay-buffer", "empty"]) == 2
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                "ppo",
+                "--task",
+                "slippery_push",
+                "--out",
+                str(run),
+                "--config",
+                overlay(tmp_path, "ppo"),
+                "--missing-replay-buffer",
+                "empty",
+            ]
+        )
+        == 2
+    )
     assert "is for --resume DIR" in capsys.readouterr().err and not run.exists()
-    assert main(["train", "--algo", "ppo", "--task", "slippery_push", "--out", str(run), "--config", overlay(tmp_path, "ppo")]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                "ppo",
+                "--task",
+                "slippery_push",
+                "--out",
+                str(run),
+                "--config",
+                overlay(tmp_path, "ppo"),
+            ]
+        )
+        == 0
+    )
     assert main(["train", "--resume", str(run), "--env-steps", "600", "--missing-replay-buffer", "empty"]) == 2
     assert "ppo keeps no replay buffer" in capsys.readouterr().err and rows(run) == [0, 200, 400]
 
 
 def test_a_recipe_refuses_settings_it_does_not_have(tmp_path, capsys):
-    assert main(["train", "--algo", "ppo", "--task", "slippery_push", "--out", str(tmp_path / "r"), "--no-residual"]) == 2
+    assert (
+        main(["train", "--algo", "ppo", "--task", "slippery_push", "--out", str(tmp_path / "r"), "--no-residual"]) == 2
+    )
     assert "the ppo recipe: unknown settings ['residual']" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
     with pytest.raises(ValueError, match=r"unknown settings \['workers'\]"):
         recipes.config_for("spirl", "slippery_push", skills="block", workers=2)  # SPiRL has skills, not workers
 
 
-@pytest.mark.parametrize("config, bad, message", [
-    (sac.SACRecipeConfig, {"tau": 0.0}, "bad SAC config"),
-    (sac.SACRecipeConfig, {"num_envs": 2, "frames_per_batch": 3}, r"frames_per_batch \(3\) must be a positive multiple of num_envs \(2\)"),
-    (sac.SACRecipeConfig, {"init_random_frames": -1}, "init_random_frames must be >= 0"),
-    (spirl.SPiRLConfig, {"buffer_size": 8, "batch_size": 16}, "bad SPiRL config"),
-    (spirl.SPiRLConfig, {"gamma": 1.5}, "bad SPiRL config"),
-    (spirl.SPiRLConfig, {"max_divergence": 0.0}, "max_divergence must be > 0"),
-])
+@pytest.mark.parametrize(
+    "config, bad, message",
+    [
+        (sac.SACRecipeConfig, {"tau": 0.0}, "bad SAC config"),
+        (
+            sac.SACRecipeConfig,
+            {"num_envs": 2, "frames_per_batch": 3},
+            r"frames_per_batch \(3\) must be a positive multiple of num_envs \(2\)",
+        ),
+        (sac.SACRecipeConfig, {"init_random_frames": -1}, "init_random_frames must be >= 0"),
+        (spirl.SPiRLConfig, {"buffer_size": 8, "batch_size": 16}, "bad SPiRL config"),
+        (spirl.SPiRLConfig, {"gamma": 1.5}, "bad SPiRL config"),
+        (spirl.SPiRLConfig, {"max_divergence": 0.0}, "max_divergence must be > 0"),
+    ],
+)
 def test_sac_and_spirl_refuse_settings_out_of_range_naming_the_recipe(config, bad, message):
     config()  # the defaults are valid
     with pytest.raises(ValueError, match=message):
@@ -310,7 +435,12 @@ def test_sac_and_spirl_refuse_settings_out_of_range_naming_the_recipe(config, ba
 def test_spirl_keeps_its_own_sac_defaults():
     """SPiRL's high level shares SAC's settings but acts per skill: its defaults are SPiRL's own."""
     flat, skills = sac.SACRecipeConfig(), spirl.SPiRLConfig()
-    assert (skills.frames_per_batch, skills.buffer_size, skills.update_after, skills.alpha_init) == (8, 100_000, 5_000, 0.1)
+    assert (skills.frames_per_batch, skills.buffer_size, skills.update_after, skills.alpha_init) == (
+        8,
+        100_000,
+        5_000,
+        0.1,
+    )
     assert (flat.frames_per_batch, flat.buffer_size, flat.update_after, flat.alpha_init) == (50, 1_000_000, 1_000, 1.0)
 
 
@@ -323,7 +453,9 @@ def test_ppo_critic_loss_falls_on_a_dense_reward_task():
     loss, gae = make_loss(agent.actor, agent.critic, cfg, "action", ppo.ACTION_LOG_PROB)
     optimizer = make_optimizer(agent.actor, agent.critic, cfg)
     critic = []
-    for data in Collector(env, agent.actor, frames_per_batch=400, total_frames=400 * 12, auto_register_policy_transforms=False):
+    for data in Collector(
+        env, agent.actor, frames_per_batch=400, total_frames=400 * 12, auto_register_policy_transforms=False
+    ):
         with torch.no_grad():
             gae(data)
         critic.append(ppo_update(loss, optimizer, data, cfg)["loss_critic"])
@@ -340,7 +472,9 @@ def test_sac_critic_loss_falls_on_a_dense_reward_task():
     optimizer, target = sac.make_optimizer(loss, 1e-3), SoftUpdate(loss, tau=0.01)
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(4000), batch_size=128)
     critic = []
-    for data in Collector(env, agent.actor, frames_per_batch=80, total_frames=80 * 20, auto_register_policy_transforms=False):
+    for data in Collector(
+        env, agent.actor, frames_per_batch=80, total_frames=80 * 20, auto_register_policy_transforms=False
+    ):
         buffer.extend(data.select(*sac.TRANSITION_KEYS).reshape(-1))
         critic.append(sac.sac_update(loss, optimizer, target, buffer, 20)["loss_qvalue"])
     assert sum(critic[-4:]) < 0.5 * sum(critic[:4]), critic  # measured: 0.38 -> 0.14
@@ -361,12 +495,25 @@ def test_without_the_prior_the_high_level_action_is_the_skill_latent():
     assert not torch.allclose(model.prior.inverse(g, td[keys.STATE]), g)
 
 
-@pytest.mark.parametrize("algo, switches", [("reskill_no_prior", {"prior": False, "residual": True}),
-                                            ("reskill_no_residual", {"prior": True, "residual": False})])
+@pytest.mark.parametrize(
+    "algo, switches",
+    [
+        ("reskill_no_prior", {"prior": False, "residual": True}),
+        ("reskill_no_residual", {"prior": True, "residual": False}),
+    ],
+)
 def test_the_reskill_ablations_are_named_algorithms(tmp_path, algo, switches):
     run = tmp_path / "run"
-    tiny = {"env_steps": 200, "num_envs": 2, "skills_per_batch": 20, "eval_every": 200, "eval_episodes": 2,
-            "checkpoint_every": 200, "env": {"horizon": 50}, "workers": 1}
+    tiny = {
+        "env_steps": 200,
+        "num_envs": 2,
+        "skills_per_batch": 20,
+        "eval_every": 200,
+        "eval_episodes": 2,
+        "checkpoint_every": 200,
+        "env": {"horizon": 50},
+        "workers": 1,
+    }
     path = tmp_path / "tiny.yaml"
     path.write_text(json.dumps(tiny))
     assert main(["train", "--algo", algo, "--task", "slippery_push", "--out", str(run), "--config", str(path)]) == 0

@@ -31,7 +31,13 @@ def root(tmp_path: Path) -> Path:
     write_run(tmp_path / "tc" / "reskill" / "seed1", "reskill", "table_cleanup", 1, lambda s: s / 200_000)
     write_run(tmp_path / "tc" / "ppo" / "seed0", "ppo", "table_cleanup", 0, lambda s: 0.1 if s == 100_000 else 0.0)
     write_run(tmp_path / "tc" / "ppo" / "seed1", "ppo", "table_cleanup", 1, lambda s: 0.0, last_step=60_000)
-    write_run(tmp_path / "sp" / "seed0", "reskill_no_prior", "slippery_push", 0, lambda s: 0.8999999761581421 if s >= 40_000 else 0.0)
+    write_run(
+        tmp_path / "sp" / "seed0",
+        "reskill_no_prior",
+        "slippery_push",
+        0,
+        lambda s: 0.8999999761581421 if s >= 40_000 else 0.0,
+    )
     return tmp_path
 
 
@@ -49,8 +55,10 @@ def test_compare_draws_a_panel_per_task_and_writes_the_table(root, tmp_path, sav
     table = (png.with_suffix(".md")).read_text()
     assert table.strip() in capsys.readouterr().out
     lines = table.splitlines()
-    assert lines[0] == ("| task | method | seeds | env steps | final success (min-max) | best success "
-                        "| first step at 0.5 | first step at 0.9 |")
+    assert lines[0] == (
+        "| task | method | seeds | env steps | final success (min-max) | best success "
+        "| first step at 0.5 | first step at 0.9 |"
+    )
     assert "| slippery_push | reskill_no_prior | 1 | 100k | 0.90 (0.90-0.90) | 0.90 | 40k | 40k |" in lines
     assert "| table_cleanup | ppo | 2 | 60k | 0.00 (0.00-0.00) | 0.05 | - | - |" in lines
     assert "| table_cleanup | reskill | 2 | 100k | 0.75 (0.50-1.00) | 0.75 | 80k | - |" in lines
@@ -83,13 +91,16 @@ def test_compare_on_the_training_episodes_success_reads_the_logged_batches(tmp_p
     assert main(["compare", str(tmp_path / "bp"), "--out", str(png), "--success", "train"]) == 0
     (push,) = saved_figure["lines"]
     # one point per evaluation: the mean of the batches since the one before; none before 0 steps
-    assert list(push["behaviour_prior (2 seeds)"].get_ydata()) == pytest.approx([float("nan"), 0.0, 0.0, 0.75, 0.75, 0.75],
-                                                                                  nan_ok=True)
+    assert list(push["behaviour_prior (2 seeds)"].get_ydata()) == pytest.approx(
+        [float("nan"), 0.0, 0.0, 0.75, 0.75, 0.75], nan_ok=True
+    )
     assert saved_figure["ylabels"] == ["success rate (training episodes)"]
     assert set(push) == {"behaviour_prior (2 seeds)", "untrained policy (deterministic evaluation)"}
     lines = png.with_suffix(".md").read_text().splitlines()
     assert "| slippery_push | behaviour_prior | 2 | 100k | 0.75 (0.50-1.00) | 0.75 | 60k | - |" in lines
-    (tmp_path / "bp" / "seed1" / "logs" / "behaviour_prior_slippery_push" / "scalars" / "train" / "success_rate.csv").unlink()
+    (
+        tmp_path / "bp" / "seed1" / "logs" / "behaviour_prior_slippery_push" / "scalars" / "train" / "success_rate.csv"
+    ).unlink()
     with pytest.raises(FileNotFoundError, match=r"seed1: expected one logs/\*/scalars/train/success_rate.csv"):
         compare([tmp_path / "bp"], png, metric="train_success_rate")
 
@@ -106,12 +117,18 @@ def test_a_label_files_a_folders_runs_apart_from_their_algorithms_other_runs(roo
     # the same config as tc/reskill's seeds (runs made before a fix, say): unlabelled they would be averaged as seeds
     write_run(tmp_path / "old" / "seed0", "reskill", "table_cleanup", 0, lambda s: 0.0)
     assert set(collect_runs([root / "tc", tmp_path / "old"])["table_cleanup"]["reskill"]) == {
-        root / "tc" / "reskill" / "seed0", root / "tc" / "reskill" / "seed1", tmp_path / "old" / "seed0"}
+        root / "tc" / "reskill" / "seed0",
+        root / "tc" / "reskill" / "seed1",
+        tmp_path / "old" / "seed0",
+    }
     png = tmp_path / "labelled.png"
     assert main(["compare", str(root / "tc"), f"reskill before the fix={tmp_path / 'old'}", "--out", str(png)]) == 0
     (cleanup,) = saved_figure["lines"]
     assert set(cleanup) == {"ppo (2 seeds)", "reskill (2 seeds)", "reskill before the fix (1 seed)", "untrained policy"}
-    assert "| table_cleanup | reskill before the fix | 1 | 100k | 0.00 (0.00-0.00) | 0.00 | - | - |" in png.with_suffix(".md").read_text()
+    assert (
+        "| table_cleanup | reskill before the fix | 1 | 100k | 0.00 (0.00-0.00) | 0.00 | - | - |"
+        in png.with_suffix(".md").read_text()
+    )
     eq = tmp_path / "a=b"  # an existing folder whose name holds "=" is a path, not a label
     write_run(eq / "seed0", "ppo", "slippery_push", 0, lambda s: 0.0)
     assert list(collect_runs([eq])["slippery_push"]) == ["ppo"]

@@ -23,7 +23,9 @@ from reskill_rl.envs import make_env
 def test_clean_controllers_reach_their_goal_on_the_collection_env(name, env_id, episodes, at_least):
     env = gym.make(env_id)
     controller = make_controller(name)
-    wins = [seeded_episode(env, controller, episode_rng(0, e), None, stop_on_success=True).success for e in range(episodes)]
+    wins = [
+        seeded_episode(env, controller, episode_rng(0, e), None, stop_on_success=True).success for e in range(episodes)
+    ]
     assert sum(wins) >= at_least
 
 
@@ -45,7 +47,9 @@ def test_the_reference_style_pick_and_place_carries_the_block_high_and_drops_it_
         episode = seeded_episode(env, controller, episode_rng(1, e), None, stop_on_success=True)
         block, goal, fingers = episode.states[:, 10:13], episode.states[:, 19:22], episode.states[:, 3:5].sum(1)
         lift = block[:, 2] - 0.425
-        opens = np.flatnonzero((episode.actions[:, 3] > 0) & (fingers < 0.052) & (lift > 0.06))  # opening, block held high
+        opens = np.flatnonzero(
+            (episode.actions[:, 3] > 0) & (fingers < 0.052) & (lift > 0.06)
+        )  # opening, block held high
         over_goal = len(opens) and np.linalg.norm(block[opens[0], :2] - goal[opens[0], :2]) < 0.035
         dropped += bool(lift.max() >= 0.08 and over_goal and episode.success)
     assert dropped >= 6  # most clean episodes: lifted >= 8 cm, released over the goal from there, landed on it
@@ -54,7 +58,12 @@ def test_the_reference_style_pick_and_place_carries_the_block_high_and_drops_it_
 def test_push_controller_fails_on_the_slippery_table_where_it_succeeds_on_the_collection_table():
     def final_success(env_id):
         env = gym.make(env_id)
-        return np.mean([seeded_episode(env, PushController(), episode_rng(2, e), None, stop_on_success=False).success for e in range(8)])
+        return np.mean(
+            [
+                seeded_episode(env, PushController(), episode_rng(2, e), None, stop_on_success=False).success
+                for e in range(8)
+            ]
+        )
 
     assert final_success("reskill/FetchBlockSkills-v0") >= 0.75
     assert final_success("reskill/SlipperyPush-v0") <= 0.25

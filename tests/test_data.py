@@ -123,7 +123,10 @@ def test_bad_datasets_are_named(two_worker_dataset, tmp_path):
     with pytest.raises(FileNotFoundError, match="shard_00002"):
         SkillDataset(broken)
     manifest = json.loads((out / MANIFEST).read_text())
-    for change, message in (({"format_version": 0}, "format version"), ({"layout": {**manifest["layout"], "state_dim": 25}}, "layout")):
+    for change, message in (
+        ({"format_version": 0}, "format version"),
+        ({"layout": {**manifest["layout"], "state_dim": 25}}, "layout"),
+    ):
         other = tmp_path / f"changed_{message.replace(' ', '_')}"
         shutil.copytree(out, other)
         (other / MANIFEST).write_text(json.dumps({**manifest, **change}))
@@ -139,20 +142,45 @@ def test_collect_config_is_validated():
     with pytest.raises(ValueError, match="episodes"):
         CollectConfig(env_id=BLOCK, controllers=("push",), episodes=0)
     with pytest.raises(ValueError, match="does not use"):
-        CollectConfig(env_id=BLOCK, controllers=("push",), episodes=10, controller_settings={"pick_place": {"max_lift": 0.1}})
+        CollectConfig(
+            env_id=BLOCK, controllers=("push",), episodes=10, controller_settings={"pick_place": {"max_lift": 0.1}}
+        )
     with pytest.raises(ValueError, match="max_lift"):
-        CollectConfig(env_id=BLOCK, controllers=("pick_place",), episodes=10, controller_settings={"pick_place": {"max_lift": 2.0}})
+        CollectConfig(
+            env_id=BLOCK,
+            controllers=("pick_place",),
+            episodes=10,
+            controller_settings={"pick_place": {"max_lift": 2.0}},
+        )
     with pytest.raises(ValueError, match="does not take"):
-        CollectConfig(env_id=BLOCK, controllers=("pick_place",), episodes=10, controller_settings={"pick_place": {"height": 0.1}})
+        CollectConfig(
+            env_id=BLOCK, controllers=("pick_place",), episodes=10, controller_settings={"pick_place": {"height": 0.1}}
+        )
     # the manifest records every setting of the controllers used, defaults included
-    assert small_config().controller_settings == {"pick_place": {"max_lift": 0.03, "release_above_goal": False, "release_radius": 0.032}}
+    assert small_config().controller_settings == {
+        "pick_place": {"max_lift": 0.03, "release_above_goal": False, "release_radius": 0.032}
+    }
 
 
 def test_collect_command(tmp_path, capsys):
     from reskill_rl.cli import main
 
     out = tmp_path / "hook"
-    args = ["collect", "--env", "reskill/FetchHookSkills-v0", "--controllers", "hook", "--episodes", "4", "--shard-size", "2", "--out", str(out), "--workers", "1"]
+    args = [
+        "collect",
+        "--env",
+        "reskill/FetchHookSkills-v0",
+        "--controllers",
+        "hook",
+        "--episodes",
+        "4",
+        "--shard-size",
+        "2",
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+    ]
     assert main(args) == 0
     assert "4 trajectories" in capsys.readouterr().out or SkillDataset(out).trajectories.shape[0] >= 3
     assert SkillDataset(out, val_fraction=0.25).state_dim == 43
@@ -162,7 +190,24 @@ def test_collect_command(tmp_path, capsys):
     assert main([*block, "--out", str(tmp_path / "ref"), "--pick-place-style", "reference", "--max-lift", "0.12"]) == 0
     settings = json.loads((tmp_path / "ref" / MANIFEST).read_text())["config"]["controller_settings"]["pick_place"]
     assert settings["max_lift"] == 0.12 and settings["release_above_goal"] is True
-    assert main(["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "2", "--out", str(tmp_path / "x"), "--max-lift", "0.1"]) == 2
+    assert (
+        main(
+            [
+                "collect",
+                "--env",
+                BLOCK,
+                "--controllers",
+                "push",
+                "--episodes",
+                "2",
+                "--out",
+                str(tmp_path / "x"),
+                "--max-lift",
+                "0.1",
+            ]
+        )
+        == 2
+    )
     assert "pick_place" in capsys.readouterr().err
 
 

@@ -23,10 +23,16 @@ DOCS = ROOT / "docs"
 HAVE_MKDOCS = all(importlib.util.find_spec(name) for name in ("mkdocs", "material", "mkdocstrings", "mkdocs_gallery"))
 needs_mkdocs = pytest.mark.skipif(not HAVE_MKDOCS, reason='the docs tools are not installed: pip install -e ".[docs]"')
 
-MARKDOWN = sorted(DOCS.glob("*.md")) + sorted(DOCS.glob("api/*.md")) + [
-    ROOT / "README.md", ROOT / "recipes" / "README.md", ROOT / "benchmarks" / "README.md",
-    ROOT / "reskill_rl" / "assets" / "skills" / "README.md",
-]
+MARKDOWN = (
+    sorted(DOCS.glob("*.md"))
+    + sorted(DOCS.glob("api/*.md"))
+    + [
+        ROOT / "README.md",
+        ROOT / "recipes" / "README.md",
+        ROOT / "benchmarks" / "README.md",
+        ROOT / "reskill_rl" / "assets" / "skills" / "README.md",
+    ]
+)
 """Every hand-written Markdown file whose links the link check reads (the tutorials' pages are
 generated; the strict build checks theirs)."""
 
@@ -36,10 +42,21 @@ FENCE = re.compile(r"^\s*(```|~~~)")
 
 
 def _mkdocs(config: Path, site: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": "egl", "NO_MKDOCS_2_WARNING": "1",
-           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
-    return subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(config), "-d", str(site)],
-                          cwd=config.parent, env=env, capture_output=True, text=True, timeout=900)
+    env = {
+        **os.environ,
+        "OMP_NUM_THREADS": "1",
+        "MUJOCO_GL": "egl",
+        "NO_MKDOCS_2_WARNING": "1",
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
+    return subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(config), "-d", str(site)],
+        cwd=config.parent,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
 
 
 # -- the site -------------------------------------------------------------------------------------
@@ -80,9 +97,14 @@ def test_the_strict_build_fails_on_a_broken_link_anchor_or_image(tmp_path):
 def test_every_public_module_is_on_an_api_page():
     """Each module of the package (not ``_private`` ones) has a ``::: module`` directive on a page
     of ``docs/api/``: a new module without one fails here."""
-    modules = {"reskill_rl"} | {m.name for m in pkgutil.walk_packages(reskill_rl.__path__, "reskill_rl.")
-                                if not any(part.startswith("_") for part in m.name.split("."))}
-    documented = {m for page in (DOCS / "api").glob("*.md") for m in re.findall(r"^::: ([\w.]+)", page.read_text(), re.M)}
+    modules = {"reskill_rl"} | {
+        m.name
+        for m in pkgutil.walk_packages(reskill_rl.__path__, "reskill_rl.")
+        if not any(part.startswith("_") for part in m.name.split("."))
+    }
+    documented = {
+        m for page in (DOCS / "api").glob("*.md") for m in re.findall(r"^::: ([\w.]+)", page.read_text(), re.M)
+    }
     assert modules - documented == set(), "modules on no page of docs/api/"
     assert documented - modules == set(), "docs/api/ names modules that do not exist"
 
@@ -146,11 +168,13 @@ def test_the_link_check_finds_broken_links(tmp_path):
     (tmp_path / "images" / "a.png").write_bytes(b"")
     (tmp_path / "other.md").write_text("# Other page\n\n## The `b` section!\n\n```\n# not a heading\n```\n")
     good = tmp_path / "good.md"
-    good.write_text(textwrap.dedent("""\
+    good.write_text(
+        textwrap.dedent("""\
         # Good
         [a](other.md) [b](other.md#the-b-section) [c](#good) ![d](images/a.png) [e](https://example.org/x)
         `[not a link](missing.md)`
-        """))
+        """)
+    )
     assert broken_links(good) == []
     bad = tmp_path / "bad.md"
     bad.write_text("# Bad\n[a](missing.md) [b](other.md#not-a-heading) ![c](images/b.png) [d](#nowhere)\n")

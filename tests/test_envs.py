@@ -67,22 +67,39 @@ def test_make_env_gives_what_torchrls_cast_and_concat_transforms_give():
     ``DoubleToFloat`` and ``CatTensors`` over ``GymEnv``, as it was built before, are the reference:
     the same specs, and the same values for a seeded rollout of seeded random actions."""
     from tensordict.nn import TensorDictModule
-    from torchrl.envs import CatTensors, Compose, DoubleToFloat, GymEnv, InitTracker, RewardSum, StepCounter, TransformedEnv
+    from torchrl.envs import (
+        CatTensors,
+        Compose,
+        DoubleToFloat,
+        GymEnv,
+        InitTracker,
+        RewardSum,
+        StepCounter,
+        TransformedEnv,
+    )
 
     ours = make_env("reskill/SlipperyPush-v0", seed=3, horizon=20)
     base = GymEnv("reskill/SlipperyPush-v0", max_episode_steps=20)
     base.set_info_dict_reader(ours.base_env.info_dict_reader[0])
-    reference = TransformedEnv(base, Compose(
-        DoubleToFloat(),
-        CatTensors(in_keys=[keys.OBSERVATION, keys.DESIRED_GOAL], out_key=keys.STATE, del_keys=False, sort=False),
-        StepCounter(), RewardSum(), InitTracker()))
+    reference = TransformedEnv(
+        base,
+        Compose(
+            DoubleToFloat(),
+            CatTensors(in_keys=[keys.OBSERVATION, keys.DESIRED_GOAL], out_key=keys.STATE, del_keys=False, sort=False),
+            StepCounter(),
+            RewardSum(),
+            InitTracker(),
+        ),
+    )
     reference.set_seed(3)
     assert ours.observation_spec == reference.observation_spec.to(None)
     assert ours.full_done_spec == reference.full_done_spec.to(None)
     rollouts = []
     for env in (ours, reference):
         actions = torch.Generator().manual_seed(0)
-        policy = TensorDictModule(lambda s: torch.rand(4, generator=actions) * 2 - 1, in_keys=[keys.STATE], out_keys=["action"])
+        policy = TensorDictModule(
+            lambda s: torch.rand(4, generator=actions) * 2 - 1, in_keys=[keys.STATE], out_keys=["action"]
+        )
         rollouts.append(env.rollout(45, policy, break_when_any_done=False))
     assert set(rollouts[0].keys(True, True)) == set(rollouts[1].keys(True, True))
     for key in rollouts[0].keys(True, True):
@@ -267,7 +284,9 @@ def test_the_reference_reward_rewards_the_placed_block_held_or_not_and_success_s
     if env_id == "reskill/TableCleanup-v0":  # resting in the tray: the lift-away bonus of the gripper's height
         assert reward == pytest.approx(lift_away_bonus(u.site_pos(u._grip_site)[2])) and reward > 0
         assert lift_away_bonus(0.5) == 1.0 and lift_away_bonus(0.4) == pytest.approx(np.exp(-1.0))
-        u.set_free_joint("object0:joint", [u.goal[0] + 0.11, u.goal[1], u.goal[2]])  # in the tray, off the rewarded square
+        u.set_free_joint(
+            "object0:joint", [u.goal[0] + 0.11, u.goal[1], u.goal[2]]
+        )  # in the tray, off the rewarded square
         mujoco.mj_forward(u.model, u.data)
         assert u._reference_reward() == 0.0
     else:  # on the blue block, touching it, centred
@@ -409,7 +428,11 @@ def test_complex_hook_draws_unseen_objects_and_bumps():
     env = gym.make("reskill/ComplexHook-v0")
     env.reset(seed=0)
     u = env.unwrapped
-    bumps = [i for i in range(u.model.ngeom) if (mujoco.mj_id2name(u.model, mujoco.mjtObj.mjOBJ_GEOM, i) or "").startswith("bump")]
+    bumps = [
+        i
+        for i in range(u.model.ngeom)
+        if (mujoco.mj_id2name(u.model, mujoco.mjtObj.mjOBJ_GEOM, i) or "").startswith("bump")
+    ]
     assert 8 <= len(bumps) <= 9
     assert np.all(u.model.geom_size[bumps][:, 2] * 2 <= 0.005 + 1e-9)
     table = mujoco.mj_name2id(u.model, mujoco.mjtObj.mjOBJ_BODY, "table0")
@@ -528,5 +551,7 @@ def test_importing_the_package_prints_no_third_party_notice():
     import subprocess
     import sys
 
-    result = subprocess.run([sys.executable, "-c", "import reskill_rl.envs.tasks"], capture_output=True, text=True, check=True)
+    result = subprocess.run(
+        [sys.executable, "-c", "import reskill_rl.envs.tasks"], capture_output=True, text=True, check=True
+    )
     assert "Adroit" not in result.stderr and result.stdout == ""

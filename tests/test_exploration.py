@@ -10,8 +10,14 @@ import numpy as np
 import pytest
 import torch
 
-from reskill_rl.analysis.exploration_strategies import STRATEGIES, InteractionProbe, SkillStrategy, Strategy, StrategyFactory
 from reskill_rl.analysis.exploration import explore
+from reskill_rl.analysis.exploration_strategies import (
+    STRATEGIES,
+    InteractionProbe,
+    SkillStrategy,
+    Strategy,
+    StrategyFactory,
+)
 from reskill_rl.controllers import make_controller
 from reskill_rl.data import CollectConfig, collect
 from reskill_rl.data.episodes import run_episode
@@ -76,7 +82,9 @@ def test_the_skill_prior_strategy_executes_what_the_skill_env_executes(factory, 
     out = skill_env.step(skill_env.reset().set("g", g))
     expected = out.get(("next", "inner", "action"))[0].numpy()
     skill_env.close()
-    run = explore(env, SkillStrategy(factory.skill_model, "prior", torch.Generator().manual_seed(5)), InteractionProbe(), [11], 10)
+    run = explore(
+        env, SkillStrategy(factory.skill_model, "prior", torch.Generator().manual_seed(5)), InteractionProbe(), [11], 10
+    )
     # SkillEnv's decoder runs as numpy passes (agent/numpy_step.py), the strategy's as the torch
     # module: equal to float32 rounding, which 8 contact-rich inner steps amplify to about 1e-6.
     np.testing.assert_allclose(run.actions, expected, atol=1e-5)
@@ -133,9 +141,21 @@ def test_the_behaviour_prior_trains_ships_and_is_not_a_skill_model(tmp_path, cap
 
     collect(CollectConfig(ENV, ("push", "pick_place"), episodes=12, shard_size=12), tmp_path / "data", progress=False)
     config = tmp_path / "tiny.yaml"
-    config.write_text("steps: 300\nbatch_size: 64\nval_every: 100\nval_windows: 256\nlog_every: 50\ncheckpoint_every: 300\n")
+    config.write_text(
+        "steps: 300\nbatch_size: 64\nval_every: 100\nval_windows: 256\nlog_every: 50\ncheckpoint_every: 300\n"
+    )
     out = tmp_path / "run"
-    args = ["train-skills", "--data", str(tmp_path / "data"), "--out", str(out), "--config", str(config), "--kind", "behaviour-prior"]
+    args = [
+        "train-skills",
+        "--data",
+        str(tmp_path / "data"),
+        "--out",
+        str(out),
+        "--config",
+        str(config),
+        "--kind",
+        "behaviour-prior",
+    ]
     assert main(args) == 0
     assert "nats per action" in capsys.readouterr().out
     rows = [line.split(",") for line in (out / "metrics.csv").read_text().splitlines()[1:]]
@@ -156,11 +176,28 @@ def test_the_explore_command_writes_its_table_and_figure(tmp_path, capsys):
     from reskill_rl.cli import main
 
     out = tmp_path / "explore"
-    args = ["explore", "--steps", "60", "--out", str(out), "--figure-starts", "1", "--figure-rollouts", "2", "--seed", "4"]
+    args = [
+        "explore",
+        "--steps",
+        "60",
+        "--out",
+        str(out),
+        "--figure-starts",
+        "1",
+        "--figure-rollouts",
+        "2",
+        "--seed",
+        "4",
+    ]
     assert main(args) == 0
     printed = capsys.readouterr().out
     assert "| skill_prior |" in printed and "| gaussian |" in printed
-    assert (out / "exploration.csv").read_text().splitlines()[0].startswith("strategy,interaction_pct,stderr_pct,contact_pct,moved_pct")
+    assert (
+        (out / "exploration.csv")
+        .read_text()
+        .splitlines()[0]
+        .startswith("strategy,interaction_pct,stderr_pct,contact_pct,moved_pct")
+    )
     assert "45.4" in (out / "exploration.md").read_text()
     assert (out / "exploration.png").stat().st_size > 10_000
     assert main(["explore", "--steps", "10", "--strategies", "greedy", "--out", str(out)]) == 2
@@ -174,5 +211,7 @@ def test_the_cli_spells_the_study_defaults_as_the_module_does():
 
     args = build_parser().parse_args(["explore", "--out", "x"])
     assert tuple(args.strategies.split(",")) == STRATEGIES and args.move_threshold == MOVE_THRESHOLD
-    explore = next(a for a in build_parser()._subparsers._group_actions[0].choices["explore"]._actions if a.dest == "interaction")
+    explore = next(
+        a for a in build_parser()._subparsers._group_actions[0].choices["explore"]._actions if a.dest == "interaction"
+    )
     assert tuple(explore.choices) == INTERACTIONS

@@ -27,8 +27,12 @@ from reskill_rl.training import SkillTrainingConfig, train_skills
 from reskill_rl.training.reskill import read_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
-ENV = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]), OMP_NUM_THREADS="1",
-           MUJOCO_GL="egl")
+ENV = dict(
+    os.environ,
+    PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    OMP_NUM_THREADS="1",
+    MUJOCO_GL="egl",
+)
 BLOCK = "reskill/FetchBlockSkills-v0"
 
 DRIVER = """
@@ -53,8 +57,13 @@ sys.exit(main(argv))
 def killed(target: str, when: int, where: str, argv) -> None:
     """Run ``reskill ARGV``, SIGKILLed ``where`` ("before"/"after") the ``when``-th call of ``target`` (``module:name``)."""
     module, name = target.split(":")
-    proc = subprocess.run([sys.executable, "-c", DRIVER, module, name, str(when), where, *map(str, argv)],
-                          env=ENV, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-c", DRIVER, module, name, str(when), where, *map(str, argv)],
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
     # the resource tracker cleans up after a killed run: at most tqdm's lock, no longer PPO's buffers' dozens
     assert not re.search(r"There appear to be ([2-9]|\d\d+) leaked semaphore", proc.stderr), proc.stderr[-2000:]
@@ -62,8 +71,9 @@ def killed(target: str, when: int, where: str, argv) -> None:
 
 def reskill(argv) -> str:
     """Run ``reskill ARGV`` to the end; its stderr."""
-    proc = subprocess.run([sys.executable, "-m", "reskill_rl.cli", *map(str, argv)], env=ENV, capture_output=True,
-                          text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "reskill_rl.cli", *map(str, argv)], env=ENV, capture_output=True, text=True, timeout=300
+    )
     assert proc.returncode == 0 and "leaked" not in proc.stderr, proc.stderr[-2000:]
     return proc.stderr
 
@@ -73,8 +83,21 @@ def leftovers(folder: Path) -> list[Path]:
 
 
 # -- collect ---------------------------------------------------------------------------------------
-COLLECT = ["collect", "--env", BLOCK, "--controllers", "push,pick_place", "--episodes", "6", "--shard-size", "2",
-           "--seed", "5", "--workers", "1"]
+COLLECT = [
+    "collect",
+    "--env",
+    BLOCK,
+    "--controllers",
+    "push,pick_place",
+    "--episodes",
+    "6",
+    "--shard-size",
+    "2",
+    "--seed",
+    "5",
+    "--workers",
+    "1",
+]
 
 
 @pytest.fixture(scope="module")
@@ -84,11 +107,16 @@ def reference_data(tmp_path_factory):
     return SkillDataset(out, val_fraction=0.2)
 
 
-@pytest.mark.parametrize("kill_before_call, rerun", [
-    (3, ["--resume"]),  # inside shard 1's write: shard 0 whole, shard 1 half-written
-    (2, []),  # inside the first shard's write: nothing finished, the same command starts over
-])
-def test_collect_killed_while_writing_a_shard_resumes_to_the_same_data(reference_data, tmp_path, kill_before_call, rerun):
+@pytest.mark.parametrize(
+    "kill_before_call, rerun",
+    [
+        (3, ["--resume"]),  # inside shard 1's write: shard 0 whole, shard 1 half-written
+        (2, []),  # inside the first shard's write: nothing finished, the same command starts over
+    ],
+)
+def test_collect_killed_while_writing_a_shard_resumes_to_the_same_data(
+    reference_data, tmp_path, kill_before_call, rerun
+):
     out = tmp_path / "data"
     # write_json_atomic's calls: the empty manifest, then each shard's shard.json inside its temporary folder
     killed("reskill_rl.data.collect:write_json_atomic", kill_before_call, "before", [*COLLECT, "--out", out])
@@ -105,14 +133,22 @@ def test_collect_killed_while_writing_a_shard_resumes_to_the_same_data(reference
 def test_a_killed_collection_worker_ends_the_run_with_a_clear_error_and_resume_finishes(tmp_path):
     out = tmp_path / "data"
     argv = ["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "60", "--shard-size", "2", "--out", out]
-    proc = subprocess.Popen([sys.executable, "-m", "reskill_rl.cli", *map(str, argv), "--workers", "2"], env=ENV,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "reskill_rl.cli", *map(str, argv), "--workers", "2"],
+        env=ENV,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         while not list((out / "shards").glob("shard_*")) and proc.poll() is None:
             time.sleep(0.05)
         children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
-        workers = [pid for pid in children if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()
-                   and b"resource_tracker" not in Path(f"/proc/{pid}/cmdline").read_bytes()]
+        workers = [
+            pid
+            for pid in children
+            if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()
+            and b"resource_tracker" not in Path(f"/proc/{pid}/cmdline").read_bytes()
+        ]
         os.kill(int(workers[0]), signal.SIGKILL)
         err = proc.communicate(timeout=120)[1]
     finally:
@@ -137,12 +173,35 @@ def skills_run(tmp_path_factory):
     return root, load_skill_model(root / "whole" / "skills.pt")[0]
 
 
-@pytest.mark.parametrize("target, when, where, step, rerun", [
-    ("torch:save", 2, "after", 20, ["--resume"]),  # inside the step-40 checkpoint's write: its .tmp whole, not renamed
-    ("reskill_rl.training.skills:validate", 1, "before", 20, ["--resume"]),  # between batches, after the step-20 checkpoint
-    ("torch:save", 1, "after", None, []),  # inside the first checkpoint's write: nothing to continue, the same command starts over
-])
-def test_train_skills_killed_resumes_to_the_model_of_an_uninterrupted_run(skills_run, tmp_path, target, when, where, step, rerun):
+@pytest.mark.parametrize(
+    "target, when, where, step, rerun",
+    [
+        (
+            "torch:save",
+            2,
+            "after",
+            20,
+            ["--resume"],
+        ),  # inside the step-40 checkpoint's write: its .tmp whole, not renamed
+        (
+            "reskill_rl.training.skills:validate",
+            1,
+            "before",
+            20,
+            ["--resume"],
+        ),  # between batches, after the step-20 checkpoint
+        (
+            "torch:save",
+            1,
+            "after",
+            None,
+            [],
+        ),  # inside the first checkpoint's write: nothing to continue, the same command starts over
+    ],
+)
+def test_train_skills_killed_resumes_to_the_model_of_an_uninterrupted_run(
+    skills_run, tmp_path, target, when, where, step, rerun
+):
     root, whole = skills_run
     out = tmp_path / "run"
     argv = ["train-skills", "--data", root / "data", "--config", root / "tiny.yaml", "--out", out]
@@ -162,21 +221,42 @@ def test_train_skills_killed_resumes_to_the_model_of_an_uninterrupted_run(skills
 
 
 # -- train ----------------------------------------------------------------------------------------
-TINY_RESKILL = ("num_envs: 2\nskills_per_batch: 20\neval_every: 200\neval_episodes: 2\ncheckpoint_every: 400\n"
-                "env: {horizon: 50}\n")  # 200 env steps per batch, checkpoints at 400 and at the end
+TINY_RESKILL = (
+    "num_envs: 2\nskills_per_batch: 20\neval_every: 200\neval_episodes: 2\ncheckpoint_every: 400\n"
+    "env: {horizon: 50}\n"
+)  # 200 env steps per batch, checkpoints at 400 and at the end
 
 
-@pytest.mark.parametrize("target, when, where, checkpoint", [
-    ("reskill_rl.training.reskill:ppo_update", 5, "before", True),  # between batches 2 and 3 (two updates each)
-    ("reskill_rl.training.runs:save_checkpoint", 1, "after", True),  # right after the step-400 checkpoint
-    ("reskill_rl.training.runs:save_checkpoint", 2, "before", True),  # at the last checkpoint, all of step 600 logged
-    ("reskill_rl.training.reskill:ppo_update", 1, "before", False),  # before any checkpoint (the issue's dead end)
-])
+@pytest.mark.parametrize(
+    "target, when, where, checkpoint",
+    [
+        ("reskill_rl.training.reskill:ppo_update", 5, "before", True),  # between batches 2 and 3 (two updates each)
+        ("reskill_rl.training.runs:save_checkpoint", 1, "after", True),  # right after the step-400 checkpoint
+        (
+            "reskill_rl.training.runs:save_checkpoint",
+            2,
+            "before",
+            True,
+        ),  # at the last checkpoint, all of step 600 logged
+        ("reskill_rl.training.reskill:ppo_update", 1, "before", False),  # before any checkpoint (the issue's dead end)
+    ],
+)
 def test_train_killed_resumes_from_its_last_checkpoint(tmp_path, target, when, where, checkpoint):
     (tmp_path / "tiny.yaml").write_text(TINY_RESKILL)
     out = tmp_path / "run"
-    argv = ["train", "--task", "slippery_push", "--env-steps", "600", "--workers", "1", "--config", tmp_path / "tiny.yaml",
-            "--out", out]
+    argv = [
+        "train",
+        "--task",
+        "slippery_push",
+        "--env-steps",
+        "600",
+        "--workers",
+        "1",
+        "--config",
+        tmp_path / "tiny.yaml",
+        "--out",
+        out,
+    ]
     killed(target, when, where, argv)
     before = read_checkpoint(out / "checkpoint.pt")["progress"] if checkpoint else None
     assert before is None or before["env_steps"] == 400
@@ -188,7 +268,12 @@ def test_train_killed_resumes_from_its_last_checkpoint(tmp_path, target, when, w
     assert [row["env_steps"] for row in progress["evaluations"]] == [0, 200, 400, 600]
     if before is not None:  # continued from the checkpoint: its history is kept as it was
         assert progress["evaluations"][:3] == before["evaluations"]
-    assert [int(line.split(",")[0]) for line in (out / "metrics.csv").read_text().splitlines()[1:]] == [0, 200, 400, 600]
+    assert [int(line.split(",")[0]) for line in (out / "metrics.csv").read_text().splitlines()[1:]] == [
+        0,
+        200,
+        400,
+        600,
+    ]
     for path in out.glob("logs/*/scalars/**/*.csv"):  # TorchRL's logs: each step once
         steps = [int(line.split(",")[0]) for line in path.read_text().splitlines()]
         assert steps == sorted(set(steps)), path
@@ -204,7 +289,15 @@ def test_torchrls_failed_close_of_a_worker_still_reads_as_a_dead_worker():
         raise error
 
     with pytest.raises(RuntimeError, match="At least one process failed: a collector worker died"):
-        list(local_worker_failures(batches(ValueError("Cannot close a process while it is still running. You should first call join() or terminate()."))))
+        list(
+            local_worker_failures(
+                batches(
+                    ValueError(
+                        "Cannot close a process while it is still running. You should first call join() or terminate()."
+                    )
+                )
+            )
+        )
     with pytest.raises(ValueError, match="bad shape"):
         list(local_worker_failures(batches(ValueError("bad shape"))))
     assert list(local_worker_failures(iter([1, 2]))) == [1, 2]
@@ -230,8 +323,19 @@ def test_a_failing_shutdown_does_not_hide_the_error_that_ended_the_loop():
 def test_a_killed_training_worker_ends_the_run_with_a_clear_error(tmp_path):
     (tmp_path / "tiny.yaml").write_text(TINY_RESKILL.replace("skills_per_batch: 20", "skills_per_batch: 40"))
     log = tmp_path / "stderr.txt"
-    argv = ["train", "--task", "slippery_push", "--env-steps", "100000", "--workers", "2", "--config", tmp_path / "tiny.yaml",
-            "--out", tmp_path / "run"]
+    argv = [
+        "train",
+        "--task",
+        "slippery_push",
+        "--env-steps",
+        "100000",
+        "--workers",
+        "2",
+        "--config",
+        tmp_path / "tiny.yaml",
+        "--out",
+        tmp_path / "run",
+    ]
     with log.open("w") as stderr:
         proc = subprocess.Popen([sys.executable, "-m", "reskill_rl.cli", *map(str, argv)], env=ENV, stderr=stderr)
     try:
@@ -244,4 +348,6 @@ def test_a_killed_training_worker_ends_the_run_with_a_clear_error(tmp_path):
     finally:
         proc.kill()
     err = log.read_text()
-    assert proc.returncode == 1 and "reskill train: error: RuntimeError: At least one process failed" in err, err[-2000:]
+    assert proc.returncode == 1 and "reskill train: error: RuntimeError: At least one process failed" in err, err[
+        -2000:
+    ]

@@ -34,12 +34,22 @@ def fake_episode():
     t = torch.arange(5.0).unsqueeze(-1)
     subgoal = torch.tensor([[5.0], [5.0], [5.0], [7.0], [7.0]])
     flags = lambda *on: torch.tensor([[i in on] for i in range(5)])  # noqa: E731
-    return TensorDict({
-        keys.STATE: torch.cat([t, torch.full_like(t, 9.0)], -1), "action": 0.1 * t,
-        keys.SUBGOAL: subgoal, keys.SUBGOAL_ACTION: subgoal / 10, keys.NEW_SUBGOAL: flags(0, 3), keys.SUBGOAL_TEST: flags(0, 1, 2),
-        "next": {keys.STATE: torch.cat([t + 1, torch.full_like(t, 9.0)], -1),
-                 keys.ACHIEVED_GOAL: torch.tensor([[1.0], [2.0], [3.0], [6.0], [7.0]]), "done": flags(4)},
-    }, batch_size=[5])
+    return TensorDict(
+        {
+            keys.STATE: torch.cat([t, torch.full_like(t, 9.0)], -1),
+            "action": 0.1 * t,
+            keys.SUBGOAL: subgoal,
+            keys.SUBGOAL_ACTION: subgoal / 10,
+            keys.NEW_SUBGOAL: flags(0, 3),
+            keys.SUBGOAL_TEST: flags(0, 1, 2),
+            "next": {
+                keys.STATE: torch.cat([t + 1, torch.full_like(t, 9.0)], -1),
+                keys.ACHIEVED_GOAL: torch.tensor([[1.0], [2.0], [3.0], [6.0], [7.0]]),
+                "done": flags(4),
+            },
+        },
+        batch_size=[5],
+    )
 
 
 def expect(part, state, action, next_state, reward):
@@ -55,11 +65,21 @@ def expect(part, state, action, next_state, reward):
 def test_hac_transitions_relabel_actions_goals_rewards_and_penalise_missed_tests():
     parts = hac_transitions(fake_episode(), BOX, H, goals=1, reached_low=near, reached_high=near)
     # low level: toward its subgoal, 0 and terminal where reached (step 4)
-    expect(parts["low"], [[0, 5], [1, 5], [2, 5], [3, 7], [4, 7]], [0.0, 0.1, 0.2, 0.3, 0.4],
-           [[1, 5], [2, 5], [3, 5], [4, 7], [5, 7]], [-1.0, -1, -1, -1, 0])
+    expect(
+        parts["low"],
+        [[0, 5], [1, 5], [2, 5], [3, 7], [4, 7]],
+        [0.0, 0.1, 0.2, 0.3, 0.4],
+        [[1, 5], [2, 5], [3, 5], [4, 7], [5, 7]],
+        [-1.0, -1, -1, -1, 0],
+    )
     # hindsight goals (one: the segment's last achieved goal, 3 and 7)
-    expect(parts["low_goal"], [[0, 3], [1, 3], [2, 3], [3, 7], [4, 7]], [0.0, 0.1, 0.2, 0.3, 0.4],
-           [[1, 3], [2, 3], [3, 3], [4, 7], [5, 7]], [-1.0, -1, 0, -1, 0])
+    expect(
+        parts["low_goal"],
+        [[0, 3], [1, 3], [2, 3], [3, 7], [4, 7]],
+        [0.0, 0.1, 0.2, 0.3, 0.4],
+        [[1, 3], [2, 3], [3, 3], [4, 7], [5, 7]],
+        [-1.0, -1, 0, -1, 0],
+    )
     # hindsight actions: the missed subgoal 5 becomes the achieved 3 (action 0.3); the reached 7 stays 0.7
     expect(parts["high_action"], [[0, 9], [3, 9]], [0.3, 0.7], [[3, 9], [5, 9]], [-1.0, -1])
     # the tested, missed subgoal: its own action, -H, terminal; the untested or reached one: none
@@ -106,8 +126,14 @@ def policy(**kwargs):
 
 
 def step(pol, position, init=False):
-    td = TensorDict({keys.STATE: torch.tensor([[position, 9.0]]), keys.ACHIEVED_GOAL: torch.tensor([[position]]),
-                     "is_init": torch.tensor([[init]])}, batch_size=[1])
+    td = TensorDict(
+        {
+            keys.STATE: torch.tensor([[position, 9.0]]),
+            keys.ACHIEVED_GOAL: torch.tensor([[position]]),
+            "is_init": torch.tensor([[init]]),
+        },
+        batch_size=[1],
+    )
     return pol(td)
 
 
@@ -140,10 +166,19 @@ def test_q_targets_are_clipped_to_minus_h_and_zero():
         level.qvalue.module.mlp.net[-1].bias.fill_(20.0)  # Q = -10 sigmoid(20) ~ -10 everywhere
     loss = level.make_loss(config)  # its targets copy these weights
     n = 4
-    batch = TensorDict({keys.STATE: torch.randn(n, 4), "action": torch.zeros(n, 2),
-                        "next": {keys.STATE: torch.randn(n, 4), "reward": torch.tensor([[-1.0], [-1.0], [0.0], [-10.0]]),
-                                 "done": torch.tensor([[False], [False], [True], [True]]),
-                                 "terminated": torch.tensor([[False], [False], [True], [True]])}}, batch_size=[n])
+    batch = TensorDict(
+        {
+            keys.STATE: torch.randn(n, 4),
+            "action": torch.zeros(n, 2),
+            "next": {
+                keys.STATE: torch.randn(n, 4),
+                "reward": torch.tensor([[-1.0], [-1.0], [0.0], [-10.0]]),
+                "done": torch.tensor([[False], [False], [True], [True]]),
+                "terminated": torch.tensor([[False], [False], [True], [True]]),
+            },
+        },
+        batch_size=[n],
+    )
     hac.SoftUpdate(loss, tau=config.tau)  # its targets are updated (TorchRL warns otherwise)
     out = loss(batch)
     # -1 + 0.98 x (-10) = -10.8 is clipped to -10; terminal rows are their reward
@@ -162,7 +197,9 @@ def test_the_task_goal_test_is_the_tasks_own():
     finally:
         test.close()
     assert inside.tolist() == [True] and outside.tolist() == [False]
-    torch.testing.assert_close(with_goal(torch.tensor([1.0, 2.0, 3.0]), torch.tensor([7.0])), torch.tensor([1.0, 2.0, 7.0]))
+    torch.testing.assert_close(
+        with_goal(torch.tensor([1.0, 2.0, 3.0]), torch.tensor([7.0])), torch.tensor([1.0, 2.0, 7.0])
+    )
 
 
 class PointGoal(EnvBase):
@@ -173,7 +210,9 @@ class PointGoal(EnvBase):
     def __init__(self, num_envs: int = 2, seed: int = 0):
         super().__init__(batch_size=torch.Size([num_envs]))
         n = num_envs
-        self.observation_spec = Composite({keys.STATE: Unbounded((n, 4)), keys.ACHIEVED_GOAL: Unbounded((n, 2))}, shape=(n,))
+        self.observation_spec = Composite(
+            {keys.STATE: Unbounded((n, 4)), keys.ACHIEVED_GOAL: Unbounded((n, 2))}, shape=(n,)
+        )
         self.action_spec = Bounded(-1.0, 1.0, (n, 2))
         self.reward_spec = Unbounded((n, 1))
         self.goal = torch.tensor([0.5, -0.5])
@@ -191,8 +230,17 @@ class PointGoal(EnvBase):
 
     def _out(self, truncated, **extra):
         state = torch.cat([self.pos, self.goal.expand_as(self.pos)], -1)
-        return TensorDict({keys.STATE: state, keys.ACHIEVED_GOAL: self.pos.clone(), "done": truncated.clone(),
-                           "terminated": torch.zeros_like(truncated), "truncated": truncated, **extra}, self.batch_size)
+        return TensorDict(
+            {
+                keys.STATE: state,
+                keys.ACHIEVED_GOAL: self.pos.clone(),
+                "done": truncated.clone(),
+                "terminated": torch.zeros_like(truncated),
+                "truncated": truncated,
+                **extra,
+            },
+            self.batch_size,
+        )
 
     def _set_seed(self, seed):
         self.rng.manual_seed(seed)
@@ -214,16 +262,33 @@ def test_hac_learns_to_reach_subgoals_on_a_tiny_goal_reaching_problem():
     env steps teach the low level to reach subgoals up to 0.5 away within H steps (seeds 0-2:
     0.25-0.30 -> 0.95-1.00)."""
     torch.manual_seed(0)
-    config = hac.Config.for_task("slippery_push", num_envs=2, subgoal_centre=[0.0, 0.0], subgoal_half_range=[1.0, 1.0],
-                                 subgoal_threshold=0.1, frames_per_batch=100, updates_per_batch=40, batch_size=128,
-                                 buffer_size=50_000, hidden=[64, 64])
+    config = hac.Config.for_task(
+        "slippery_push",
+        num_envs=2,
+        subgoal_centre=[0.0, 0.0],
+        subgoal_half_range=[1.0, 1.0],
+        subgoal_threshold=0.1,
+        frames_per_batch=100,
+        updates_per_batch=40,
+        batch_size=128,
+        buffer_size=50_000,
+        hidden=[64, 64],
+    )
     env = TransformedEnv(PointGoal(), InitTracker())
     agent = hac.HACAgent(4, 2, config)
     agent.fit_normalizer(env, 200)
-    loss = agent.low.make_loss(config)  # only the low level learns here (the high level's subgoals stay random): half the time
-    low, optimizer, target = {"low": loss}, {"low": agent.low.make_optimizer(config.lr)}, {"low": hac.SoftUpdate(loss, tau=config.tau)}
-    buffers = {level: TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
-               for level in hac.LEVELS}
+    loss = agent.low.make_loss(
+        config
+    )  # only the low level learns here (the high level's subgoals stay random): half the time
+    low, optimizer, target = (
+        {"low": loss},
+        {"low": agent.low.make_optimizer(config.lr)},
+        {"low": hac.SoftUpdate(loss, tau=config.tau)},
+    )
+    buffers = {
+        level: TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
+        for level in hac.LEVELS
+    }
     starts = torch.rand(200, 2) * 1.4 - 0.7
     subgoals = (starts + 0.5 * nn.functional.normalize(torch.randn(200, 2), dim=-1) * torch.rand(200, 1)).clamp(-1, 1)
     before = reach_rate(agent.low.net, starts, subgoals, 0.1)
@@ -232,7 +297,9 @@ def test_hac_learns_to_reach_subgoals_on_a_tiny_goal_reaching_problem():
         return within(achieved, goal, 0.1)
 
     carry, reached = [None, None], []
-    for data in Collector(env, agent.policy(config), frames_per_batch=100, total_frames=3000, auto_register_policy_transforms=False):
+    for data in Collector(
+        env, agent.policy(config), frames_per_batch=100, total_frames=3000, auto_register_policy_transforms=False
+    ):
         episodes, carry = complete_episodes(data, carry)
         reached.append(hac.store_episodes(episodes, buffers, agent.box, config, near, near)["hac/subgoals_reached"])
         if len(buffers["low"]) >= config.batch_size:
@@ -242,11 +309,17 @@ def test_hac_learns_to_reach_subgoals_on_a_tiny_goal_reaching_problem():
     assert after > max(0.6, before + 0.3)
 
 
-@pytest.mark.parametrize("task, box, message", [
-    ("slippery_push", {"subgoal_centre": [1.0, 0.5], "subgoal_half_range": [0.5, 0.5]}, "must be 3-d"),
-    ("slippery_push", {"subgoal_half_range": [0.5, 0.0, 0.1]}, "positive half range"),
-    ("kitchen", {}, "kitchen has none")])
-def test_a_bad_subgoal_box_or_a_task_without_goals_is_refused_before_anything_is_written(tmp_path, capsys, task, box, message):
+@pytest.mark.parametrize(
+    "task, box, message",
+    [
+        ("slippery_push", {"subgoal_centre": [1.0, 0.5], "subgoal_half_range": [0.5, 0.5]}, "must be 3-d"),
+        ("slippery_push", {"subgoal_half_range": [0.5, 0.0, 0.1]}, "positive half range"),
+        ("kitchen", {}, "kitchen has none"),
+    ],
+)
+def test_a_bad_subgoal_box_or_a_task_without_goals_is_refused_before_anything_is_written(
+    tmp_path, capsys, task, box, message
+):
     from reskill_rl.cli import main
 
     config = tmp_path / "box.yaml"

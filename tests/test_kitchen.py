@@ -91,7 +91,9 @@ def minari_root(tmp_path_factory):
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("MINARI_DATASETS_PATH", str(root))
         gym.register_envs(gymnasium_robotics)
-        env = gym.make("FrankaKitchen-v1", tasks_to_complete=list(KITCHEN_TASKS), max_episode_steps=max(EPISODE_LENGTHS))
+        env = gym.make(
+            "FrankaKitchen-v1", tasks_to_complete=list(KITCHEN_TASKS), max_episode_steps=max(EPISODE_LENGTHS)
+        )
         rng = np.random.default_rng(0)
         buffers = []
         for episode, length in enumerate(EPISODE_LENGTHS):
@@ -106,8 +108,18 @@ def minari_root(tmp_path_factory):
                 rewards.append(reward)
                 terminations.append(terminated)
                 truncations.append(truncated)
-            buffers.append(EpisodeBuffer(id=episode, seed=episode, observations=_stack(observations), actions=np.stack(actions),
-                                         rewards=rewards, terminations=terminations, truncations=truncations, infos={}))
+            buffers.append(
+                EpisodeBuffer(
+                    id=episode,
+                    seed=episode,
+                    observations=_stack(observations),
+                    actions=np.stack(actions),
+                    rewards=rewards,
+                    terminations=terminations,
+                    truncations=truncations,
+                    infos={},
+                )
+            )
         minari.create_dataset_from_buffers(MINARI_ID, buffers, env=env, algorithm_name="smooth random joint velocities")
         env.close()
         yield root
@@ -140,8 +152,10 @@ def test_collect_from_minari_writes_skill_windows_of_the_episodes(minari_root, k
         episodes = list(minari.load_dataset(MINARI_ID).iterate_episodes())
     for row, episode in zip(range(3), episodes):  # states are the observations before each action
         start, length = int(trajectories["start"][row]), int(trajectories["length"][row])
-        np.testing.assert_allclose(steps["states"][start:start + length].numpy(), episode.observations["observation"][:-1], rtol=1e-6)
-        np.testing.assert_allclose(steps["actions"][start:start + length].numpy(), episode.actions)
+        np.testing.assert_allclose(
+            steps["states"][start : start + length].numpy(), episode.observations["observation"][:-1], rtol=1e-6
+        )
+        np.testing.assert_allclose(steps["actions"][start : start + length].numpy(), episode.actions)
     assert main(["collect", "--from-minari", MINARI_ID, "--out", str(kitchen_data)]) == 2  # never into a dataset
     data = SkillDataset(kitchen_data, horizon=10, split="train", val_fraction=0.34)
     batch = data.sample(5, torch.Generator().manual_seed(0))
@@ -158,10 +172,18 @@ def test_collect_from_minari_says_how_to_get_a_missing_dataset(tmp_path, monkeyp
 
 
 # -- kitchen skills, then ReSkill and SPiRL on the task ------------------------------------------
-TINY_RUN = {"env": {"horizon": 30}, "env_steps": 240, "num_envs": 2, "eval_every": 120, "eval_episodes": 2,
-            "checkpoint_every": 240}
-TINY_ALGO = {"reskill": {"skills_per_batch": 8},
-             "spirl": {"frames_per_batch": 4, "update_after": 60, "batch_size": 8, "buffer_size": 100, "hidden": [32, 32]}}
+TINY_RUN = {
+    "env": {"horizon": 30},
+    "env_steps": 240,
+    "num_envs": 2,
+    "eval_every": 120,
+    "eval_episodes": 2,
+    "checkpoint_every": 240,
+}
+TINY_ALGO = {
+    "reskill": {"skills_per_batch": 8},
+    "spirl": {"frames_per_batch": 4, "update_after": 60, "batch_size": 8, "buffer_size": 100, "hidden": [32, 32]},
+}
 
 
 @pytest.fixture(scope="module")
@@ -173,7 +195,10 @@ def kitchen_skills(kitchen_data, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("skills") / "kitchen"
     recipe = Path(__file__).resolve().parents[1] / "recipes" / "skills_kitchen.yaml"
-    assert main(["train-skills", "--data", str(kitchen_data), "--out", str(out), "--config", str(recipe), "--steps", "40"]) == 0
+    assert (
+        main(["train-skills", "--data", str(kitchen_data), "--out", str(out), "--config", str(recipe), "--steps", "40"])
+        == 0
+    )
     return out / "skills.pt"
 
 
@@ -194,8 +219,26 @@ def test_reskill_and_spirl_train_on_the_kitchen_from_its_skills(algo, kitchen_sk
     overlay = tmp_path / "tiny.yaml"
     overlay.write_text(json.dumps({**TINY_RUN, **TINY_ALGO[algo]}))  # json is yaml
     run = tmp_path / algo
-    assert main(["train", "--algo", algo, "--task", "kitchen", "--skills", str(kitchen_skills), "--out", str(run),
-                 "--config", str(overlay), "--seed", "0"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                algo,
+                "--task",
+                "kitchen",
+                "--skills",
+                str(kitchen_skills),
+                "--out",
+                str(run),
+                "--config",
+                str(overlay),
+                "--seed",
+                "0",
+            ]
+        )
+        == 0
+    )
     summary = json.loads((run / "summary.json").read_text())
     assert summary["env_steps"] >= TINY_RUN["env_steps"]
     config = json.loads((run / "config.json").read_text())

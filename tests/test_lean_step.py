@@ -85,7 +85,9 @@ def assert_same(lean, ref, where: str) -> None:
         for key in lean:
             assert_same(lean[key], ref[key], f"{where}[{key!r}]")
     elif isinstance(lean, np.ndarray):
-        assert (lean.dtype, lean.shape) == (ref.dtype, ref.shape), f"{where}: {lean.dtype}{lean.shape} != {ref.dtype}{ref.shape}"
+        assert (lean.dtype, lean.shape) == (ref.dtype, ref.shape), (
+            f"{where}: {lean.dtype}{lean.shape} != {ref.dtype}{ref.shape}"
+        )
         assert lean.tobytes() == ref.tobytes(), f"{where}: {lean} != {ref}"
     else:
         assert np.asarray(lean).tobytes() == np.asarray(ref).tobytes(), f"{where}: {lean!r} != {ref!r}"
@@ -109,7 +111,9 @@ def put_block_on_goal(env: gym.Env) -> None:
     env.set_free_joint("object0:joint", pos, np.array([0.9, 0.1, 0.2, 0.3]) / np.linalg.norm([0.9, 0.1, 0.2, 0.3]))
 
 
-@pytest.mark.parametrize("env_id, overrides", CASES, ids=["-".join([e.split("/")[1], *map(str, o.values())]) for e, o in CASES])
+@pytest.mark.parametrize(
+    "env_id, overrides", CASES, ids=["-".join([e.split("/")[1], *map(str, o.values())]) for e, o in CASES]
+)
 def test_lean_step_matches_gymnasium_robotics_bit_for_bit(env_id, overrides):
     lean, ref = gym.make(env_id, **overrides), reference_env(env_id, overrides)
     assert lean.unwrapped._dt == lean.unwrapped.dt
@@ -138,10 +142,17 @@ def test_lean_step_matches_gymnasium_robotics_bit_for_bit(env_id, overrides):
     assert successes > 0 and len(rewards) > 1, (successes, rewards)
 
 
-@pytest.mark.parametrize("action, words", [
-    (np.zeros(3), "shape (4,)"), (np.zeros((1, 4)), "shape (4,)"), (np.zeros(4, dtype=bool), "of bool"),
-    (np.zeros(4, dtype=complex), "of complex128"), (np.array(["a"] * 4), "<U1"), ([0.0, np.nan, 0.0, 0.0], "non-finite"),
-])
+@pytest.mark.parametrize(
+    "action, words",
+    [
+        (np.zeros(3), "shape (4,)"),
+        (np.zeros((1, 4)), "shape (4,)"),
+        (np.zeros(4, dtype=bool), "of bool"),
+        (np.zeros(4, dtype=complex), "of complex128"),
+        (np.array(["a"] * 4), "<U1"),
+        ([0.0, np.nan, 0.0, 0.0], "non-finite"),
+    ],
+)
 def test_bad_actions_are_refused_with_a_one_line_error(action, words):
     env = gym.make("reskill/FetchBlockSkills-v0")
     env.reset(seed=0)

@@ -50,8 +50,14 @@ def ray_local():
     ray = pytest.importorskip("ray", reason='Ray is not installed: pip install -e ".[ray]"')
     from reskill_rl.ray_backend import LOCAL_SYSTEM_CONFIG
 
-    ray.init(address="local", num_cpus=2, object_store_memory=128 * 2**20, include_dashboard=False,
-             log_to_driver=False, _system_config=LOCAL_SYSTEM_CONFIG)
+    ray.init(
+        address="local",
+        num_cpus=2,
+        object_store_memory=128 * 2**20,
+        include_dashboard=False,
+        log_to_driver=False,
+        _system_config=LOCAL_SYSTEM_CONFIG,
+    )
     yield ray
     ray.shutdown()
 
@@ -87,8 +93,23 @@ def test_collect_command_on_ray(ray_local, local_dataset, tmp_path, capsys):
     from reskill_rl.cli import main
 
     out, _ = local_dataset
-    argv = ["collect", "--env", BLOCK, "--controllers", "push,pick_place", "--episodes", "48", "--shard-size", "12",
-            "--seed", "11", "--out", str(tmp_path / "cli"), "--backend", "ray"]
+    argv = [
+        "collect",
+        "--env",
+        BLOCK,
+        "--controllers",
+        "push,pick_place",
+        "--episodes",
+        "48",
+        "--shard-size",
+        "12",
+        "--seed",
+        "11",
+        "--out",
+        str(tmp_path / "cli"),
+        "--backend",
+        "ray",
+    ]
     assert main(argv) == 0
     assert "trajectories kept" in capsys.readouterr().out
     same_dataset(out, tmp_path / "cli")
@@ -105,7 +126,9 @@ def test_a_failed_ray_task_is_named_and_the_dataset_resumes(ray_local, local_dat
         return _ray_shard(config_dict, index)
 
     out, manifest = local_dataset
-    collect_module = importlib.import_module("reskill_rl.data.collect")  # the module (the package's `collect` is the function)
+    collect_module = importlib.import_module(
+        "reskill_rl.data.collect"
+    )  # the module (the package's `collect` is the function)
     monkeypatch.setattr(collect_module, "_ray_shard", failing_shard)
     with pytest.raises(RayWorkerError, match=r"a Ray collection task failed \(OSError: disk on fire\).*--resume"):
         collect(small_config(), tmp_path / "ray", workers=1, progress=False, backend="ray")
@@ -119,14 +142,41 @@ def test_missing_ray_is_named_in_one_line(monkeypatch, tmp_path, capsys):
     from reskill_rl.cli import main
 
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
-    argv = ["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "4", "--out", str(tmp_path / "x"),
-            "--backend", "ray"]
+    argv = [
+        "collect",
+        "--env",
+        BLOCK,
+        "--controllers",
+        "push",
+        "--episodes",
+        "4",
+        "--out",
+        str(tmp_path / "x"),
+        "--backend",
+        "ray",
+    ]
     assert main(argv) == 1
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and 'pip install -e ".[ray]"' in err
     assert not (tmp_path / "x").exists()  # nothing written
-    assert main(["train", "--task", "slippery_push", "--out", str(tmp_path / "run"), "--backend", "ray", "--collectors", "2",
-                 "--env-steps", "100"]) == 1
+    assert (
+        main(
+            [
+                "train",
+                "--task",
+                "slippery_push",
+                "--out",
+                str(tmp_path / "run"),
+                "--backend",
+                "ray",
+                "--collectors",
+                "2",
+                "--env-steps",
+                "100",
+            ]
+        )
+        == 1
+    )
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and 'pip install -e ".[ray]"' in err
     assert not (tmp_path / "run").exists()
@@ -135,7 +185,10 @@ def test_missing_ray_is_named_in_one_line(monkeypatch, tmp_path, capsys):
 def test_the_baselines_refuse_backend_ray_in_one_line(tmp_path, capsys):
     from reskill_rl.cli import main
 
-    assert main(["train", "--algo", "ppo", "--task", "slippery_push", "--out", str(tmp_path / "run"), "--backend", "ray"]) == 2
+    assert (
+        main(["train", "--algo", "ppo", "--task", "slippery_push", "--out", str(tmp_path / "run"), "--backend", "ray"])
+        == 2
+    )
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "ReSkill recipes only (reskill, reskill_no_residual, reskill_no_prior)" in err
     assert not (tmp_path / "run").exists()
@@ -151,11 +204,41 @@ def test_unreachable_address_is_named_in_one_line(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and "cannot reach the Ray cluster at 127.0.0.1:9" in err
     assert main([*base, "--out", str(tmp_path / "y"), "--address", "nonsense"]) == 1
     assert "is not host:port" in capsys.readouterr().err
-    assert main(["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "4", "--out", str(tmp_path / "z"),
-                 "--address", "127.0.0.1:9"]) == 2  # --address without --backend ray
+    assert (
+        main(
+            [
+                "collect",
+                "--env",
+                BLOCK,
+                "--controllers",
+                "push",
+                "--episodes",
+                "4",
+                "--out",
+                str(tmp_path / "z"),
+                "--address",
+                "127.0.0.1:9",
+            ]
+        )
+        == 2
+    )  # --address without --backend ray
     capsys.readouterr()
-    assert main(["train", "--task", "slippery_push", "--out", str(tmp_path / "run"), "--backend", "ray",
-                 "--address", "127.0.0.1:9"]) == 1
+    assert (
+        main(
+            [
+                "train",
+                "--task",
+                "slippery_push",
+                "--out",
+                str(tmp_path / "run"),
+                "--backend",
+                "ray",
+                "--address",
+                "127.0.0.1:9",
+            ]
+        )
+        == 1
+    )
     assert "cannot reach the Ray cluster at 127.0.0.1:9" in capsys.readouterr().err
     assert not (tmp_path / "run").exists() and "RAY_ADDRESS" not in os.environ
 
@@ -170,11 +253,36 @@ def test_reskill_train_command_on_ray_writes_its_metrics(ray_local, tmp_path, ca
     overlay = tmp_path / "tiny.yaml"
     overlay.write_text("num_envs: 2\nskills_per_batch: 8\neval_every: 80\neval_episodes: 2\ncheckpoint_every: 160\n")
     run = tmp_path / "run"
-    assert main(["train", "--task", "slippery_push", "--out", str(run), "--backend", "ray", "--collectors", "2",
-                 "--env-steps", "160", "--seed", "3", "--config", str(overlay)]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--task",
+                "slippery_push",
+                "--out",
+                str(run),
+                "--backend",
+                "ray",
+                "--collectors",
+                "2",
+                "--env-steps",
+                "160",
+                "--seed",
+                "3",
+                "--config",
+                str(overlay),
+            ]
+        )
+        == 0
+    )
     assert "run folder" in capsys.readouterr().out
     summary = json.loads((run / "summary.json").read_text())
-    assert summary["env_steps"] >= 160 and summary["backend"] == "ray" and summary["workers"] == 2 and summary["updates"] >= 2
+    assert (
+        summary["env_steps"] >= 160
+        and summary["backend"] == "ray"
+        and summary["workers"] == 2
+        and summary["updates"] >= 2
+    )
     assert json.loads((run / "config.json").read_text())["backend"] == "ray"
     rows = list(csv.DictReader(open(run / "metrics.csv")))
     assert int(rows[0]["env_steps"]) == 0 and int(rows[-1]["env_steps"]) == summary["env_steps"] and len(rows) >= 3
@@ -196,8 +304,11 @@ def test_remote_workers_run_the_synced_residual_and_a_dead_one_is_named(ray_loca
     collector = make_collector(config, skill_model, agent, total_skills=24)
     try:
         generator = torch.Generator().manual_seed(0)
-        inputs = (torch.randn(5, skill_model.state_dim, generator=generator), torch.randn(5, skill_model.z_dim, generator=generator),
-                  torch.randn(5, skill_model.action_dim, generator=generator))
+        inputs = (
+            torch.randn(5, skill_model.state_dim, generator=generator),
+            torch.randn(5, skill_model.z_dim, generator=generator),
+            torch.randn(5, skill_model.action_dim, generator=generator),
+        )
 
         def outputs(residual):
             with torch.no_grad():
@@ -218,7 +329,9 @@ def test_remote_workers_run_the_synced_residual_and_a_dead_one_is_named(ray_loca
             torch.testing.assert_close(new, outputs(agent.residual))
 
         ray_local.kill(collector.remote_collectors[0])
-        with pytest.raises(RayWorkerError, match=r"^a Ray collector worker failed \(Actor.*Error: .*\); resume the run$"):
+        with pytest.raises(
+            RayWorkerError, match=r"^a Ray collector worker failed \(Actor.*Error: .*\); resume the run$"
+        ):
             next(batches)
     finally:
         collector.shutdown()

@@ -33,7 +33,9 @@ from reskill_rl.modules import SkillCheckpointError, load_skill_model
 from reskill_rl.shipped import SKILLS_DIR, load_shipped_skills
 
 BLOCK, HOOK, PUSH = "reskill/FetchBlockSkills-v0", "reskill/FetchHookSkills-v0", "reskill/SlipperyPush-v0"
-TINY_RESKILL = "num_envs: 2\nskills_per_batch: 20\neval_every: 200\neval_episodes: 2\ncheckpoint_every: 200\nenv: {horizon: 50}\n"
+TINY_RESKILL = (
+    "num_envs: 2\nskills_per_batch: 20\neval_every: 200\neval_episodes: 2\ncheckpoint_every: 200\nenv: {horizon: 50}\n"
+)
 
 
 @pytest.fixture(scope="module")
@@ -72,12 +74,15 @@ def run_cli(argv, capsys) -> tuple[int, str]:
 
 
 # -- actions into a task env and into the skill env ------------------------------------------------
-@pytest.mark.parametrize("action, words", [
-    (np.zeros(3), "shape \\(4,\\)"),
-    (np.array(["0", "0", "0", "1"]), "of numbers"),
-    (np.array([np.nan, 0.0, 0.0, 0.0]), "non-finite"),
-    (np.array([np.inf, 0.0, 0.0, 0.0]), "non-finite"),
-])
+@pytest.mark.parametrize(
+    "action, words",
+    [
+        (np.zeros(3), "shape \\(4,\\)"),
+        (np.array(["0", "0", "0", "1"]), "of numbers"),
+        (np.array([np.nan, 0.0, 0.0, 0.0]), "non-finite"),
+        (np.array([np.inf, 0.0, 0.0, 0.0]), "non-finite"),
+    ],
+)
 def test_a_bad_action_into_a_task_env_is_refused(action, words):
     env = gym.make(PUSH)
     env.reset(seed=0)
@@ -91,12 +96,15 @@ def test_a_bad_action_into_a_task_env_is_refused(action, words):
             torchrl_env.step(td)
 
 
-@pytest.mark.parametrize("g, words", [
-    (torch.zeros(2, 3), "shape"),
-    (torch.zeros(2, 4, dtype=torch.int64), "float dtype"),
-    (torch.tensor([[0.0, 0.0, 0.0, float("nan")], [0.0] * 4]), "non-finite.*\\[0\\]"),
-    (torch.full((2, 4), float("inf")), "non-finite"),
-])
+@pytest.mark.parametrize(
+    "g, words",
+    [
+        (torch.zeros(2, 3), "shape"),
+        (torch.zeros(2, 4, dtype=torch.int64), "float dtype"),
+        (torch.tensor([[0.0, 0.0, 0.0, float("nan")], [0.0] * 4]), "non-finite.*\\[0\\]"),
+        (torch.full((2, 4), float("inf")), "non-finite"),
+    ],
+)
 def test_a_bad_skill_action_into_the_skill_env_is_refused(block_skills, g, words):
     env = SkillEnv(PUSH, block_skills, num_envs=2, seed=0)
     td = env.reset()
@@ -106,12 +114,15 @@ def test_a_bad_skill_action_into_the_skill_env_is_refused(block_skills, g, words
 
 
 # -- skill models and checkpoints --------------------------------------------------------------------
-@pytest.mark.parametrize("name, error, words", [
-    ("truncated.pt", SkillCheckpointError, "truncated or not a torch file"),
-    ("foreign.pt", SkillCheckpointError, "not a skill checkpoint"),
-    ("pickled.pt", SkillCheckpointError, "pickled Python objects \\(torch.nn.modules.linear.Linear\\)"),
-    ("missing.pt", FileNotFoundError, "missing.pt"),
-])
+@pytest.mark.parametrize(
+    "name, error, words",
+    [
+        ("truncated.pt", SkillCheckpointError, "truncated or not a torch file"),
+        ("foreign.pt", SkillCheckpointError, "not a skill checkpoint"),
+        ("pickled.pt", SkillCheckpointError, "pickled Python objects \\(torch.nn.modules.linear.Linear\\)"),
+        ("missing.pt", FileNotFoundError, "missing.pt"),
+    ],
+)
 def test_a_bad_skill_checkpoint_is_named_in_one_line(files, name, error, words):
     with pytest.raises(error, match=words) as raised:
         load_skill_model(files / name)
@@ -123,16 +134,21 @@ def test_a_behaviour_prior_is_not_taken_for_a_skill_model():
         load_skill_model(SKILLS_DIR / "behaviour_block.pt")
 
 
-@pytest.mark.parametrize("skills, words", [
-    ("hook", "serves the hook tasks"),  # the shipped model of the other family
-    (SKILLS_DIR / "hook.pt", "states of size 43.*gives states of size 22"),  # a path: another state size
-    ("{files}/truncated.pt", "truncated or not a torch file"),
-    ("{files}/pickled.pt", "pickled Python objects"),
-    ("{files}/missing.pt", "no skill model checkpoint at"),
-])
+@pytest.mark.parametrize(
+    "skills, words",
+    [
+        ("hook", "serves the hook tasks"),  # the shipped model of the other family
+        (SKILLS_DIR / "hook.pt", "states of size 43.*gives states of size 22"),  # a path: another state size
+        ("{files}/truncated.pt", "truncated or not a torch file"),
+        ("{files}/pickled.pt", "pickled Python objects"),
+        ("{files}/missing.pt", "no skill model checkpoint at"),
+    ],
+)
 def test_train_refuses_bad_skills_before_writing_anything(files, tmp_path, capsys, skills, words):
     out = tmp_path / "run"
-    code, err = run_cli(["train", "--task", "slippery_push", "--skills", str(skills).format(files=files), "--out", out], capsys)
+    code, err = run_cli(
+        ["train", "--task", "slippery_push", "--skills", str(skills).format(files=files), "--out", out], capsys
+    )
     assert code == 2 and "reskill train: error: " in err and re.search(words, err), err
     assert not out.exists()  # checked before anything is written: the corrected command runs
 
@@ -154,35 +170,55 @@ def _damaged(files, tmp_path, how: str):
     return data
 
 
-@pytest.mark.parametrize("how, error, words", [
-    ("corrupt_shard", ValueError, "shard_00001.*corrupt"),
-    ("missing_shard", FileNotFoundError, "shard_00001.*missing"),
-    ("foreign_shard", ValueError, "shard_00001 holds 43-d states"),
-    ("newer_manifest", ValueError, "newer than the version 1"),
-])
+@pytest.mark.parametrize(
+    "how, error, words",
+    [
+        ("corrupt_shard", ValueError, "shard_00001.*corrupt"),
+        ("missing_shard", FileNotFoundError, "shard_00001.*missing"),
+        ("foreign_shard", ValueError, "shard_00001 holds 43-d states"),
+        ("newer_manifest", ValueError, "newer than the version 1"),
+    ],
+)
 def test_a_damaged_dataset_is_named(files, tmp_path, how, error, words):
     with pytest.raises(error, match=words):
         SkillDataset(_damaged(files, tmp_path, how))
 
 
 # -- the command line: unknown names, budgets, folders ---------------------------------------------
-@pytest.mark.parametrize("argv, words", [
-    (["train", "--task", "slippery_push", "--env-steps", "0"], "env_steps must be integers >= 1"),
-    (["train", "--task", "slippery_push", "--env-steps", "-5"], "env_steps must be integers >= 1"),
-    (["train", "--task", "slippery_push", "--config", "{files}/unknown_key.yaml"], "unknown settings \\['learning_rate'\\]"),
-    (["train", "--task", "slippery_push", "--config", "{files}/unknown_override.yaml"],
-     "unexpected keyword argument 'fricton'; it accepts: .*friction"),
-    (["train", "--task", "slippery_push", "--config", "{files}/missing.yaml"], "cannot read the config"),
-    (["train", "--resume", "{files}/nowhere"], "nothing to resume.*`reskill train --task TASK --out"),
-    (["train-skills", "--data", "{files}/block", "--steps", "0"], "integers >= 1"),
-    (["train-skills", "--data", "{files}/block", "--config", "{files}/unknown_kind.yaml"], "unknown training kind 'magic'"),
-    (["train-skills", "--data", "{files}/block", "--config", "{files}/unknown_key.yaml"], "unknown skill-training settings"),
-    (["train-skills", "--data", "{files}/nowhere"], "no dataset.*`reskill collect"),
-    (["collect", "--env", "reskill/Nowhere-v0", "--controllers", "push"], "unknown env id"),
-    (["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "0"], "episodes must be an integer >= 1"),
-    (["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "2", "--workers", "0"], "workers must be an integer >= 1"),
-    (["evaluate", "{files}/nowhere"], "no ReSkill checkpoint at"),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["train", "--task", "slippery_push", "--env-steps", "0"], "env_steps must be integers >= 1"),
+        (["train", "--task", "slippery_push", "--env-steps", "-5"], "env_steps must be integers >= 1"),
+        (
+            ["train", "--task", "slippery_push", "--config", "{files}/unknown_key.yaml"],
+            "unknown settings \\['learning_rate'\\]",
+        ),
+        (
+            ["train", "--task", "slippery_push", "--config", "{files}/unknown_override.yaml"],
+            "unexpected keyword argument 'fricton'; it accepts: .*friction",
+        ),
+        (["train", "--task", "slippery_push", "--config", "{files}/missing.yaml"], "cannot read the config"),
+        (["train", "--resume", "{files}/nowhere"], "nothing to resume.*`reskill train --task TASK --out"),
+        (["train-skills", "--data", "{files}/block", "--steps", "0"], "integers >= 1"),
+        (
+            ["train-skills", "--data", "{files}/block", "--config", "{files}/unknown_kind.yaml"],
+            "unknown training kind 'magic'",
+        ),
+        (
+            ["train-skills", "--data", "{files}/block", "--config", "{files}/unknown_key.yaml"],
+            "unknown skill-training settings",
+        ),
+        (["train-skills", "--data", "{files}/nowhere"], "no dataset.*`reskill collect"),
+        (["collect", "--env", "reskill/Nowhere-v0", "--controllers", "push"], "unknown env id"),
+        (["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "0"], "episodes must be an integer >= 1"),
+        (
+            ["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "2", "--workers", "0"],
+            "workers must be an integer >= 1",
+        ),
+        (["evaluate", "{files}/nowhere"], "no ReSkill checkpoint at"),
+    ],
+)
 def test_bad_arguments_end_in_one_line_and_write_nothing(files, tmp_path, capsys, argv, words):
     out = tmp_path / "out"
     argv = [arg.format(files=files) for arg in argv]
@@ -193,12 +229,22 @@ def test_bad_arguments_end_in_one_line_and_write_nothing(files, tmp_path, capsys
     assert not out.exists()
 
 
-@pytest.mark.parametrize("error, code, line", [
-    (SkillCheckpointError("PATH is not\n a skill checkpoint"), 2, "reskill envs: error: PATH is not a skill checkpoint"),
-    (ZeroDivisionError("division by zero"), 1,
-     "reskill envs: error: ZeroDivisionError: division by zero (RESKILL_TRACEBACK=1 shows the traceback)"),
-    (KeyboardInterrupt(), 130, "reskill envs: interrupted"),
-])
+@pytest.mark.parametrize(
+    "error, code, line",
+    [
+        (
+            SkillCheckpointError("PATH is not\n a skill checkpoint"),
+            2,
+            "reskill envs: error: PATH is not a skill checkpoint",
+        ),
+        (
+            ZeroDivisionError("division by zero"),
+            1,
+            "reskill envs: error: ZeroDivisionError: division by zero (RESKILL_TRACEBACK=1 shows the traceback)",
+        ),
+        (KeyboardInterrupt(), 130, "reskill envs: interrupted"),
+    ],
+)
 def test_every_error_of_a_command_is_one_line(monkeypatch, capsys, error, code, line):
     from reskill_rl.cli import envs
 
@@ -219,11 +265,14 @@ def test_an_unknown_task_is_refused_by_the_parser(capsys):
     assert raised.value.code == 2 and "invalid choice: 'fly'" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("command", [
-    ["train", "--task", "slippery_push"],
-    ["train-skills", "--data", "{files}/block"],
-    ["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "2", "--workers", "1"],
-])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["train", "--task", "slippery_push"],
+        ["train-skills", "--data", "{files}/block"],
+        ["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "2", "--workers", "1"],
+    ],
+)
 def test_an_out_that_is_a_file_is_refused(files, capsys, command):
     code, err = run_cli([*[arg.format(files=files) for arg in command], "--out", files / "a_file"], capsys)
     assert code == 2 and "is a file, not a" in err, err
@@ -255,7 +304,9 @@ def test_a_full_disk_while_collecting_ends_in_one_line_and_no_half_shard(tmp_pat
 
     monkeypatch.setattr(TensorDict, "memmap", _no_space)
     out = tmp_path / "data"
-    code, err = run_cli(["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "2", "--workers", "1", "--out", out], capsys)
+    code, err = run_cli(
+        ["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "2", "--workers", "1", "--out", out], capsys
+    )
     assert code == 1 and "reskill collect: error: OSError: [Errno 28] cannot write the shard" in err, err
     assert "shard_00000: No space left on device" in err
     assert not list((out / "shards").iterdir())  # no half-written shard
@@ -289,7 +340,10 @@ def test_a_blow_up_in_the_skill_env_is_flagged_and_never_a_nan(block_skills):
     td[keys.HL_ACTION] = torch.zeros(2, 4)
     out = env.step(td)["next"]
     assert out[keys.UNSTABLE].flatten().tolist() == [False, True]
-    assert out["truncated"].flatten().tolist() == [False, True] and out[keys.SKILL_LEN].flatten().tolist() == [10.0, 1.0]
+    assert out["truncated"].flatten().tolist() == [False, True] and out[keys.SKILL_LEN].flatten().tolist() == [
+        10.0,
+        1.0,
+    ]
     for key, value in out.items(include_nested=True, leaves_only=True):
         assert torch.isfinite(value.float()).all(), key
 
@@ -312,12 +366,16 @@ def test_blown_up_episodes_never_reach_a_dataset(tmp_path, monkeypatch):
 
     monkeypatch.setattr(FetchTaskEnv, "reset", counting_reset)
     monkeypatch.setattr(FetchTaskEnv, "step", shoving_step)
-    manifest = collect(CollectConfig(BLOCK, ("push",), episodes=4, shard_size=4, seed=3), tmp_path / "data", progress=False)
+    manifest = collect(
+        CollectConfig(BLOCK, ("push",), episodes=4, shard_size=4, seed=3), tmp_path / "data", progress=False
+    )
     assert manifest["counts"]["unstable"] == 2 and manifest["counts"]["kept"] == 2
     data = SkillDataset(tmp_path / "data", val_fraction=0.4)
     assert torch.isfinite(data.steps["states"]).all()
-    assert sorted(data.trajectories["episode"].tolist() + SkillDataset(tmp_path / "data", split="val", val_fraction=0.4)
-                  .trajectories["episode"].tolist()) == [0, 2]
+    assert sorted(
+        data.trajectories["episode"].tolist()
+        + SkillDataset(tmp_path / "data", split="val", val_fraction=0.4).trajectories["episode"].tolist()
+    ) == [0, 2]
 
 
 # -- no dead ends: folders left by a run that stopped before its first checkpoint ---------------------
@@ -329,7 +387,10 @@ def test_a_run_folder_without_a_checkpoint_starts_from_the_beginning(files, tmp_
     (out / "config.json").write_text("{}")
     (out / "metrics.csv").write_text("env_steps,success_rate\n0,0.5\n")
     (out / "checkpoint.pt.tmp").write_bytes(b"half")
-    code, err = run_cli(["train", "--task", "slippery_push", "--env-steps", "200", "--config", files / "tiny.yaml", "--out", out], capsys)
+    code, err = run_cli(
+        ["train", "--task", "slippery_push", "--env-steps", "200", "--config", files / "tiny.yaml", "--out", out],
+        capsys,
+    )
     assert code == 0 and "holds no checkpoint yet" in err and "starting from the beginning" in err, err
     assert [line.split(",")[0] for line in (out / "metrics.csv").read_text().splitlines()[1:]] == ["0", "200"]
     assert not list(out.glob("*.tmp"))
@@ -348,12 +409,27 @@ def test_a_run_past_its_time_limit_checkpoints_stops_and_resumes_as_if_uninterru
     overlay = tmp_path / "rare_checkpoints.yaml"
     overlay.write_text(TINY_RESKILL.replace("checkpoint_every: 200", "checkpoint_every: 1000"))
     out = tmp_path / "run"
-    argv = ["train", "--task", "slippery_push", "--env-steps", "600", "--workers", "1", "--config", overlay, "--out", out]
+    argv = [
+        "train",
+        "--task",
+        "slippery_push",
+        "--env-steps",
+        "600",
+        "--workers",
+        "1",
+        "--config",
+        overlay,
+        "--out",
+        out,
+    ]
     code = main([str(arg) for arg in [*argv, "--time-limit", "0"]])  # not an error: no ": error: " line
     err = capsys.readouterr().err
     assert code == 3 and "reskill train: slippery_push stopped at 200 of 600 env steps (time limit of 0 s)" in err, err
     assert f"reskill train --resume {out}" in err and not (out / "summary.json").exists()
-    assert torch.load(out / "checkpoint.pt", weights_only=True)["progress"]["env_steps"] == 200 and _rows(out) == [0, 200]
+    assert torch.load(out / "checkpoint.pt", weights_only=True)["progress"]["env_steps"] == 200 and _rows(out) == [
+        0,
+        200,
+    ]
     code, err = run_cli(["train", "--resume", out, "--time-limit", "1h"], capsys)
     assert code == 0 and _rows(out) == [0, 200, 400, 600]
     assert json.loads((out / "summary.json").read_text())["env_steps"] == 600
@@ -366,9 +442,28 @@ def test_sigterm_stops_a_training_run_at_its_next_batch_with_a_checkpoint(tmp_pa
     """What a scheduler (or ``kill``) sends: the run checkpoints, says where it stopped, exits 3."""
     (tmp_path / "tiny.yaml").write_text(TINY_RESKILL)
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "reskill_rl.cli", "train", "--task", "slippery_push", "--env-steps",
-                             "1000000", "--workers", "1", "--config", str(tmp_path / "tiny.yaml"), "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ, OMP_NUM_THREADS="1"))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "reskill_rl.cli",
+            "train",
+            "--task",
+            "slippery_push",
+            "--env-steps",
+            "1000000",
+            "--workers",
+            "1",
+            "--config",
+            str(tmp_path / "tiny.yaml"),
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=dict(os.environ, OMP_NUM_THREADS="1"),
+    )
     try:
         deadline = time.monotonic() + 120
         while not (out / "checkpoint.pt").exists() and proc.poll() is None and time.monotonic() < deadline:
@@ -405,8 +500,17 @@ def two_trainings(tmp_path_factory):
     from reskill_rl.training.reskill import train_reskill
     from reskill_rl.training.reskill_config import ReSkillConfig
 
-    config = ReSkillConfig.for_task("slippery_push", env_steps=400, seed=3, num_envs=2, skills_per_batch=20, eval_every=200,
-                                    eval_episodes=2, checkpoint_every=200, env={"horizon": 50})
+    config = ReSkillConfig.for_task(
+        "slippery_push",
+        env_steps=400,
+        seed=3,
+        num_envs=2,
+        skills_per_batch=20,
+        eval_every=200,
+        eval_episodes=2,
+        checkpoint_every=200,
+        env={"horizon": 50},
+    )
     root = tmp_path_factory.mktemp("determinism")
     created = []
     init = synchronize.SemLock.__init__

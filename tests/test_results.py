@@ -53,7 +53,11 @@ def test_find_runs_orders_tasks_and_seeds_and_skips_folders_without_evaluations(
 def test_run_table(root: Path):
     rows = {(r["task"], r["setting"], r["seed"]): r for r in run_table(root)}
     assert len(rows) == 6
-    ramp, short, near_2m = rows["slippery_push", "block", 0], rows["slippery_push", "block", 10], rows["slippery_push", "block_ref", 0]
+    ramp, short, near_2m = (
+        rows["slippery_push", "block", 0],
+        rows["slippery_push", "block", 10],
+        rows["slippery_push", "block_ref", 0],
+    )
     assert ramp["first_at_target"] == 1_800_000
     assert rows["slippery_push", "block", 2]["first_at_target"] is None
     assert rows["complex_hook", "hook", 0]["first_at_target"] == 300_000
@@ -69,8 +73,10 @@ def test_run_table(root: Path):
 def test_format_table(root: Path):
     table = format_table(run_table(root))
     lines = table.splitlines()
-    assert lines[0] == ("| task | setting | seed | env steps | first >= 0.9 | success at 1M | success at 2M | last 5 mean | best "
-                        "| first rewarded train episode |")
+    assert lines[0] == (
+        "| task | setting | seed | env steps | first >= 0.9 | success at 1M | success at 2M | last 5 mean | best "
+        "| first rewarded train episode |"
+    )
     assert "| slippery_push | block | 0 | 2M | 1.8M | 0.50 | 1.00 | 0.98 | 1.00 | none |" in lines
     assert "| slippery_push | block | 10 | 1M | - | 0.50 | - | 0.50 | 0.50 | none |" in lines
     assert "| slippery_push | block_ref | 0 | 1.98M | - | 0.20 | 0.20 | 0.20 | 0.20 | none |" in lines

@@ -11,14 +11,22 @@ from reskill_rl.data import CollectConfig, collect
 from reskill_rl.modules import load_skill_model
 from reskill_rl.training import SkillTrainingConfig, train_skills
 
-TINY = dict(steps=60, batch_size=32, val_every=30, val_windows=64, log_every=10, checkpoint_every=20, rollout_episodes=2)
+TINY = dict(
+    steps=60, batch_size=32, val_every=30, val_windows=64, log_every=10, checkpoint_every=20, rollout_episodes=2
+)
 
 
 @pytest.fixture(scope="module")
 def datasets(tmp_path_factory):
     root = tmp_path_factory.mktemp("skills_data")
-    collect(CollectConfig("reskill/FetchBlockSkills-v0", ("push", "pick_place"), episodes=40, shard_size=20), root / "block", progress=False)
-    collect(CollectConfig("reskill/FetchHookSkills-v0", ("hook",), episodes=6, shard_size=6), root / "hook", progress=False)
+    collect(
+        CollectConfig("reskill/FetchBlockSkills-v0", ("push", "pick_place"), episodes=40, shard_size=20),
+        root / "block",
+        progress=False,
+    )
+    collect(
+        CollectConfig("reskill/FetchHookSkills-v0", ("hook",), episodes=6, shard_size=6), root / "hook", progress=False
+    )
     return root
 
 
@@ -34,7 +42,10 @@ def test_a_run_writes_a_loadable_model_metrics_and_logs(datasets, tmp_path):
     column = rows[0].split(",").index("closed_loop_success")
     assert [r.split(",")[column] for r in rows[1:]][0] == "nan" and 0.0 <= metrics["closed_loop_success"] <= 1.0
     best = load_skill_model(tmp_path / "run" / "skills_best.pt")[1]
-    assert best["steps"] == 60 and best["closed_loop_success"] == metrics["closed_loop_success"] == best["val"]["closed_loop_success"]
+    assert (
+        best["steps"] == 60
+        and best["closed_loop_success"] == metrics["closed_loop_success"] == best["val"]["closed_loop_success"]
+    )
     assert (tmp_path / "run" / "logs").is_dir()
     assert (tmp_path / "run" / "reconstruction.png").stat().st_size > 10_000
     assert (tmp_path / "run" / "prior_skills.png").stat().st_size > 10_000
@@ -65,7 +76,13 @@ def test_runs_are_not_overwritten_and_mismatches_are_refused(datasets, tmp_path)
     with pytest.raises(FileExistsError, match="--resume"):
         train_skills(config, datasets / "block", tmp_path / "run", progress=False, plots=False)
     with pytest.raises(ValueError, match="another config.*lr"):
-        train_skills(SkillTrainingConfig(**{**TINY, "lr": 1e-3}), datasets / "block", tmp_path / "run", resume=True, progress=False)
+        train_skills(
+            SkillTrainingConfig(**{**TINY, "lr": 1e-3}),
+            datasets / "block",
+            tmp_path / "run",
+            resume=True,
+            progress=False,
+        )
     with pytest.raises(ValueError, match=r"size 22.*size 43"):
         train_skills(config, datasets / "hook", tmp_path / "run", resume=True, progress=False, plots=False)
     with pytest.raises(ValueError, match="unknown skill-training settings"):
@@ -78,7 +95,22 @@ def test_train_skills_command(datasets, tmp_path, capsys):
     config = tmp_path / "tiny.yaml"
     config.write_text("\n".join(f"{k}: {v}" for k, v in TINY.items()))
     out = tmp_path / "cli_run"
-    assert main(["train-skills", "--data", str(datasets / "hook"), "--out", str(out), "--config", str(config), "--steps", "30"]) == 0
+    assert (
+        main(
+            [
+                "train-skills",
+                "--data",
+                str(datasets / "hook"),
+                "--out",
+                str(out),
+                "--config",
+                str(config),
+                "--steps",
+                "30",
+            ]
+        )
+        == 0
+    )
     assert "prior NLL" in capsys.readouterr().out
     assert load_skill_model(out / "skills.pt")[0].state_dim == 43
     assert main(["train-skills", "--data", str(tmp_path / "missing"), "--out", str(tmp_path / "x")]) == 2
@@ -98,7 +130,12 @@ def test_ignored_fields_are_zeroed_and_raw_states_stay_raw(datasets, tmp_path):
     states = torch.randn(5, 43)
     assert not bool(model.normalizer.fitted) and torch.equal(model.normalizer(states), states)
     with pytest.raises(ValueError, match="no field 'object_spin'"):
-        train_skills(SkillTrainingConfig(**{**TINY, "ignore_fields": ["object_spin"]}), datasets / "hook", tmp_path / "bad", progress=False)
+        train_skills(
+            SkillTrainingConfig(**{**TINY, "ignore_fields": ["object_spin"]}),
+            datasets / "hook",
+            tmp_path / "bad",
+            progress=False,
+        )
     assert not (tmp_path / "bad").exists()  # refused before anything was written
     with pytest.raises(ValueError, match="needs normalize_states"):
         SkillTrainingConfig(ignore_fields=["object_rot"], normalize_states=False)

@@ -130,13 +130,25 @@ def test_a_ppo_update_runs_on_batches_from_the_transform_path(block_skills):
     torch.manual_seed(0)
     config = ReSkillConfig.for_task("slippery_push", gate_center=0.0, env={"horizon": 20})
     agent = Agent(block_skills, config)
-    collector = Collector(skill_transform_env(PUSH, block_skills, agent.residual, seed=0, horizon=20), agent.policy,
-                          frames_per_batch=6, total_frames=6, auto_register_policy_transforms=False)
+    collector = Collector(
+        skill_transform_env(PUSH, block_skills, agent.residual, seed=0, horizon=20),
+        agent.policy,
+        frames_per_batch=6,
+        total_frames=6,
+        auto_register_policy_transforms=False,
+    )
     data = next(iter(collector)).unsqueeze(0)  # [1 env, 6 skills]
     collector.shutdown()
     for level, batch, action, log_prob, actor, critic, steps in (
-        ("hl", high_level_batch(data), keys.HL_ACTION, keys.HL_ACTION_LOG_PROB, agent.hl_actor, agent.hl_critic,
-         ("next", keys.SKILL_LEN)),
+        (
+            "hl",
+            high_level_batch(data),
+            keys.HL_ACTION,
+            keys.HL_ACTION_LOG_PROB,
+            agent.hl_actor,
+            agent.hl_critic,
+            ("next", keys.SKILL_LEN),
+        ),
         ("ll", low_level_batch(data), keys.RESIDUAL, keys.RESIDUAL_LOG_PROB, agent.ll_actor, agent.ll_critic, None),
     ):
         cfg = getattr(config, level)

@@ -37,11 +37,11 @@ torch.manual_seed(0)
 workdir = Path(tempfile.mkdtemp(prefix="reskill_tutorial_1_"))
 
 config = CollectConfig(
-    env_id="reskill/FetchBlockSkills-v0",     # one block on an empty table, random block and goal
-    controllers=("push", "pick_place"),      # scripted, with Perlin noise on the position actions
+    env_id="reskill/FetchBlockSkills-v0",  # one block on an empty table, random block and goal
+    controllers=("push", "pick_place"),  # scripted, with Perlin noise on the position actions
     episodes=300,
     seed=0,
-    shard_size=100,                          # shards are the unit of --resume
+    shard_size=100,  # shards are the unit of --resume
 )
 manifest = collect(config, workdir / "data", progress=False)
 counts = manifest["counts"]
@@ -74,8 +74,17 @@ print(batch)
 from reskill_rl.training import SkillTrainingConfig, train_skills
 
 training = SkillTrainingConfig(
-    steps=400, batch_size=64, lr=1e-3, val_fraction=0.05, val_every=100, val_windows=256,
-    log_every=50, checkpoint_every=400, rollout_every=400, rollout_episodes=4, seed=0,
+    steps=400,
+    batch_size=64,
+    lr=1e-3,
+    val_fraction=0.05,
+    val_every=100,
+    val_windows=256,
+    log_every=50,
+    checkpoint_every=400,
+    rollout_every=400,
+    rollout_episodes=4,
+    seed=0,
 )
 metrics = train_skills(training, workdir / "data", workdir / "skills", progress=False)
 print({name: round(value, 4) for name, value in metrics.items()})
@@ -104,12 +113,12 @@ from reskill_rl.modules import load_skill_model
 
 model, extra = load_skill_model(workdir / "skills" / "skills.pt")
 window = val_data.sample(1, torch.Generator().manual_seed(1))
-states, actions = window["states"], window["actions"]            # [1, 10, 22], [1, 10, 4]
+states, actions = window["states"], window["actions"]  # [1, 10, 22], [1, 10, 4]
 with torch.no_grad():
-    z_loc, z_scale = model.encoder(states, actions)             # [1, 4] each
-    decoded = model.decoder(z_loc, states)                      # [1, 10, 4]
-    prior_z = model.prior.sample(states[:, 0].expand(5, -1), torch.Generator().manual_seed(0))   # [5, 4]
-    prior_actions = model.decoder(prior_z, states.expand(5, -1, -1))                            # [5, 10, 4]
+    z_loc, z_scale = model.encoder(states, actions)  # [1, 4] each
+    decoded = model.decoder(z_loc, states)  # [1, 10, 4]
+    prior_z = model.prior.sample(states[:, 0].expand(5, -1), torch.Generator().manual_seed(0))  # [5, 4]
+    prior_actions = model.decoder(prior_z, states.expand(5, -1, -1))  # [5, 10, 4]
 print("posterior mean z:", z_loc.squeeze().numpy().round(2))
 print(f"decoded vs demonstrated action MSE: {float(((decoded - actions) ** 2).mean()):.4f}")
 

@@ -33,7 +33,9 @@ from reskill_rl.shipped import load_shipped_skills
 
 torch.manual_seed(0)
 model, extra = load_shipped_skills("block")
-print(f"state S = {model.state_dim}, action A = {model.action_dim}, latent Z = {model.z_dim}, horizon H = {model.horizon}")
+print(
+    f"state S = {model.state_dim}, action A = {model.action_dim}, latent Z = {model.z_dim}, horizon H = {model.horizon}"
+)
 print("held-out scores of the shipped model:", {k: round(v, 4) for k, v in extra["val"].items()})
 
 # %%
@@ -46,10 +48,10 @@ print("held-out scores of the shipped model:", {k: round(v, 4) for k, v in extra
 # flow's inverse, ``z = f^-1(g, s)``; the high-level policy of ReSkill picks ``g`` instead of
 # drawing it.
 env = make_env("reskill/SlipperyPush-v0", seed=0)
-state = env.reset()["state"]                                      # [22]
+state = env.reset()["state"]  # [22]
 with torch.no_grad():
-    z = model.prior.sample(state.expand(8, -1), torch.Generator().manual_seed(0))   # [8, 4]
-    log_prob = model.prior.log_prob(z, state.expand(8, -1))                          # [8]
+    z = model.prior.sample(state.expand(8, -1), torch.Generator().manual_seed(0))  # [8, 4]
+    log_prob = model.prior.log_prob(z, state.expand(8, -1))  # [8]
 print("8 prior skills z [8, 4]:\n", z.numpy().round(2))
 print("their log-density under the prior:", log_prob.numpy().round(2))
 
@@ -82,7 +84,7 @@ for k in range(8):
     policy = TensorDictSequential(hold_z, model.decoder_module(states_key="state", out_key="action"))
     env.set_seed(0)
     with torch.no_grad():
-        rollout = env.rollout(model.horizon, policy)               # [10]: "state", "z", "action", "next", ...
+        rollout = env.rollout(model.horizon, policy)  # [10]: "state", "z", "action", "next", ...
     path = torch.cat([rollout["state"][:, grip], rollout["next", "state"][-1:, grip]])
     ax.plot(path[:, 0], path[:, 1], color=plt.cm.viridis(k / 8), lw=1.5)
 ax.scatter(*rollout["state"][0, grip][:2], color="black", s=40, label="gripper start", zorder=3)
@@ -104,14 +106,15 @@ fig.tight_layout()
 # ``"g"``: here a small, untrained MLP over the state, a plain `TensorDictModule`.
 from reskill_rl.agent import SkillEnv, SkillTransform
 
-skill_env = make_env("reskill/SlipperyPush-v0", seed=0, horizon=50)   # any TorchRL env with a "state" entry
-skill_env.append_transform(SkillTransform(model))                     # last, after the transforms that build the state
+skill_env = make_env("reskill/SlipperyPush-v0", seed=0, horizon=50)  # any TorchRL env with a "state" entry
+skill_env.append_transform(SkillTransform(model))  # last, after the transforms that build the state
 my_policy = TensorDictModule(
     torch.nn.Sequential(torch.nn.Linear(model.state_dim, 32), torch.nn.Tanh(), torch.nn.Linear(32, model.z_dim)),
-    in_keys=[keys.STATE], out_keys=[keys.HL_ACTION],
+    in_keys=[keys.STATE],
+    out_keys=[keys.HL_ACTION],
 )
 with torch.no_grad():
-    rollout = skill_env.rollout(5, my_policy)                      # 5 skills = one 50-step episode
+    rollout = skill_env.rollout(5, my_policy)  # 5 skills = one 50-step episode
 print("high-level actions g:", tuple(rollout[keys.HL_ACTION].shape))
 print("executed actions, nested per skill:", tuple(rollout["next", keys.INNER, keys.ACTION].shape))
 print("env steps after each skill:", rollout["next", "step_count"].flatten().tolist())

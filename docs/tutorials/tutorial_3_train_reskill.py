@@ -38,12 +38,21 @@ torch.manual_seed(0)
 workdir = Path(tempfile.mkdtemp(prefix="reskill_tutorial_3_"))
 config = ReSkillConfig.for_task(
     "table_cleanup",
-    env_steps=2_400, num_envs=4, skills_per_batch=40, eval_every=800, eval_episodes=4, checkpoint_every=2_400,
-    gate_center=1_500, gate_rate=3e-3,
-    hl={"epochs": 2, "minibatches": 2}, ll={"epochs": 2, "minibatches": 2},
+    env_steps=2_400,
+    num_envs=4,
+    skills_per_batch=40,
+    eval_every=800,
+    eval_episodes=4,
+    checkpoint_every=2_400,
+    gate_center=1_500,
+    gate_rate=3e-3,
+    hl={"epochs": 2, "minibatches": 2},
+    ll={"epochs": 2, "minibatches": 2},
 )
 print(f"task {config.task} ({config.env_id}), skills {config.skills or 'the shipped block model'}")
-print(f"high level: lr {config.hl.lr}, gamma {config.hl.gamma} per env step; residual: init std {torch.exp(torch.tensor(config.ll.init_log_std)):.2f}")
+print(
+    f"high level: lr {config.hl.lr}, gamma {config.hl.gamma} per env step; residual: init std {torch.exp(torch.tensor(config.ll.init_log_std)):.2f}"
+)
 
 # %%
 # The pieces
@@ -92,15 +101,18 @@ print("skill lengths:", hl_data["next", keys.SKILL_LEN].unique().tolist())
 # the residual's reads the inner-step rows. After the update, the high-level actor has moved.
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 
-hl_loss, hl_gae = make_loss(agent.hl_actor, agent.hl_critic, config.hl, keys.HL_ACTION, keys.HL_ACTION_LOG_PROB,
-                            ("next", keys.SKILL_LEN))
+hl_loss, hl_gae = make_loss(
+    agent.hl_actor, agent.hl_critic, config.hl, keys.HL_ACTION, keys.HL_ACTION_LOG_PROB, ("next", keys.SKILL_LEN)
+)
 ll_loss, ll_gae = make_loss(agent.ll_actor, agent.ll_critic, config.ll, keys.RESIDUAL, keys.RESIDUAL_LOG_PROB)
 before = [p.detach().clone() for p in agent.hl_actor.parameters()]
 with torch.no_grad():
     hl_gae(hl_data)
     ll_gae(ll_data)
 hl_stats = ppo_update(hl_loss, make_optimizer(agent.hl_actor, agent.hl_critic, config.hl), hl_data, config.hl)
-ll_stats = ppo_update(ll_loss, make_optimizer(agent.ll_actor, agent.ll_critic, config.ll), valid_steps(ll_data), config.ll)
+ll_stats = ppo_update(
+    ll_loss, make_optimizer(agent.ll_actor, agent.ll_critic, config.ll), valid_steps(ll_data), config.ll
+)
 moved = sum(float((p.detach() - b).abs().sum()) for p, b in zip(agent.hl_actor.parameters(), before))
 print({k: round(v, 4) for k, v in hl_stats.items() if k in ("loss_objective", "loss_critic", "kl_approx", "epochs")})
 print({k: round(v, 4) for k, v in ll_stats.items() if k in ("loss_objective", "loss_critic", "kl_approx", "epochs")})
@@ -122,7 +134,11 @@ steps = torch.linspace(0, 30_000, 301)
 paper, ours = ResidualGate(), ResidualGate(config.gate_center, config.gate_rate)
 fig, ax = plt.subplots(figsize=(6, 3))
 ax.plot(steps, [paper.weight(float(x)) for x in steps], label="paper: C = 10k, k = 3e-4")
-ax.plot(steps, [ours.weight(float(x)) for x in steps], label=f"this tutorial: C = {config.gate_center:g}, k = {config.gate_rate:g}")
+ax.plot(
+    steps,
+    [ours.weight(float(x)) for x in steps],
+    label=f"this tutorial: C = {config.gate_center:g}, k = {config.gate_rate:g}",
+)
 ax.set_xlabel("env steps")
 ax.set_ylabel("residual weight w")
 ax.legend()

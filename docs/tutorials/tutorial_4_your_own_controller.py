@@ -53,14 +53,14 @@ class LiftController(Controller):
 
     def act(self, state: np.ndarray) -> np.ndarray:
         grip, block = self.part(state, "grip_pos"), self.part(state, "object_pos")
-        closed = self.part(state, "fingers").sum() < 2 * BLOCK_HALF + 0.002   # fingers stopped on the block
+        closed = self.part(state, "fingers").sum() < 2 * BLOCK_HALF + 0.002  # fingers stopped on the block
         offset = block - grip
         between = np.linalg.norm(offset[:2]) < 0.012 and abs(offset[2]) < 0.012
-        if between and closed:                                   # grasped: up to the lift height
+        if between and closed:  # grasped: up to the lift height
             return self.move_to(grip, np.array([*grip[:2], TABLE_TOP_Z + BLOCK_HALF + LIFT]), CLOSE)
-        if between:                                              # around the block: close
+        if between:  # around the block: close
             return np.array([0.0, 0.0, 0.0, CLOSE])
-        if np.linalg.norm(offset[:2]) < 0.01:                    # above it: go down, open
+        if np.linalg.norm(offset[:2]) < 0.01:  # above it: go down, open
             return self.move_to(grip, block, OPEN)
         return self.move_to(grip, block + np.array([0.0, 0.0, self.hover]), OPEN)
 
@@ -105,8 +105,12 @@ assert rates["clean"] >= 0.8, "the controller should lift the block"
 from reskill_rl.data import CollectConfig, collect
 
 CONTROLLERS["lift"] = LiftController
-manifest = collect(CollectConfig("reskill/FetchBlockSkills-v0", ("lift",), episodes=200, seed=0, shard_size=100),
-                   workdir / "data", workers=1, progress=False)
+manifest = collect(
+    CollectConfig("reskill/FetchBlockSkills-v0", ("lift",), episodes=200, seed=0, shard_size=100),
+    workdir / "data",
+    workers=1,
+    progress=False,
+)
 print({k: manifest["counts"][k] for k in ("attempted", "kept", "steps")})
 
 # %%
@@ -122,17 +126,34 @@ from reskill_rl.agent.skill_check import PriorLatentPolicy
 from reskill_rl.modules import load_skill_model
 from reskill_rl.training import SkillTrainingConfig, train_skills
 
-train_skills(SkillTrainingConfig(steps=400, batch_size=64, lr=1e-3, val_fraction=0.05, val_every=200, val_windows=256,
-                                 log_every=100, checkpoint_every=400, rollout_episodes=0, seed=0),
-             workdir / "data", workdir / "skills", progress=False, plots=False)
+train_skills(
+    SkillTrainingConfig(
+        steps=400,
+        batch_size=64,
+        lr=1e-3,
+        val_fraction=0.05,
+        val_every=200,
+        val_windows=256,
+        log_every=100,
+        checkpoint_every=400,
+        rollout_episodes=0,
+        seed=0,
+    ),
+    workdir / "data",
+    workdir / "skills",
+    progress=False,
+    plots=False,
+)
 model, _ = load_skill_model(workdir / "skills" / "skills.pt")
 skill_env = SkillEnv("reskill/FetchBlockSkills-v0", model, num_envs=8, seed=100)
 with torch.no_grad():
     rollout = skill_env.rollout(5, PriorLatentPolicy(model.z_dim, latent_std=1.0, seed=0))
 final_states = rollout["next", "state"][:, -1].numpy()
 heights = final_states[:, BLOCK_LAYOUT.slice("object_pos")][:, 2] - BLOCK_HALF - TABLE_TOP_Z
-print(f"prior skills lifted the block in {np.mean([lifted(s) for s in final_states]):.0%} of 8 episodes; "
-      f"block heights (cm): {np.round(100 * heights, 1)}")
+print(
+    f"prior skills lifted the block in {np.mean([lifted(s) for s in final_states]):.0%} of 8 episodes; "
+    f"block heights (cm): {np.round(100 * heights, 1)}"
+)
 skill_env.close()
 
 fig, ax = plt.subplots(figsize=(6, 3))
@@ -153,9 +174,19 @@ fig.tight_layout()
 # updates show it runs end to end; the paper's budget is millions of env steps.
 from reskill_rl.recipes import config_for, train
 
-config = config_for("reskill", "pyramid_stack", skills=str(workdir / "skills" / "skills.pt"),
-                    env_steps=1_200, num_envs=4, skills_per_batch=40, eval_every=400, eval_episodes=4,
-                    checkpoint_every=1_200, hl={"epochs": 2, "minibatches": 2}, ll={"epochs": 2, "minibatches": 2})
+config = config_for(
+    "reskill",
+    "pyramid_stack",
+    skills=str(workdir / "skills" / "skills.pt"),
+    env_steps=1_200,
+    num_envs=4,
+    skills_per_batch=40,
+    eval_every=400,
+    eval_episodes=4,
+    checkpoint_every=1_200,
+    hl={"epochs": 2, "minibatches": 2},
+    ll={"epochs": 2, "minibatches": 2},
+)
 summary = train(config, workdir / "reskill", progress_bar=False)
 print({k: summary[k] for k in ("task", "env_steps", "updates", "final_success_rate", "best_success_rate")})
 print((workdir / "reskill" / "metrics.csv").read_text())

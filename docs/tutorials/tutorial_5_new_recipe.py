@@ -42,11 +42,15 @@ workdir = Path(tempfile.mkdtemp(prefix="reskill_tutorial_5_"))
 source = (Path(reskill_rl.recipes.__file__).parent / "ppo.py").read_text()
 
 edits = [
-    ('    ALGO = "ppo"\n    algo: str = "ppo"\n',
-     '    ALGO = "ppo_huber"\n    algo: str = "ppo_huber"\n    critic_loss: str = "smooth_l1"\n'),
-    ("    loss, gae = make_loss(agent.actor, agent.critic, config.ppo, agent.action_key, agent.log_prob_key)\n",
-     "    loss, gae = make_loss(agent.actor, agent.critic, config.ppo, agent.action_key, agent.log_prob_key)\n"
-     "    loss.loss_critic_type = config.critic_loss  # ClipPPOLoss reads it on every call: l2, l1 or smooth_l1\n"),
+    (
+        '    ALGO = "ppo"\n    algo: str = "ppo"\n',
+        '    ALGO = "ppo_huber"\n    algo: str = "ppo_huber"\n    critic_loss: str = "smooth_l1"\n',
+    ),
+    (
+        "    loss, gae = make_loss(agent.actor, agent.critic, config.ppo, agent.action_key, agent.log_prob_key)\n",
+        "    loss, gae = make_loss(agent.actor, agent.critic, config.ppo, agent.action_key, agent.log_prob_key)\n"
+        "    loss.loss_critic_type = config.critic_loss  # ClipPPOLoss reads it on every call: l2, l1 or smooth_l1\n",
+    ),
     ('recipe_main("ppo")', 'recipe_main("ppo_huber")'),
 ]
 for old, new in edits:
@@ -78,8 +82,17 @@ print("its config:", huber.Config.__name__, "for algo", huber.Config.ALGO)
 # the PPO config with the new algorithm's name (its yaml would live beside the file in a
 # checkout). At this budget neither learns the task (flat PPO needs millions of steps on it);
 # what differs is the critic's loss.
-settings = dict(env_steps=1_200, num_envs=4, frames_per_batch=400, normalizer_steps=400, eval_every=400,
-                eval_episodes=4, checkpoint_every=1_200, env={"horizon": 50}, seed=0)
+settings = dict(
+    env_steps=1_200,
+    num_envs=4,
+    frames_per_batch=400,
+    normalizer_steps=400,
+    eval_every=400,
+    eval_episodes=4,
+    checkpoint_every=1_200,
+    env={"horizon": 50},
+    seed=0,
+)
 ppo_config = config_for("ppo", "slippery_push", **settings)
 huber_config = huber.Config.from_dict({**ppo_config.to_dict(), "algo": "ppo_huber"})
 print(huber_config)

@@ -7,7 +7,11 @@ from tensordict import TensorDict, TensorDictBase
 
 from reskill_rl import keys
 
-_NEXT_FROM_INNER = {keys.STATE: keys.NEXT_STATE, keys.SKILL_Z: keys.SKILL_Z, keys.DECODED_ACTION: keys.NEXT_DECODED_ACTION}
+_NEXT_FROM_INNER = {
+    keys.STATE: keys.NEXT_STATE,
+    keys.SKILL_Z: keys.SKILL_Z,
+    keys.DECODED_ACTION: keys.NEXT_DECODED_ACTION,
+}
 _STEP_KEYS = ("reward", "done", "terminated", "truncated", keys.SUCCESS)
 
 
@@ -30,8 +34,18 @@ def low_level_batch(data: TensorDictBase) -> TensorDictBase:
     *lead, t, h = inner.shape
     shape = [*lead, t * h]
     inner = inner.reshape(shape)
-    root = {key: inner.get(key) for key in (keys.STATE, keys.SKILL_Z, keys.DECODED_ACTION, keys.RESIDUAL,
-                                             keys.RESIDUAL_LOG_PROB, keys.RESIDUAL_WEIGHT, keys.VALID)}
+    root = {
+        key: inner.get(key)
+        for key in (
+            keys.STATE,
+            keys.SKILL_Z,
+            keys.DECODED_ACTION,
+            keys.RESIDUAL,
+            keys.RESIDUAL_LOG_PROB,
+            keys.RESIDUAL_WEIGHT,
+            keys.VALID,
+        )
+    }
     nxt = {key: inner.get(source) for key, source in _NEXT_FROM_INNER.items()}
     nxt.update({key: inner.get(key) for key in _STEP_KEYS})
     return TensorDict({**root, "next": TensorDict(nxt, batch_size=shape)}, batch_size=shape)

@@ -42,7 +42,9 @@ class SubgoalBox:
         self.centre = torch.as_tensor(centre, dtype=torch.float32)
         self.half_range = torch.as_tensor(half_range, dtype=torch.float32)
         if self.centre.shape != self.half_range.shape or self.centre.ndim != 1 or not (self.half_range > 0).all():
-            raise ValueError(f"the subgoal box needs a centre and a positive half range of one size, got {centre} and {half_range}")
+            raise ValueError(
+                f"the subgoal box needs a centre and a positive half range of one size, got {centre} and {half_range}"
+            )
 
     @property
     def dim(self) -> int:
@@ -115,8 +117,17 @@ class HACPolicy(TensorDictModuleBase):
     in_keys = [keys.STATE, keys.ACHIEVED_GOAL, "is_init"]
     out_keys = ["action", keys.SUBGOAL, keys.SUBGOAL_ACTION, keys.NEW_SUBGOAL, keys.SUBGOAL_TEST]
 
-    def __init__(self, high: nn.Module, low: nn.Module, box: SubgoalBox, horizon: int, threshold: float,
-                 noise: tuple[float, float], random_action_prob: float, test_prob: float) -> None:
+    def __init__(
+        self,
+        high: nn.Module,
+        low: nn.Module,
+        box: SubgoalBox,
+        horizon: int,
+        threshold: float,
+        noise: tuple[float, float],
+        random_action_prob: float,
+        test_prob: float,
+    ) -> None:
         super().__init__()
         self.high, self.low, self.box = high, low, box
         self.horizon, self.threshold = horizon, threshold

@@ -39,16 +39,26 @@ from reskill_rl.agent.hac import SubgoalBox, with_goal
 GoalTest = Callable[[Tensor, Tensor], Tensor]
 """``(achieved [..., G], goal [..., G]) -> bool [...]``."""
 
-EPISODE_KEYS = (keys.STATE, "action", keys.SUBGOAL, keys.SUBGOAL_ACTION, keys.NEW_SUBGOAL, keys.SUBGOAL_TEST,
-                ("next", keys.STATE), ("next", keys.ACHIEVED_GOAL), ("next", "done"))
+EPISODE_KEYS = (
+    keys.STATE,
+    "action",
+    keys.SUBGOAL,
+    keys.SUBGOAL_ACTION,
+    keys.NEW_SUBGOAL,
+    keys.SUBGOAL_TEST,
+    ("next", keys.STATE),
+    ("next", keys.ACHIEVED_GOAL),
+    ("next", "done"),
+)
 """What the relabelling reads of each collected step."""
 
 PARTS = ("low", "low_goal", "high_action", "high_penalty", "high_goal")
 """The kinds of transition :func:`hac_transitions` returns, in order."""
 
 
-def goal_transitions(state: Tensor, action: Tensor, next_state: Tensor, next_achieved: Tensor, goal: Tensor,
-                     reached: GoalTest) -> TensorDict:
+def goal_transitions(
+    state: Tensor, action: Tensor, next_state: Tensor, next_achieved: Tensor, goal: Tensor, reached: GoalTest
+) -> TensorDict:
     """Transitions ``[M]`` toward ``goal [M, G]`` (written into both states' goal slots): reward ``0``
     and terminal where ``reached(next_achieved, goal)``, else ``-1`` and not terminal."""
     done = reached(next_achieved, goal).unsqueeze(-1)
@@ -58,9 +68,19 @@ def goal_transitions(state: Tensor, action: Tensor, next_state: Tensor, next_ach
 def transitions(state: Tensor, action: Tensor, next_state: Tensor, reward: Tensor, terminal: Tensor) -> TensorDict:
     """The rows ``[M]`` the losses read: ``state [M, S]``, ``action [M, A]``, ``next_state [M, S]``,
     ``reward [M, 1]``, ``terminal`` bool ``[M, 1]`` (``done`` and ``terminated``)."""
-    return TensorDict({keys.STATE: state, "action": action,
-                       "next": {keys.STATE: next_state, "reward": reward, "done": terminal.clone(), "terminated": terminal.clone()}},
-                      batch_size=[state.shape[0]])
+    return TensorDict(
+        {
+            keys.STATE: state,
+            "action": action,
+            "next": {
+                keys.STATE: next_state,
+                "reward": reward,
+                "done": terminal.clone(),
+                "terminated": terminal.clone(),
+            },
+        },
+        batch_size=[state.shape[0]],
+    )
 
 
 def goal_indices(n: int, goals: int) -> Tensor:
@@ -69,8 +89,9 @@ def goal_indices(n: int, goals: int) -> Tensor:
     return torch.cat([torch.randint(n, (k - 1,)), torch.tensor([n - 1])])
 
 
-def hindsight_goals(state: Tensor, action: Tensor, next_state: Tensor, next_achieved: Tensor, goals: int,
-                    reached: GoalTest) -> TensorDict:
+def hindsight_goals(
+    state: Tensor, action: Tensor, next_state: Tensor, next_achieved: Tensor, goals: int, reached: GoalTest
+) -> TensorDict:
     """Copies of the transitions ``[n]`` toward the goal achieved after ``goals`` of them
     (:func:`goal_indices`), all ``n`` relabelled for each: ``[min(goals, n) * n]``."""
     n = state.shape[0]
@@ -83,8 +104,9 @@ def hindsight_goals(state: Tensor, action: Tensor, next_state: Tensor, next_achi
     return goal_transitions(tile(state), tile(action), tile(next_state), tile(next_achieved), goal, reached)
 
 
-def hac_transitions(episode: TensorDictBase, box: SubgoalBox, horizon: int, goals: int, reached_low: GoalTest,
-                    reached_high: GoalTest) -> dict[str, TensorDict]:
+def hac_transitions(
+    episode: TensorDictBase, box: SubgoalBox, horizon: int, goals: int, reached_low: GoalTest, reached_high: GoalTest
+) -> dict[str, TensorDict]:
     """Every transition of one episode ``[T]`` (the keys :data:`EPISODE_KEYS`), by kind (:data:`PARTS`).
 
     Args:
@@ -102,26 +124,41 @@ def hac_transitions(episode: TensorDictBase, box: SubgoalBox, horizon: int, goal
     last = torch.cat([first[1:], torch.tensor([starts.numel()])]) - 1  # [K] segment ends (inclusive)
 
     low = goal_transitions(state, action, next_state, next_achieved, subgoal, reached_low)
-    low_goal = [hindsight_goals(state[b:e + 1], action[b:e + 1], next_state[b:e + 1], next_achieved[b:e + 1], goals, reached_low)
-                for b, e in zip(first.tolist(), last.tolist())]
+    low_goal = [
+        hindsight_goals(
+            state[b : e + 1], action[b : e + 1], next_state[b : e + 1], next_achieved[b : e + 1], goals, reached_low
+        )
+        for b, e in zip(first.tolist(), last.tolist())
+    ]
 
     end_achieved = next_achieved[last]  # [K, G]
     hit = reached_low(end_achieved, subgoal[first])  # [K]
     hindsight_action = torch.where(hit.unsqueeze(-1), subgoal_action[first], box.to_action(end_achieved))
     high_state, high_next = state[first], next_state[last]
-    task_goal = high_next[:, -end_achieved.shape[-1]:]
+    task_goal = high_next[:, -end_achieved.shape[-1] :]
     high_action = goal_transitions(high_state, hindsight_action, high_next, end_achieved, task_goal, reached_high)
     missed = episode.get(keys.SUBGOAL_TEST).reshape(-1)[first] & ~hit
     m = int(missed.sum())
-    high_penalty = transitions(with_goal(high_state[missed], task_goal[missed]), subgoal_action[first][missed],
-                               high_next[missed], torch.full((m, 1), -float(horizon)), torch.ones(m, 1, dtype=torch.bool))
+    high_penalty = transitions(
+        with_goal(high_state[missed], task_goal[missed]),
+        subgoal_action[first][missed],
+        high_next[missed],
+        torch.full((m, 1), -float(horizon)),
+        torch.ones(m, 1, dtype=torch.bool),
+    )
     high_goal = hindsight_goals(high_state, hindsight_action, high_next, end_achieved, goals, reached_high)
-    return {"low": low, "low_goal": torch.cat(low_goal), "high_action": high_action, "high_penalty": high_penalty,
-            "high_goal": high_goal}
+    return {
+        "low": low,
+        "low_goal": torch.cat(low_goal),
+        "high_action": high_action,
+        "high_penalty": high_penalty,
+        "high_goal": high_goal,
+    }
 
 
-def complete_episodes(data: TensorDictBase,
-                      carry: list[TensorDictBase | None]) -> tuple[list[TensorDictBase], list[TensorDictBase | None]]:
+def complete_episodes(
+    data: TensorDictBase, carry: list[TensorDictBase | None]
+) -> tuple[list[TensorDictBase], list[TensorDictBase | None]]:
     """The episodes that ended in a collected batch ``data [N, T]`` (:data:`EPISODE_KEYS`), each
     ``[T_e]``, with their beginnings from earlier batches (``carry``, per env); returns them and
     the new carry (each env's unfinished episode so far, or ``None``)."""
@@ -133,7 +170,7 @@ def complete_episodes(data: TensorDictBase,
         ends = steps.get(("next", "done")).reshape(-1).nonzero().squeeze(-1).tolist()
         start = 0
         for end in ends:
-            episodes.append(steps[start:end + 1])
+            episodes.append(steps[start : end + 1])
             start = end + 1
         rest.append(steps[start:] if start < steps.shape[0] else None)
     return episodes, rest

@@ -72,8 +72,9 @@ class GaussianHead(nn.Module):
         std_range: the scale is clamped to it (the reference: (0.2, 1.0)).
     """
 
-    def __init__(self, mean: StateMLP, init_log_std: float | Sequence[float] = -0.5,
-                 std_range: tuple[float, float] = (0.2, 1.0)) -> None:
+    def __init__(
+        self, mean: StateMLP, init_log_std: float | Sequence[float] = -0.5, std_range: tuple[float, float] = (0.2, 1.0)
+    ) -> None:
         super().__init__()
         low, high = std_range
         if not 0 < low <= high:
@@ -82,7 +83,9 @@ class GaussianHead(nn.Module):
         out = mean.net[-1].out_features
         start = torch.as_tensor(init_log_std, dtype=torch.float32)
         if start.ndim > 1 or start.numel() not in (1, out):
-            raise ValueError(f"init_log_std must be a number or {out} numbers (one per action dimension), got {init_log_std!r}")
+            raise ValueError(
+                f"init_log_std must be a number or {out} numbers (one per action dimension), got {init_log_std!r}"
+            )
         self.log_std = nn.Parameter(start.expand(out).clone())
         self.log_std_range = (math.log(low), math.log(high))
 
@@ -127,13 +130,17 @@ class ResidualPolicy(nn.Module):
             step; 1 holds one draw for the whole skill.
     """
 
-    def __init__(self, head: GaussianHead, gate: ResidualGate, noise_correlation: float | Sequence[float] = 0.0) -> None:
+    def __init__(
+        self, head: GaussianHead, gate: ResidualGate, noise_correlation: float | Sequence[float] = 0.0
+    ) -> None:
         super().__init__()
         beta = torch.as_tensor(noise_correlation, dtype=torch.float32)
         out = head.log_std.numel()
         if beta.ndim > 1 or beta.numel() not in (1, out) or not bool(((beta >= 0) & (beta <= 1)).all()):
-            raise ValueError(f"noise_correlation must be a number in [0, 1] or {out} of them (one per action "
-                             f"dimension), got {noise_correlation!r}")
+            raise ValueError(
+                f"noise_correlation must be a number in [0, 1] or {out} of them (one per action "
+                f"dimension), got {noise_correlation!r}"
+            )
         self.head, self.gate = head, gate
         self.noise_correlation: float | Tensor = float(beta) if beta.ndim == 0 else beta  # [A] per dimension
         self.correlated = bool((beta > 0).any())
@@ -175,7 +182,6 @@ class ResidualPolicy(nn.Module):
             delta = loc + scale * (torch.randn_like(loc) if noise is None else noise)
         log_prob = -(((delta - loc) / scale).pow(2) / 2 + scale.log() + 0.5 * math.log(2 * math.pi)).sum(-1)
         return delta, log_prob
-
 
     def act(
         self, state: Tensor, z: Tensor, decoded_action: Tensor, weight: float, deterministic: bool, noise: Tensor | None

@@ -44,7 +44,9 @@ def _activation(module: nn.Module) -> Callable[[np.ndarray], np.ndarray]:
     if isinstance(module, nn.ELU):
         alpha = np.float32(module.alpha)
         return lambda x: np.where(x > 0, x, alpha * np.expm1(np.minimum(x, 0.0)))
-    raise TypeError(f"no numpy pass for a {type(module).__name__} layer (Linear, BatchNorm1d, ReLU, LeakyReLU, Tanh, ELU)")
+    raise TypeError(
+        f"no numpy pass for a {type(module).__name__} layer (Linear, BatchNorm1d, ReLU, LeakyReLU, Tanh, ELU)"
+    )
 
 
 def mlp_layers(net: nn.Sequential, *, fold_batchnorm: bool = False) -> list[Layer]:
@@ -121,8 +123,15 @@ class NumpyResidual:
         self.beta = beta.numpy() if isinstance(beta, torch.Tensor) else beta  # a number, or [A]
         self.correlated = residual.correlated
 
-    def act(self, state: np.ndarray, z: np.ndarray, decoded: np.ndarray, weight: float, deterministic: bool,
-            noise: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    def act(
+        self,
+        state: np.ndarray,
+        z: np.ndarray,
+        decoded: np.ndarray,
+        weight: float,
+        deterministic: bool,
+        noise: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """``(action [N, A], delta [N, A], log_prob [N], noise [N, A] or None)`` as ``ResidualPolicy.act``
         gives them for ``state [N, S]``, ``z [N, Z]``, ``decoded [N, A]``; the fresh noise is a
         ``torch.randn`` draw, so the torch RNG stream is the same as there."""

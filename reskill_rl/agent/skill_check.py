@@ -49,8 +49,16 @@ class PriorLatentPolicy(TensorDictModuleBase):
 
 
 @torch.no_grad()
-def prior_success(skill_model: SkillModel, env_id: str, *, episodes: int = 32, latent_std: float = 0.0,
-                  seed: int = 0, num_envs: int = 8, **overrides: Any) -> dict[str, float]:
+def prior_success(
+    skill_model: SkillModel,
+    env_id: str,
+    *,
+    episodes: int = 32,
+    latent_std: float = 0.0,
+    seed: int = 0,
+    num_envs: int = 8,
+    **overrides: Any,
+) -> dict[str, float]:
     """Success rate and mean return of ``episodes`` episodes of ``env_id`` (seeded ``seed + i``)
     driven by ``skill_model``'s decoder with skills picked as the module docstring says.
 
@@ -76,7 +84,9 @@ def prior_success(skill_model: SkillModel, env_id: str, *, episodes: int = 32, l
 
 
 @torch.no_grad()
-def encoded_success(skill_model: SkillModel, env_id: str, controller, *, episodes: int = 20, seed: int = 0) -> dict[str, float]:
+def encoded_success(
+    skill_model: SkillModel, env_id: str, controller, *, episodes: int = 20, seed: int = 0
+) -> dict[str, float]:
     """The decoder alone, closed loop, given the latent its controller's own skill encodes to.
 
     Every ``H`` steps the simulator state is saved, ``controller`` (a reactive

@@ -131,8 +131,10 @@ class SkillEnv(EnvBase):
         check_state_size(skill_model, state_dim, source)
         action_shape = tuple(getattr(self.envs[0].action_space, "shape", None) or ())
         if action_shape != (int(skill_model.action_dim),):
-            raise ValueError(f"skill model decodes actions of size {skill_model.action_dim}, but {name} takes actions "
-                             f"of shape {action_shape}")
+            raise ValueError(
+                f"skill model decodes actions of size {skill_model.action_dim}, but {name} takes actions "
+                f"of shape {action_shape}"
+            )
         spec = self.envs[0].spec
         self.env_id, self.num_envs = name, num_envs
         self.episode_steps = horizon if horizon is not None else getattr(spec, "max_episode_steps", None)
@@ -226,11 +228,15 @@ class SkillEnv(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         g = tensordict.get(keys.HL_ACTION)
         if g.shape != (self.num_envs, self.z_dim) or not g.is_floating_point():
-            raise ValueError(f"SkillEnv expects {keys.HL_ACTION!r} of shape {(self.num_envs, self.z_dim)} and a float dtype, "
-                             f"got shape {tuple(g.shape)} of {g.dtype}")
+            raise ValueError(
+                f"SkillEnv expects {keys.HL_ACTION!r} of shape {(self.num_envs, self.z_dim)} and a float dtype, "
+                f"got shape {tuple(g.shape)} of {g.dtype}"
+            )
         if not torch.isfinite(g).all():
-            raise ValueError(f"SkillEnv got a non-finite {keys.HL_ACTION!r} (NaN or inf) for sub-envs "
-                             f"{(~torch.isfinite(g)).any(-1).nonzero().flatten().tolist()}: the policy diverged")
+            raise ValueError(
+                f"SkillEnv got a non-finite {keys.HL_ACTION!r} (NaN or inf) for sub-envs "
+                f"{(~torch.isfinite(g)).any(-1).nonzero().flatten().tolist()}: the policy diverged"
+            )
         n, h = self.num_envs, self.horizon
         residual = self.residual
         act = NumpyResidual(residual) if residual is not None else None
@@ -244,7 +250,10 @@ class SkillEnv(EnvBase):
         # whose episode ended keeps its last state (and its decoder and residual outputs) to the skill's end.
         states = np.zeros((n, h + 1, self.state_dim), dtype=np.float32)
         decoded = np.zeros((n, h + 1, self.action_dim), dtype=np.float32)
-        actions, deltas = np.zeros((n, h, self.action_dim), dtype=np.float32), np.zeros((n, h, self.action_dim), dtype=np.float32)
+        actions, deltas = (
+            np.zeros((n, h, self.action_dim), dtype=np.float32),
+            np.zeros((n, h, self.action_dim), dtype=np.float32),
+        )
         log_probs, rewards = np.zeros((n, h), dtype=np.float32), np.zeros((n, h), dtype=np.float32)
         flags = np.zeros((n, h, 3), dtype=bool)  # terminated, truncated, success
         valid = np.zeros((n, h), dtype=bool)
@@ -258,7 +267,8 @@ class SkillEnv(EnvBase):
             taken = t + 1
             if act is not None:
                 actions[:, t], deltas[:, t], log_probs[:, t], noise = act.act(
-                    states[:, t], z_np, decoded[:, t], weight, deterministic, noise)
+                    states[:, t], z_np, decoded[:, t], weight, deterministic, noise
+                )
             else:
                 actions[:, t] = decoded[:, t]
             states[:, t + 1] = states[:, t]

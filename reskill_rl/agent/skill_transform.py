@@ -144,7 +144,10 @@ class SkillTransform(Transform):
                 keys.RESIDUAL_WEIGHT: Unbounded((*shape, 1), device=device),
                 keys.ACTION: Bounded(-1.0, 1.0, (*shape, a), device=device),
                 "reward": Unbounded((*shape, 1), device=device),
-                **{key: _flag((*shape, 1), device) for key in (keys.VALID, "done", "terminated", "truncated", keys.SUCCESS)},
+                **{
+                    key: _flag((*shape, 1), device)
+                    for key in (keys.VALID, "done", "terminated", "truncated", keys.SUCCESS)
+                },
             },
             shape=shape,
             device=device,
@@ -153,8 +156,10 @@ class SkillTransform(Transform):
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         state = observation_spec.get(self.state_key, None)
         if state is None:
-            raise KeyError(f"SkillTransform reads the skill model's state from {self.state_key!r}, which the env's "
-                           f"observation does not have; it has {list(observation_spec.keys(True, True))}")
+            raise KeyError(
+                f"SkillTransform reads the skill model's state from {self.state_key!r}, which the env's "
+                f"observation does not have; it has {list(observation_spec.keys(True, True))}"
+            )
         check_state_size(self.skill_model, state.shape[-1], f"the env's {self.state_key!r}")
         batch, device = observation_spec.shape, observation_spec.device
         observation_spec[keys.SKILL_LEN] = Unbounded((*batch, 1), device=device)
@@ -167,11 +172,16 @@ class SkillTransform(Transform):
         action_spec = input_spec["full_action_spec"]
         leaves = list(action_spec.keys(True, True))
         if len(leaves) != 1 or action_spec[leaves[0]].shape[-1] != self.skill_model.action_dim:
-            raise ValueError(f"SkillTransform needs an env with one action entry of size {self.skill_model.action_dim} "
-                             f"(the skill model's), got {action_spec}")
+            raise ValueError(
+                f"SkillTransform needs an env with one action entry of size {self.skill_model.action_dim} "
+                f"(the skill model's), got {action_spec}"
+            )
         batch, device = action_spec.shape, action_spec.device
         input_spec["full_action_spec"] = Composite(
-            {keys.HL_ACTION: Unbounded((*batch, int(self.skill_model.z_dim)), device=device)}, shape=batch, device=device)
+            {keys.HL_ACTION: Unbounded((*batch, int(self.skill_model.z_dim)), device=device)},
+            shape=batch,
+            device=device,
+        )
         return input_spec
 
     # -- reset and step ------------------------------------------------------------------------
@@ -179,9 +189,16 @@ class SkillTransform(Transform):
         """Zero ``skill_len``, ``is_success``, ``sim_unstable`` and ``inner`` of batch ``batch``, to clone
         (``Composite.zero()`` costs about 7 clones)."""
         if batch not in self._templates:
-            spec = Composite({keys.SKILL_LEN: Unbounded((*batch, 1), device=device),
-                              keys.SUCCESS: _flag((*batch, 1), device), keys.UNSTABLE: _flag((*batch, 1), device),
-                              keys.INNER: self._inner_spec(batch, device)}, shape=batch, device=device)
+            spec = Composite(
+                {
+                    keys.SKILL_LEN: Unbounded((*batch, 1), device=device),
+                    keys.SUCCESS: _flag((*batch, 1), device),
+                    keys.UNSTABLE: _flag((*batch, 1), device),
+                    keys.INNER: self._inner_spec(batch, device),
+                },
+                shape=batch,
+                device=device,
+            )
             self._templates[batch] = spec.zero()
         return self._templates[batch]
 
@@ -193,15 +210,23 @@ class SkillTransform(Transform):
         g, state = tensordict.get(keys.HL_ACTION), tensordict.get(self.state_key)
         z_dim = int(self.skill_model.z_dim)
         if g.shape != (*tensordict.batch_size, z_dim) or not g.is_floating_point():
-            raise ValueError(f"SkillTransform expects {keys.HL_ACTION!r} of shape {(*tensordict.batch_size, z_dim)} and a "
-                             f"float dtype, got shape {tuple(g.shape)} of {g.dtype}")
+            raise ValueError(
+                f"SkillTransform expects {keys.HL_ACTION!r} of shape {(*tensordict.batch_size, z_dim)} and a "
+                f"float dtype, got shape {tuple(g.shape)} of {g.dtype}"
+            )
         if not torch.isfinite(g).all():
             raise ValueError(f"SkillTransform got a non-finite {keys.HL_ACTION!r} (NaN or inf): the policy diverged")
         residual = self.residual
         z = self.skill_model.prior.inverse(g.float(), state) if self.use_prior else g.float()
-        skill = _Skill(z=z, residual=residual, weight=residual.gate.weight() if residual is not None else 0.0,
-                       deterministic=exploration_type() in _DETERMINISTIC, noise=None,
-                       states=[state], decodeds=[self.skill_model.decoder(z, state)])
+        skill = _Skill(
+            z=z,
+            residual=residual,
+            weight=residual.gate.weight() if residual is not None else 0.0,
+            deterministic=exploration_type() in _DETERMINISTIC,
+            noise=None,
+            states=[state],
+            decodeds=[self.skill_model.decoder(z, state)],
+        )
         self._pending = skill
         return tensordict.set(self.parent.action_key, self._act(skill))
 
@@ -212,7 +237,8 @@ class SkillTransform(Transform):
             action = decoded
         else:
             action, delta, log_prob, skill.noise = skill.residual.act(
-                state, skill.z, decoded, skill.weight, skill.deterministic, skill.noise)
+                state, skill.z, decoded, skill.weight, skill.deterministic, skill.noise
+            )
             skill.deltas.append(delta)
             skill.log_probs.append(log_prob)
         skill.actions.append(action)
@@ -322,4 +348,5 @@ def skill_transform_env(
     skill env on the general path (``overrides`` as for ``make_env``). A module-level function, so
     ``functools.partial(skill_transform_env, ...)`` can be a collector worker's env factory."""
     return make_env(env_id, seed=seed, **overrides).append_transform(
-        SkillTransform(skill_model, residual, use_prior=use_prior))
+        SkillTransform(skill_model, residual, use_prior=use_prior)
+    )

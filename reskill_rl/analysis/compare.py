@@ -74,7 +74,9 @@ def _check_same_settings(task: str, method: str, members: list[tuple[dict, Path]
     for config, run_dir in members[1:]:
         differs = sorted(k for k in set(first) | set(config) if k not in _PER_RUN and first.get(k) != config.get(k))
         if differs:
-            raise ValueError(f"{task}/{method}: {first_dir} and {run_dir} differ in {differs}; compare them in separate calls")
+            raise ValueError(
+                f"{task}/{method}: {first_dir} and {run_dir} differ in {differs}; compare them in separate calls"
+            )
 
 
 def compare_table(
@@ -96,9 +98,18 @@ def compare_table(
             for mark in MARKS:
                 hits = np.flatnonzero(mean >= mark - 1e-6)  # rates are stored from float32
                 first_at[mark] = int(steps[hits[0]]) if hits.size else None
-            rows.append({"task": task, "method": method, "seeds": len(run_dirs), "env_steps": int(steps[-1]),
-                         "final": float(mean[-1]), "final_range": (float(success[:, -1].min()), float(success[:, -1].max())),
-                         "best": float(np.mean([np.nanmax(m[metric]) for m in metrics])), "first_at": first_at})
+            rows.append(
+                {
+                    "task": task,
+                    "method": method,
+                    "seeds": len(run_dirs),
+                    "env_steps": int(steps[-1]),
+                    "final": float(mean[-1]),
+                    "final_range": (float(success[:, -1].min()), float(success[:, -1].max())),
+                    "best": float(np.mean([np.nanmax(m[metric]) for m in metrics])),
+                    "first_at": first_at,
+                }
+            )
     return rows
 
 
@@ -109,8 +120,14 @@ def format_compare_table(rows: Sequence[dict]) -> str:
     lines = [_markdown_row(header), _markdown_row(["---"] * len(header))]
     for row in rows:
         low, high = row["final_range"]
-        cells = [row["task"], row["method"], str(row["seeds"]), format_steps(row["env_steps"]),
-                 f"{_rate(row['final'])} ({_rate(low)}-{_rate(high)})", _rate(row["best"])]
+        cells = [
+            row["task"],
+            row["method"],
+            str(row["seeds"]),
+            format_steps(row["env_steps"]),
+            f"{_rate(row['final'])} ({_rate(low)}-{_rate(high)})",
+            _rate(row["best"]),
+        ]
         cells += ["-" if row["first_at"][mark] is None else format_steps(row["first_at"][mark]) for mark in MARKS]
         lines.append(_markdown_row(cells))
     return "\n".join(lines)

@@ -17,7 +17,12 @@ import numpy as np
 from reskill_rl.controllers.block import PickPlaceController
 from reskill_rl.controllers.noise import PerlinNoiseConfig
 
-_BLOCK_ENVS = ("reskill/FetchBlockSkills-v0", "reskill/SlipperyPush-v0", "reskill/TableCleanup-v0", "reskill/PyramidStack-v0")
+_BLOCK_ENVS = (
+    "reskill/FetchBlockSkills-v0",
+    "reskill/SlipperyPush-v0",
+    "reskill/TableCleanup-v0",
+    "reskill/PyramidStack-v0",
+)
 REPORT_PAIRS: dict[str, tuple[str, ...]] = {
     "push": _BLOCK_ENVS,
     "pick_place": _BLOCK_ENVS,
@@ -54,7 +59,9 @@ def success_rate(controller: str, env_id: str, episodes: int, seed: int, noise: 
     env = gym.make(env_id)
     name, settings = VARIANTS.get(controller, (controller, {}))
     policy = make_controller(name, **settings)
-    wins = [seeded_episode(env, policy, episode_rng(seed, e), noise, stop_on_success=False).success for e in range(episodes)]
+    wins = [
+        seeded_episode(env, policy, episode_rng(seed, e), noise, stop_on_success=False).success for e in range(episodes)
+    ]
     env.close()
     return float(np.mean(wins))
 
@@ -72,7 +79,9 @@ def controller_report(
             rates = list(pool.map(success_rate, *zip(*args)))
     by_job = dict(zip(jobs, rates))
     return [
-        ReportRow(c, e, by_job[(c, e, None)], by_job[(c, e, noise)], episodes) for c, envs in REPORT_PAIRS.items() for e in envs
+        ReportRow(c, e, by_job[(c, e, None)], by_job[(c, e, noise)], episodes)
+        for c, envs in REPORT_PAIRS.items()
+        for e in envs
     ]
 
 

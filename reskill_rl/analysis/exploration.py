@@ -56,18 +56,18 @@ import torch  # noqa: E402
 from tqdm.auto import tqdm  # noqa: E402
 
 import reskill_rl  # noqa: E402, F401  (registers the ids)
-from reskill_rl.data.episodes import flat_state  # noqa: E402
-from reskill_rl.envs.registration import env_class  # noqa: E402
-
 from reskill_rl.analysis.exploration_strategies import (  # noqa: E402
-    STRATEGIES,
-    PAPER_INTERACTION_PCT,
     INTERACTIONS,
     MOVE_THRESHOLD,
+    PAPER_INTERACTION_PCT,
+    STRATEGIES,
     InteractionProbe,
     Strategy,
     StrategyFactory,
 )
+from reskill_rl.data.episodes import flat_state  # noqa: E402
+from reskill_rl.envs.registration import env_class  # noqa: E402
+
 
 # -- running them ----------------------------------------------------------------------------
 @dataclass
@@ -115,7 +115,9 @@ class Exploration:
         if self.episodes < 2:
             return math.nan
         lengths = np.array([len(path) - 1 for path in self.grip_paths])
-        per_episode = np.add.reduceat(self.interacting(interaction).astype(float), np.cumsum(lengths) - lengths) / lengths
+        per_episode = (
+            np.add.reduceat(self.interacting(interaction).astype(float), np.cumsum(lengths) - lengths) / lengths
+        )
         weights = lengths / lengths.sum()
         deviation = per_episode - self.share(interaction)
         return float(np.sqrt((weights**2 * deviation**2).sum() * self.episodes / (self.episodes - 1)))
@@ -164,8 +166,10 @@ def explore(
         paths.append(np.stack(path))
     bar.close()
     return Exploration(
-        np.array(contact, dtype=bool), np.array(moved, dtype=bool),
-        np.array(actions, dtype=np.float32).reshape(-1, env.action_space.shape[0]), paths,
+        np.array(contact, dtype=bool),
+        np.array(moved, dtype=bool),
+        np.array(actions, dtype=np.float32).reshape(-1, env.action_space.shape[0]),
+        paths,
         np.array(starts, dtype=np.float32).reshape(-1, 3),
     )
 
@@ -203,7 +207,11 @@ def format_table(rows: list[dict], interaction: str = "any") -> str:
 
 
 def plot_trajectories(
-    runs: dict[str, Exploration], rollouts: int, env: gym.Env, path: str | Path, title: str,
+    runs: dict[str, Exploration],
+    rollouts: int,
+    env: gym.Env,
+    path: str | Path,
+    title: str,
     labels: dict[str, str] | None = None,
 ) -> Path:
     """Figure 7: the gripper's xy paths of each strategy (one panel each, titled ``labels[name]``,
@@ -232,7 +240,9 @@ def plot_trajectories(
         ax.set_xlabel("x (m)", fontsize=8)
         ax.tick_params(labelsize=7)
     axes[0, 0].set_ylabel("y (m)", fontsize=8)
-    fig.suptitle(f"{title}\nsquare: the block's start (one colour per start state); dot: the gripper's start", fontsize=9)
+    fig.suptitle(
+        f"{title}\nsquare: the block's start (one colour per start state); dot: the gripper's start", fontsize=9
+    )
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -298,15 +308,23 @@ def run_study(config: StudyConfig, out: str | Path, progress: bool = True) -> li
     write ``exploration.csv``, ``exploration.md`` and ``exploration.png`` to ``out``; return the
     table's rows (:func:`interaction_rows`)."""
     out = Path(out)
-    factory = StrategyFactory.for_env(config.env_id, config.strategies, config.skills, config.behaviour_prior, config.gaussian_std)
+    factory = StrategyFactory.for_env(
+        config.env_id, config.strategies, config.skills, config.behaviour_prior, config.gaussian_std
+    )
     probe = InteractionProbe(config.objects, config.move_threshold)
     env = gym.make(config.env_id, disable_env_checker=True)
     figure_seeds = [config.seed + k for k in range(config.figure_starts) for _ in range(config.figure_rollouts)]
     runs, figure_runs = {}, {}
     try:
         for k, name in enumerate(config.strategies):
-            runs[name] = explore(env, factory(name, config.seed + k), probe, itertools.count(config.seed), config.steps,
-                                 name if progress else None)
+            runs[name] = explore(
+                env,
+                factory(name, config.seed + k),
+                probe,
+                itertools.count(config.seed),
+                config.steps,
+                name if progress else None,
+            )
             figure_runs[name] = explore(env, factory(name, config.seed + k), probe, figure_seeds)
         rows = interaction_rows(runs, config.interaction)
         out.mkdir(parents=True, exist_ok=True)
@@ -314,15 +332,25 @@ def run_study(config: StudyConfig, out: str | Path, progress: bool = True) -> li
             writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
-        definition = f"gripper-object contact or object moved > {1000 * config.move_threshold:g} mm" if config.interaction == "any" else config.interaction
+        definition = (
+            f"gripper-object contact or object moved > {1000 * config.move_threshold:g} mm"
+            if config.interaction == "any"
+            else config.interaction
+        )
         (out / TABLE_MD).write_text(
             f"{config.env_id}, {config.steps} env steps per strategy, seed {config.seed}, objects {list(config.objects)}; "
             f"interaction: {definition}\n\n{format_table(rows, config.interaction)}\n"
         )
         plot_trajectories(
-            figure_runs, config.figure_rollouts, env, out / FIGURE,
+            figure_runs,
+            config.figure_rollouts,
+            env,
+            out / FIGURE,
             f"{config.env_id}: gripper xy (m), {config.figure_rollouts} untrained-policy episodes from each of {config.figure_starts} start states",
-            {r["strategy"]: f"{r['strategy']}\n{r['interaction_pct']:.1f}% of {config.steps} steps interact" for r in rows},
+            {
+                r["strategy"]: f"{r['strategy']}\n{r['interaction_pct']:.1f}% of {config.steps} steps interact"
+                for r in rows
+            },
         )
     finally:
         env.close()

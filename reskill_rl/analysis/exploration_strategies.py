@@ -9,7 +9,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import gymnasium as gym
-
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
@@ -57,7 +56,9 @@ class InteractionProbe:
         missing = sorted(name for name, body in ids.items() if body < 0)
         if missing:
             bodies = [model.body(b).name for b in range(model.nbody) if not model.body(b).name.startswith("robot0:")]
-            raise ValueError(f"{env.spec.id if env.spec else type(sim).__name__} has no body {missing}; its other bodies: {bodies}")
+            raise ValueError(
+                f"{env.spec.id if env.spec else type(sim).__name__} has no body {missing}; its other bodies: {bodies}"
+            )
         gripper = {ids[GRIPPER_BODY]}
         for body in range(model.nbody):  # parents precede children in MuJoCo's body order
             if model.body_parentid[body] in gripper:
@@ -179,7 +180,9 @@ class StrategyFactory:
         """A fresh strategy ``name`` drawing from its own generator seeded ``seed``."""
         generator = torch.Generator().manual_seed(seed)
         if name in ("skill_prior", "skill_space"):
-            return SkillStrategy(self._need(self.skill_model, name), "prior" if name == "skill_prior" else "space", generator)
+            return SkillStrategy(
+                self._need(self.skill_model, name), "prior" if name == "skill_prior" else "space", generator
+            )
         if name == "behaviour_prior":
             return BehaviourPriorStrategy(self._need(self.behaviour_prior, name), generator)
         if name == "gaussian":

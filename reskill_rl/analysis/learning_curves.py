@@ -37,8 +37,11 @@ def read_metrics(
     if max_env_steps is not None:
         rows = [row for row in rows if float(row["env_steps"]) <= max_env_steps]
     if not rows:
-        raise ValueError(f"{path} has no evaluations yet" if max_env_steps is None else
-                         f"{path} has no evaluations at or below {max_env_steps} env steps")
+        raise ValueError(
+            f"{path} has no evaluations yet"
+            if max_env_steps is None
+            else f"{path} has no evaluations at or below {max_env_steps} env steps"
+        )
     metrics = {key: np.array([float(row[key]) for row in rows]) for key in rows[0]}
     if train_success:
         metrics[TRAIN_SUCCESS] = _train_success_at(run_dir, metrics["env_steps"])
@@ -51,8 +54,10 @@ def _train_success_at(run_dir: str | Path, eval_steps: np.ndarray) -> np.ndarray
     an episode)."""
     found = sorted(Path(run_dir).glob("logs/*/scalars/train/success_rate.csv"))
     if len(found) != 1:
-        raise FileNotFoundError(f"{run_dir}: expected one logs/*/scalars/train/success_rate.csv (the CSV logger's "
-                                f"training success), found {len(found)}")
+        raise FileNotFoundError(
+            f"{run_dir}: expected one logs/*/scalars/train/success_rate.csv (the CSV logger's "
+            f"training success), found {len(found)}"
+        )
     logged = np.loadtxt(found[0], delimiter=",", ndmin=2).reshape(-1, 2)
     out = np.full(len(eval_steps), np.nan)
     for i, step in enumerate(eval_steps):

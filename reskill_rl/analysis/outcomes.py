@@ -40,8 +40,13 @@ class EpisodeEnds:
 
 
 @torch.no_grad()
-def episode_outcomes(env: SkillEnv, policy: TensorDictModuleBase, episodes: int, seed: int,
-                     exploration: ExplorationType = ExplorationType.DETERMINISTIC) -> EpisodeEnds:
+def episode_outcomes(
+    env: SkillEnv,
+    policy: TensorDictModuleBase,
+    episodes: int,
+    seed: int,
+    exploration: ExplorationType = ExplorationType.DETERMINISTIC,
+) -> EpisodeEnds:
     """How each of ``episodes`` deterministic episodes (``exploration=ExplorationType.RANDOM``: of
     the sampling policy) seeded ``seed + i`` ended, in order.
 

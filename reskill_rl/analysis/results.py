@@ -130,7 +130,11 @@ def format_table(rows: Sequence[dict]) -> str:
         return "(no runs)"
     marks = list(rows[0]["success_at"])
     header = ["task", "setting", "seed", "env steps", f"first >= {rows[0]['target']:g}"]
-    header += [f"success at {format_steps(mark)}" for mark in marks] + ["last 5 mean", "best", "first rewarded train episode"]
+    header += [f"success at {format_steps(mark)}" for mark in marks] + [
+        "last 5 mean",
+        "best",
+        "first rewarded train episode",
+    ]
     lines = [_markdown_row(header), _markdown_row(["---"] * len(header))]
     for row in rows:
         cells = [row["task"], row["setting"], str(row["seed"]), format_steps(row["env_steps"])]
@@ -175,8 +179,10 @@ def plot_results(
 
 
 def plot_panels(
-    runs: Mapping[str, Mapping[str, Sequence[Path]]], out_png: str | Path,
-    scripted: Mapping[str, Mapping[str, float]] | None = None, max_env_steps: int | None = None,
+    runs: Mapping[str, Mapping[str, Sequence[Path]]],
+    out_png: str | Path,
+    scripted: Mapping[str, Mapping[str, float]] | None = None,
+    max_env_steps: int | None = None,
     metric: str = SUCCESS,
 ) -> Path:
     """The figure of :func:`plot_results` for ``runs`` (task -> setting -> run folders, one per
@@ -228,8 +234,9 @@ def _plot_setting(ax, setting: str, run_dirs: Sequence[Path], max_env_steps: int
         ax.fill_between(steps, success.min(0), success.max(0), color=line.get_color(), alpha=0.2)
 
 
-def _plot_references(ax, settings: Mapping[str, Sequence[Path]], scripted: Mapping[str, float] | None,
-                     metric: str = SUCCESS) -> None:
+def _plot_references(
+    ax, settings: Mapping[str, Sequence[Path]], scripted: Mapping[str, float] | None, metric: str = SUCCESS
+) -> None:
     """The untrained policy's success at its first (deterministic) evaluation (dashed grey; so
     labelled on a figure of another ``metric``) and the best scripted controller's (dotted black)."""
     untrained = np.mean([read_metrics(d)["success_rate"][0] for dirs in settings.values() for d in dirs])

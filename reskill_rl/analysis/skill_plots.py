@@ -29,7 +29,9 @@ from reskill_rl.modules import SkillModel  # noqa: E402
 
 
 @torch.no_grad()
-def plot_reconstructions(model: SkillModel, data: SkillDataset, path: str | Path, windows: int = 8, seed: int = 0) -> Path:
+def plot_reconstructions(
+    model: SkillModel, data: SkillDataset, path: str | Path, windows: int = 8, seed: int = 0
+) -> Path:
     """True vs decoded commanded gripper paths (xy) of ``windows`` held-out windows."""
     model.eval()
     batch = data.sample(windows, torch.Generator().manual_seed(seed))

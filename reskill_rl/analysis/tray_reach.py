@@ -93,5 +93,6 @@ def tray_reach(env, policy, episodes: int, seed: int, tray: Tray = Tray()) -> Tr
         parts["rewarded"].append((inner.get("reward").squeeze(-1).flatten(1) * valid).sum(1))
         parts["success"].append(rollout.get(("next", keys.SUCCESS))[:, -1, 0])
     cat = {k: torch.cat(v)[:episodes].numpy() for k, v in parts.items()}
-    return TrayReach(cat["lift"], cat["near"], cat["clears"], cat["rewarded"], cat["success"],
-                     lift_to_clear=clear_z - BLOCK_REST_Z)
+    return TrayReach(
+        cat["lift"], cat["near"], cat["clears"], cat["rewarded"], cat["success"], lift_to_clear=clear_z - BLOCK_REST_Z
+    )

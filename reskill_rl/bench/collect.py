@@ -53,13 +53,17 @@ def replay(root: Path) -> tuple[int, float]:
 def collection(env_id: str, episodes: int, workers: int, root: Path) -> tuple[int, float, float]:
     """Collect ``episodes`` into ``root``: (env steps, wall seconds, worker seconds summed over
     shards, which excludes start-up and writing)."""
-    config = CollectConfig(env_id, CONTROLLERS[env_id], episodes=episodes, shard_size=max(10, episodes // (8 * workers)))
+    config = CollectConfig(
+        env_id, CONTROLLERS[env_id], episodes=episodes, shard_size=max(10, episodes // (8 * workers))
+    )
     manifest, wall = timed(lambda: collect(config, root, workers=workers, progress=False))
     counts = manifest["counts"]
     return counts["env_steps"], wall, counts["seconds"]
 
 
-def bench_collect(budget_s: float, min_rounds: int = 3, episodes: int = 40, workers: int | None = None, env_id: str = ENV) -> dict[str, dict]:
+def bench_collect(
+    budget_s: float, min_rounds: int = 3, episodes: int = 40, workers: int | None = None, env_id: str = ENV
+) -> dict[str, dict]:
     """Rows ``collect[workers=1]`` and ``collect`` (all ``workers``, default every core; only the
     latter when that is 1). ``episodes`` per worker per round."""
     workers = workers or os.cpu_count() or 1
@@ -80,7 +84,9 @@ def bench_collect(budget_s: float, min_rounds: int = 3, episodes: int = 40, work
                 if w == 1:
                     raw.add(*replay(root))
                 shutil.rmtree(root)
-    rows = {"collect[workers=1]" if workers > 1 else "collect": _row(env_id, wall[1], steady[1], raw, idle[1], 1, episodes)}
+    rows = {
+        "collect[workers=1]" if workers > 1 else "collect": _row(env_id, wall[1], steady[1], raw, idle[1], 1, episodes)
+    }
     if workers > 1:
         rows["collect"] = _row(env_id, wall[workers], steady[workers], raw, idle[workers], workers, episodes)
         rows["collect"]["speedup_vs_1_worker"] = statistics.median(

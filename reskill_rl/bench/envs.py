@@ -58,7 +58,9 @@ def bench_env_raw(budget_s: float, min_rounds: int = 3) -> dict[str, dict]:
     return {"env_raw": result_row(subject, baseline, f"{REFERENCE}, raw", env=TASK)}
 
 
-def bench_env_torchrl(budget_s: float, min_rounds: int = 3, num_envs: tuple[int | None, ...] = (None, 8)) -> dict[str, dict]:
+def bench_env_torchrl(
+    budget_s: float, min_rounds: int = 3, num_envs: tuple[int | None, ...] = (None, 8)
+) -> dict[str, dict]:
     """``make_env(TASK, num_envs=n).rollout`` (random actions from the spec, auto-reset) vs the raw
     step, for each ``n`` of ``num_envs`` (``None``: one unbatched env, row ``env_torchrl``; else row
     ``env_torchrl[num_envs=n]``, counted in env steps: ``n`` per batched step)."""

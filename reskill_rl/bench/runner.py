@@ -56,7 +56,15 @@ QUICK = Plan(
 """About a minute on 2 cores."""
 
 FULL = Plan(
-    {"env_raw": 20, "env_torchrl": 20, "skill_env": 90, "collect": 90, "train": 60, "train_async": 40, "skills_fit": 20},
+    {
+        "env_raw": 20,
+        "env_torchrl": 20,
+        "skill_env": 90,
+        "collect": 90,
+        "train": 60,
+        "train_async": 40,
+        "skills_fit": 20,
+    },
     collect_episodes=400,
     train_env_steps=12_000,
     train_all_workers=True,
@@ -113,8 +121,14 @@ def run_bench(
     chosen = [stage for stage in STAGES if stage in stages]
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
-    meta = {**describe_machine(), "quick": quick, "budget_scale": budget_scale, "min_rounds": min_rounds,
-            "torch_threads": 1, "loadavg_start": os.getloadavg()}
+    meta = {
+        **describe_machine(),
+        "quick": quick,
+        "budget_scale": budget_scale,
+        "min_rounds": min_rounds,
+        "torch_threads": 1,
+        "loadavg_start": os.getloadavg(),
+    }
     rows: dict[str, dict] = {}
     started = time.perf_counter()
     try:
@@ -181,7 +195,14 @@ def format_table(result: dict[str, Any]) -> str:
     ]
     header = ("row", "steps/s", "baseline", "ratio", "baseline is", "notes")
     table = [header] + [
-        (name, f"{row['steps_per_s']:.0f}", f"{row['baseline_steps_per_s']:.0f}", f"{row['ratio']:.2f}", row["baseline"], _notes(row))
+        (
+            name,
+            f"{row['steps_per_s']:.0f}",
+            f"{row['baseline_steps_per_s']:.0f}",
+            f"{row['ratio']:.2f}",
+            row["baseline"],
+            _notes(row),
+        )
         for name, row in result["stages"].items()
     ]
     widths = [max(len(line[i]) for line in table) for i in range(len(header))]
@@ -190,8 +211,12 @@ def format_table(result: dict[str, Any]) -> str:
         lines.append("  ".join(cells).rstrip())
         if i == 0:
             lines.append("  ".join("-" * w for w in widths))
-    lines.append("steps/s and baseline: medians over rounds; ratio: median of the per-round ratios (subject and baseline")
-    lines.append("measured back to back), so it can differ from steps/s / baseline when other processes share the machine")
+    lines.append(
+        "steps/s and baseline: medians over rounds; ratio: median of the per-round ratios (subject and baseline"
+    )
+    lines.append(
+        "measured back to back), so it can differ from steps/s / baseline when other processes share the machine"
+    )
     return "\n".join(lines)
 
 
@@ -203,7 +228,9 @@ def _notes(row: dict[str, Any]) -> str:
     if "ratio_same_actions" in row:
         notes.append(f"same actions: {row['same_actions_steps_per_s']:.0f}/s, ratio {row['ratio_same_actions']:.2f}")
     if "ratio_same_actions_interleaved" in row:
-        notes.append(f"interleaved {row['same_actions_interleaved_steps_per_s']:.0f}/s, ratio {row['ratio_same_actions_interleaved']:.2f}")
+        notes.append(
+            f"interleaved {row['same_actions_interleaved_steps_per_s']:.0f}/s, ratio {row['ratio_same_actions_interleaved']:.2f}"
+        )
     if "steady_ratio" in row:
         notes.append(f"steady {row['steady_per_worker_steps_per_s']:.0f}/s per worker, ratio {row['steady_ratio']:.2f}")
         notes.append(f"{row['not_collecting_s']:.1f} s not collecting")

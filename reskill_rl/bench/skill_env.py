@@ -74,7 +74,9 @@ class SkillReplay:
         if self.interleaved:
             last_states, seconds = timed(lambda: self._replay_interleaved(actions, valid, done))
         else:
-            last_states, seconds = timed(lambda: [self._replay_env(i, actions[i], valid[i], done[i]) for i in range(len(self.envs))])
+            last_states, seconds = timed(
+                lambda: [self._replay_env(i, actions[i], valid[i], done[i]) for i in range(len(self.envs))]
+            )
         self.first = False
         expected = rollout["next", keys.STATE][:, -1].numpy()
         self.exact &= bool(np.allclose(np.stack(last_states), expected, atol=1e-5))
@@ -176,4 +178,3 @@ def measure_skill_env(budget_s: float, num_envs: int, min_rounds: int = 3) -> di
         ratio_same_actions_interleaved=paired_ratio(subject, same_interleaved),
         replay_exact=replay.exact and interleaved.exact,
     )
-

@@ -51,7 +51,9 @@ class Rates:
 def paired_ratio(subject: Rates, baseline: Rates) -> float:
     """Median over rounds of ``subject / baseline``, each pair measured back to back."""
     if len(subject.values) != len(baseline.values) or not subject.values:
-        raise ValueError(f"need equal, non-zero numbers of rounds, got {len(subject.values)} and {len(baseline.values)}")
+        raise ValueError(
+            f"need equal, non-zero numbers of rounds, got {len(subject.values)} and {len(baseline.values)}"
+        )
     return statistics.median(s / b for s, b in zip(subject.values, baseline.values))
 
 

@@ -28,8 +28,14 @@ def train_once(env_steps: int, out: Path, workers: int = 1, collector: str = "sy
     from reskill_rl.training.reskill_config import ReSkillConfig
 
     config = ReSkillConfig.for_task(
-        RECIPE, env_steps=env_steps, seed=0, eval_every=env_steps, eval_episodes=1, checkpoint_every=env_steps,
-        workers=workers, collector=collector,
+        RECIPE,
+        env_steps=env_steps,
+        seed=0,
+        eval_every=env_steps,
+        eval_episodes=1,
+        checkpoint_every=env_steps,
+        workers=workers,
+        collector=collector,
     )
     summary, seconds = timed(lambda: train_reskill(config, out, progress_bar=False))
     return {**summary, "outer_wall_s": seconds}
@@ -67,4 +73,3 @@ def bench_train(budget_s: float, env_steps: int = 4000, workers: int = 1, collec
     )
     name = "train" if collector == "sync" else f"train_{collector}"
     return {name if workers == 1 else f"{name}[workers={workers}]": row}
-

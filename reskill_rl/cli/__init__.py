@@ -7,10 +7,20 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
-from reskill_rl.cli import (bench, collect, compare, controllers, envs, evaluate, explore, quickstart, train,
-                            train_skills)
+from reskill_rl.cli import (
+    bench,
+    collect,
+    compare,
+    controllers,
+    envs,
+    evaluate,
+    explore,
+    quickstart,
+    train,
+    train_skills,
+)
 
 COMMANDS = (envs, collect, controllers, train_skills, train, evaluate, compare, quickstart, explore, bench)
 """The subcommands' modules, in the order ``reskill --help`` lists them."""
@@ -44,8 +54,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         from reskill_rl.modules import SkillCheckpointError
 
-        bad_input = isinstance(error, (ValueError, TypeError, FileExistsError, FileNotFoundError, NotADirectoryError,
-                                       SkillCheckpointError))
+        bad_input = isinstance(
+            error, (ValueError, TypeError, FileExistsError, FileNotFoundError, NotADirectoryError, SkillCheckpointError)
+        )
         text = " ".join(str(error).split()) or "(no message)"
         if not bad_input:
             text = f"{type(error).__name__}: {text} ({TRACEBACK_ENV}=1 shows the traceback)"

@@ -6,11 +6,24 @@ import argparse
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
-    bench = commands.add_parser("bench", help="speed of every stage against the simulator's own, measured in one sitting")
-    bench.add_argument("--quick", action="store_true", help="about a minute (CI, checking a change); the full run takes 5-10")
+    bench = commands.add_parser(
+        "bench", help="speed of every stage against the simulator's own, measured in one sitting"
+    )
+    bench.add_argument(
+        "--quick", action="store_true", help="about a minute (CI, checking a change); the full run takes 5-10"
+    )
     bench.add_argument("--json", default=None, help="write the results here (default: print them after the table)")
-    bench.add_argument("--stages", default=None, help="comma-separated subset of env_raw,env_torchrl,skill_env,collect,train,train_async,skills_fit")
-    bench.add_argument("--budget-scale", type=float, default=1.0, help="multiply every stage's measuring time (0: the minimum rounds only)")
+    bench.add_argument(
+        "--stages",
+        default=None,
+        help="comma-separated subset of env_raw,env_torchrl,skill_env,collect,train,train_async,skills_fit",
+    )
+    bench.add_argument(
+        "--budget-scale",
+        type=float,
+        default=1.0,
+        help="multiply every stage's measuring time (0: the minimum rounds only)",
+    )
     bench.add_argument("--min-rounds", type=int, default=3, help="at least this many subject/baseline rounds per stage")
     bench.set_defaults(run=run)
 

@@ -6,16 +6,31 @@ import argparse
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
-    compare = commands.add_parser("compare", help="success against env steps per method, one panel per task (Figure 5), and a table")
-    compare.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
-                         help="run folders of reskill train (any --algo), or folders holding them; a method's seeds are averaged. "
-                              "LABEL=PATH files PATH's runs under the method LABEL instead of their algorithm")
+    compare = commands.add_parser(
+        "compare", help="success against env steps per method, one panel per task (Figure 5), and a table"
+    )
+    compare.add_argument(
+        "run_dirs",
+        nargs="+",
+        metavar="RUN_DIR",
+        help="run folders of reskill train (any --algo), or folders holding them; a method's seeds are averaged. "
+        "LABEL=PATH files PATH's runs under the method LABEL instead of their algorithm",
+    )
     compare.add_argument("--out", required=True, help="the figure (PNG); the markdown table goes beside it (.md)")
-    compare.add_argument("--env-steps", type=int, default=None, metavar="N",
-                         help="compare on the evaluations at or below N env steps (runs trained longer are cut there)")
-    compare.add_argument("--success", choices=("eval", "train"), default="eval",
-                         help="eval: the deterministic policy's on the seeded evaluation episodes (metrics.csv); train: "
-                              "the exploring policy's on the training episodes since each evaluation, as the paper's curves")
+    compare.add_argument(
+        "--env-steps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="compare on the evaluations at or below N env steps (runs trained longer are cut there)",
+    )
+    compare.add_argument(
+        "--success",
+        choices=("eval", "train"),
+        default="eval",
+        help="eval: the deterministic policy's on the seeded evaluation episodes (metrics.csv); train: "
+        "the exploring policy's on the training episodes since each evaluation, as the paper's curves",
+    )
     compare.set_defaults(run=run)
 
 
@@ -23,7 +38,9 @@ def run(args: argparse.Namespace) -> int:
     from reskill_rl.analysis.compare import compare
     from reskill_rl.analysis.learning_curves import SUCCESS, TRAIN_SUCCESS
 
-    figure, table = compare(args.run_dirs, args.out, args.env_steps, {"eval": SUCCESS, "train": TRAIN_SUCCESS}[args.success])
+    figure, table = compare(
+        args.run_dirs, args.out, args.env_steps, {"eval": SUCCESS, "train": TRAIN_SUCCESS}[args.success]
+    )
     print(table)
     print(f"\nfigure: {figure}, table: {figure.with_suffix('.md')}")
     return 0

@@ -20,7 +20,16 @@ def run(args: argparse.Namespace) -> int:
         task = env_class(env_id)
         layout = task.layout
         overrides = ", ".join(["horizon", *task.params])
-        rows.append((env_id, str(layout.state_dim), f"{layout.obs_dim}+{layout.goal_dim}", str(horizon), task.summary, overrides))
+        rows.append(
+            (
+                env_id,
+                str(layout.state_dim),
+                f"{layout.obs_dim}+{layout.goal_dim}",
+                str(horizon),
+                task.summary,
+                overrides,
+            )
+        )
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     for i, row in enumerate(rows):
         print("  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip())

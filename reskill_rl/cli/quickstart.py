@@ -33,19 +33,26 @@ def run(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     out = args.out or os.path.join("runs", "quickstart", time.strftime("%Y%m%d-%H%M%S"))
-    settings = dict(env_steps=args.env_steps, seed=args.seed, eval_every=max(1, args.env_steps // 15),
-                    checkpoint_every=args.env_steps)
+    settings = dict(
+        env_steps=args.env_steps,
+        seed=args.seed,
+        eval_every=max(1, args.env_steps // 15),
+        checkpoint_every=args.env_steps,
+    )
     workers = args.workers or fastest_workers(ReSkillConfig.for_task("slippery_push", **settings))
     config = ReSkillConfig.for_task("slippery_push", **settings, workers=workers)
     print(f"ReSkill on Slippery Push from the shipped block skills: {config.env_steps} env steps into {out}")
     summary = train_reskill(config, out)
-    curve = plot_learning_curves({"ReSkill": [out]}, os.path.join(out, "learning_curve.png"),
-                                 title=f"Slippery Push, seed {config.seed}")
+    curve = plot_learning_curves(
+        {"ReSkill": [out]}, os.path.join(out, "learning_curve.png"), title=f"Slippery Push, seed {config.seed}"
+    )
     agent, skill_model, config, _ = load_agent(out)
     frames, success = record_episode(agent, skill_model, config, seed=args.seed + 7)
     video = write_gif(frames, os.path.join(out, "final_policy.gif"))
-    print(f"success {summary['final_success_rate']:.2f} (best {summary['best_success_rate']:.2f}) "
-          f"in {summary['wall_time_s'] / 60:.1f} min")
+    print(
+        f"success {summary['final_success_rate']:.2f} (best {summary['best_success_rate']:.2f}) "
+        f"in {summary['wall_time_s'] / 60:.1f} min"
+    )
     print(f"learning curve: {curve}")
     print(f"final policy ({'solved' if success else 'not solved'}): {video}")
     return 0

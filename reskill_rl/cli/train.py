@@ -12,32 +12,66 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     from reskill_rl.training.reskill_config import TASK_IDS
 
     train = commands.add_parser("train", help="train ReSkill (or a baseline, --algo) on a downstream task")
-    train.add_argument("--algo", choices=list(ALGOS), default="reskill",
-                       help="the recipe (reskill_rl/recipes/, listed in recipes/README.md; default reskill)")
+    train.add_argument(
+        "--algo",
+        choices=list(ALGOS),
+        default="reskill",
+        help="the recipe (reskill_rl/recipes/, listed in recipes/README.md; default reskill)",
+    )
     train.add_argument("--task", choices=sorted(TASK_IDS), help="the downstream task")
     train.add_argument("--out", help="run folder (config, checkpoints, metrics.csv, summary.json)")
-    train.add_argument("--skills", default=None, help="a shipped skill model (block, block_ref, hook) or a skills.pt path (default: the task family's shipped model: block or hook)")
-    train.add_argument("--env-steps", type=int, default=None, help="training budget in env steps (default: the recipe's)")
+    train.add_argument(
+        "--skills",
+        default=None,
+        help="a shipped skill model (block, block_ref, hook) or a skills.pt path (default: the task family's shipped model: block or hook)",
+    )
+    train.add_argument(
+        "--env-steps", type=int, default=None, help="training budget in env steps (default: the recipe's)"
+    )
     train.add_argument("--seed", type=int, default=None)
-    train.add_argument("--workers", type=int, default=None,
-                       help="collector processes for ReSkill (default: one per core, the fastest; see fastest_workers)")
-    train.add_argument("--backend", choices=("local", "ray"), default=None,
-                       help="ray: the collectors are remote actors of TorchRL's RayCollector (ReSkill only; docs/scaling.md)")
+    train.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="collector processes for ReSkill (default: one per core, the fastest; see fastest_workers)",
+    )
+    train.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default=None,
+        help="ray: the collectors are remote actors of TorchRL's RayCollector (ReSkill only; docs/scaling.md)",
+    )
     train.add_argument("--collectors", type=int, default=None, help="number of collectors (the same as --workers)")
-    train.add_argument("--address", default=None,
-                       help="with --backend ray: an existing Ray cluster (host:port, ray://host:10001 or auto; "
-                            "default $RAY_ADDRESS, else a local Ray)")
-    train.add_argument("--config", action="append", help="yaml overlay of ReSkillConfig fields (repeatable), "
-                       "e.g. reskill_rl/recipes/reference.yaml for the reference code's PPO")
+    train.add_argument(
+        "--address",
+        default=None,
+        help="with --backend ray: an existing Ray cluster (host:port, ray://host:10001 or auto; "
+        "default $RAY_ADDRESS, else a local Ray)",
+    )
+    train.add_argument(
+        "--config",
+        action="append",
+        help="yaml overlay of ReSkillConfig fields (repeatable), "
+        "e.g. reskill_rl/recipes/reference.yaml for the reference code's PPO",
+    )
     train.add_argument("--no-residual", action="store_true", help='the "ReSkill, no residual" ablation')
     train.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
-    train.add_argument("--missing-replay-buffer", choices=("refuse", "empty"), default="refuse",
-                       help="with --resume of sac, spirl or hac: what to do when DIR's replay buffer (not in git) is "
-                            "missing; empty: go on with an empty one, recorded in summary.json (default refuse)")
+    train.add_argument(
+        "--missing-replay-buffer",
+        choices=("refuse", "empty"),
+        default="refuse",
+        help="with --resume of sac, spirl or hac: what to do when DIR's replay buffer (not in git) is "
+        "missing; empty: go on with an empty one, recorded in summary.json (default refuse)",
+    )
     train.add_argument("--logger", choices=("csv", "wandb"), default="csv", help="wandb runs offline")
-    train.add_argument("--time-limit", metavar="DURATION", type=duration_s, default=None,
-                       help="checkpoint and stop after this long (e.g. 90m, 2h, 45s; a bare number is seconds), "
-                            f"exit status {STOPPED}; SIGTERM or SIGUSR1 stop the same way. Continue with --resume")
+    train.add_argument(
+        "--time-limit",
+        metavar="DURATION",
+        type=duration_s,
+        default=None,
+        help="checkpoint and stop after this long (e.g. 90m, 2h, 45s; a bare number is seconds), "
+        f"exit status {STOPPED}; SIGTERM or SIGUSR1 stop the same way. Continue with --resume",
+    )
     train.set_defaults(run=run)
 
 
@@ -82,13 +116,20 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)  # small MLPs: one thread is faster, and two spin against the env workers
     with stop_requests(args.time_limit):
         try:
-            summary = recipes.train(config, out, resume=bool(args.resume), logger=args.logger,
-                                    missing_replay_buffer=args.missing_replay_buffer)
+            summary = recipes.train(
+                config,
+                out,
+                resume=bool(args.resume),
+                logger=args.logger,
+                missing_replay_buffer=args.missing_replay_buffer,
+            )
         except TrainingStopped as stopped:
             print(f"reskill train: {config.task} {stopped}", file=sys.stderr)
             return STOPPED
-    print(f"{config.task}: success {summary['final_success_rate']:.2f} (best {summary['best_success_rate']:.2f}) "
-          f"after {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min")
+    print(
+        f"{config.task}: success {summary['final_success_rate']:.2f} (best {summary['best_success_rate']:.2f}) "
+        f"after {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min"
+    )
     print(f"run folder: {out} (metrics.csv, summary.json, checkpoint.pt)")
     return 0
 
@@ -105,8 +146,10 @@ def config_from_args(args: argparse.Namespace):
     if getattr(args, "backend", None) == "ray":
         if recipes.ALGOS[args.algo][0] != "reskill":
             ray_algos = ", ".join(name for name, (module, _) in recipes.ALGOS.items() if module == "reskill")
-            raise ValueError(f"--backend ray collects for the ReSkill recipes only ({ray_algos}); {args.algo} "
-                             "collects in the training process")
+            raise ValueError(
+                f"--backend ray collects for the ReSkill recipes only ({ray_algos}); {args.algo} "
+                "collects in the training process"
+            )
         overrides["backend"] = "ray"
     for name in ("env_steps", "seed", "skills", "workers"):
         value = getattr(args, name, None)

@@ -8,14 +8,23 @@ import os
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
-    skills = commands.add_parser("train-skills", help="train the skill VAE and its real NVP prior (or --kind behaviour-prior: the single-step behaviour prior) on a dataset")
+    skills = commands.add_parser(
+        "train-skills",
+        help="train the skill VAE and its real NVP prior (or --kind behaviour-prior: the single-step behaviour prior) on a dataset",
+    )
     skills.add_argument("--data", required=True, help="a dataset folder made by reskill collect")
     skills.add_argument("--out", required=True, help="run folder (checkpoints, logs, pictures)")
     skills.add_argument("--steps", type=int, default=None, help="optimiser steps (overrides the config)")
-    skills.add_argument("--config", default=None, help="yaml of SkillTrainingConfig fields, e.g. recipes/skills_block.yaml")
-    skills.add_argument("--kind", choices=("skills", "behaviour-prior"), default=None,
-                        help="skills: the skill VAE and its prior (default); behaviour-prior: the single-step real NVP "
-                             "over actions (PARROT), the exploration study's baseline (overrides the config)")
+    skills.add_argument(
+        "--config", default=None, help="yaml of SkillTrainingConfig fields, e.g. recipes/skills_block.yaml"
+    )
+    skills.add_argument(
+        "--kind",
+        choices=("skills", "behaviour-prior"),
+        default=None,
+        help="skills: the skill VAE and its prior (default); behaviour-prior: the single-step real NVP "
+        "over actions (PARROT), the exploration study's baseline (overrides the config)",
+    )
     skills.add_argument("--resume", action="store_true", help="continue a run from its last checkpoint")
     skills.add_argument("--logger", choices=("csv", "wandb"), default="csv", help="wandb runs offline")
     skills.set_defaults(run=run)
@@ -42,8 +51,12 @@ def run(args: argparse.Namespace) -> int:
     if config.kind == "behaviour_prior":
         print(f"wrote {written}: validation NLL {metrics['prior_nll']:.3f} nats per action")
         return 0
-    print(f"wrote {written}: validation reconstruction MSE {metrics['loss_reconstruction']:.5f}, prior NLL {metrics['prior_nll']:.3f}")
-    pictures = [path for path in (f"{args.out}/reconstruction.png", f"{args.out}/prior_skills.png") if os.path.isfile(path)]
+    print(
+        f"wrote {written}: validation reconstruction MSE {metrics['loss_reconstruction']:.5f}, prior NLL {metrics['prior_nll']:.3f}"
+    )
+    pictures = [
+        path for path in (f"{args.out}/reconstruction.png", f"{args.out}/prior_skills.png") if os.path.isfile(path)
+    ]
     if pictures:  # drawn for states with a gripper position (not Franka Kitchen's joint-space state)
         print(f"pictures: {', '.join(pictures)}")
     return 0

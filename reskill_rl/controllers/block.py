@@ -16,7 +16,6 @@ from reskill_rl.controllers.base import CLOSE, OPEN, Controller, unit
 from reskill_rl.envs.layout import BLOCK_LAYOUT
 from reskill_rl.envs.scene import BLOCK_HALF
 
-
 PAPER_MAX_LIFT = 0.03
 """Appendix E.1.2: the pick-and-place controller never lifts the block more than 3 cm (m)."""
 
@@ -97,16 +96,25 @@ class PickPlaceController(Controller):
     REFERENCE_SETTINGS = {"max_lift": 0.10, "release_above_goal": True}
     """The reference code's pick-and-place: carry the block 10 cm above the goal and drop it."""
 
-    def __init__(self, max_lift: float = PAPER_MAX_LIFT, release_above_goal: bool = False,
-                 release_radius: float = 0.032) -> None:
+    def __init__(
+        self, max_lift: float = PAPER_MAX_LIFT, release_above_goal: bool = False, release_radius: float = 0.032
+    ) -> None:
         if not 0.0 < max_lift <= 0.3:
             raise ValueError(f"pick_place max_lift must be in (0, 0.3] m, got {max_lift!r}")
         if not 0.0 < release_radius <= 0.1:
             raise ValueError(f"pick_place release_radius must be in (0, 0.1] m, got {release_radius!r}")
-        self.max_lift, self.release_above_goal, self.release_radius = float(max_lift), bool(release_above_goal), float(release_radius)
+        self.max_lift, self.release_above_goal, self.release_radius = (
+            float(max_lift),
+            bool(release_above_goal),
+            float(release_radius),
+        )
 
     def settings(self) -> dict:
-        return {"max_lift": self.max_lift, "release_above_goal": self.release_above_goal, "release_radius": self.release_radius}
+        return {
+            "max_lift": self.max_lift,
+            "release_above_goal": self.release_above_goal,
+            "release_radius": self.release_radius,
+        }
 
     def act(self, state: np.ndarray) -> np.ndarray:
         grip, block, goal = self.part(state, "grip_pos"), self.part(state, "object_pos"), self.part(state, "goal")
@@ -114,7 +122,10 @@ class PickPlaceController(Controller):
         to_goal = goal - block
         if np.linalg.norm(to_goal) < self.threshold:
             return np.array([0.0, 0.0, 0.0, OPEN])
-        if self.release_above_goal and np.linalg.norm(goal + np.array([0.0, 0.0, self.max_lift]) - block) < self.release_radius:
+        if (
+            self.release_above_goal
+            and np.linalg.norm(goal + np.array([0.0, 0.0, self.max_lift]) - block) < self.release_radius
+        ):
             return np.array([0.0, 0.0, 0.0, OPEN])  # over the goal at the carry height: drop it
         offset = block - grip
         between = np.linalg.norm(offset[:2]) < 0.012 and abs(offset[2]) < 0.012

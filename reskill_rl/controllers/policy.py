@@ -29,7 +29,9 @@ class ControllerPolicy(TensorDictModuleBase):
     in_keys = [keys.STATE, "is_init", keys.STEP_COUNT]
     out_keys = ["action"]
 
-    def __init__(self, controller: Controller, noise: PerlinNoiseConfig | None = None, seed: int = 0, horizon: int = 1000):
+    def __init__(
+        self, controller: Controller, noise: PerlinNoiseConfig | None = None, seed: int = 0, horizon: int = 1000
+    ):
         super().__init__()
         self.controller = controller
         self.noise = noise

@@ -89,10 +89,19 @@ class CollectConfig:
                 )
         unused = sorted(set(self.controller_settings) - set(self.controllers))
         if unused:
-            raise ValueError(f"settings given for controllers {unused} that this dataset does not use ({list(self.controllers)})")
-        settings = {name: make_controller(name, **self.controller_settings.get(name, {})).settings() for name in self.controllers}
+            raise ValueError(
+                f"settings given for controllers {unused} that this dataset does not use ({list(self.controllers)})"
+            )
+        settings = {
+            name: make_controller(name, **self.controller_settings.get(name, {})).settings()
+            for name in self.controllers
+        }
         object.__setattr__(self, "controller_settings", {name: value for name, value in settings.items() if value})
-        for name, value, low in (("episodes", self.episodes, 1), ("shard_size", self.shard_size, 1), ("min_length", self.min_length, 1)):
+        for name, value, low in (
+            ("episodes", self.episodes, 1),
+            ("shard_size", self.shard_size, 1),
+            ("min_length", self.min_length, 1),
+        ):
             if not isinstance(value, int) or value < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
 
@@ -109,13 +118,26 @@ class CollectConfig:
         return config
 
     @classmethod
-    def from_dict(cls, config: dict) -> "CollectConfig":
+    def from_dict(cls, config: dict) -> CollectConfig:
         noise = config.get("noise")
-        return cls(**{**config, "controllers": tuple(config["controllers"]), "noise": PerlinNoiseConfig(**noise) if noise else None})
+        return cls(
+            **{
+                **config,
+                "controllers": tuple(config["controllers"]),
+                "noise": PerlinNoiseConfig(**noise) if noise else None,
+            }
+        )
 
 
-def collect(config: CollectConfig, out: str | Path, workers: int | None = 1, resume: bool = False, progress: bool = True,
-            backend: str = "local", address: str | None = None) -> dict:
+def collect(
+    config: CollectConfig,
+    out: str | Path,
+    workers: int | None = 1,
+    resume: bool = False,
+    progress: bool = True,
+    backend: str = "local",
+    address: str | None = None,
+) -> dict:
     """Collect the dataset of ``config`` into ``out`` and return its manifest.
 
     ``backend="local"`` runs ``workers`` processes on this machine (``None``: one). ``"ray"``
@@ -192,8 +214,9 @@ def _ray_shard(config_dict: dict, index: int) -> tuple[list, dict]:
     return run_shard(config_dict, index)
 
 
-def _collect_on_ray(config: CollectConfig, out: Path, todo: list[int], done: dict, bar, workers: int | None,
-                    address: str | None) -> None:
+def _collect_on_ray(
+    config: CollectConfig, out: Path, todo: list[int], done: dict, bar, workers: int | None, address: str | None
+) -> None:
     """Run the shards ``todo`` as Ray tasks, writing each one here as it arrives (into ``done``)."""
     from reskill_rl.ray_backend import RayWorkerError, connect, describe
 
@@ -224,7 +247,10 @@ def _prepare(config: CollectConfig, out: Path, resume: bool) -> None:
     finished = sorted((out / SHARDS).glob("shard_*")) if out.is_dir() else []
     if (out / MANIFEST).exists() and finished:
         manifest = read_manifest(out)
-        on_disk, asked = CollectConfig.from_dict(manifest["config"]).to_dict(), config.to_dict()  # fills settings added since
+        on_disk, asked = (
+            CollectConfig.from_dict(manifest["config"]).to_dict(),
+            config.to_dict(),
+        )  # fills settings added since
         differs = sorted(k for k in set(on_disk) | set(asked) if on_disk.get(k) != asked.get(k))
         if differs:
             raise ValueError(
@@ -234,15 +260,22 @@ def _prepare(config: CollectConfig, out: Path, resume: bool) -> None:
             )
         if not resume:
             state = "complete" if manifest["complete"] else f"{len(finished)}/{config.num_shards} shards"
-            raise FileExistsError(f"{out} already holds a dataset ({state}); finish it by running the same "
-                                  "`reskill collect` command with --resume, or choose another --out")
+            raise FileExistsError(
+                f"{out} already holds a dataset ({state}); finish it by running the same "
+                "`reskill collect` command with --resume, or choose another --out"
+            )
     elif _only_leftovers(out):
         if out.is_dir() and any(out.iterdir()):
-            print(f"{out} holds no finished shard (its collection stopped before the first one): "
-                  "collecting from the start", file=sys.stderr)
+            print(
+                f"{out} holds no finished shard (its collection stopped before the first one): "
+                "collecting from the start",
+                file=sys.stderr,
+            )
     else:
-        raise FileExistsError(f"{out} is not empty and holds no {MANIFEST}: not a dataset folder, so nothing is written "
-                              "there; choose another --out")
+        raise FileExistsError(
+            f"{out} is not empty and holds no {MANIFEST}: not a dataset folder, so nothing is written "
+            "there; choose another --out"
+        )
     (out / SHARDS).mkdir(parents=True, exist_ok=True)
     for stale in (out / SHARDS).glob(".tmp_*"):  # shards a killed run left half-written
         shutil.rmtree(stale)
@@ -269,7 +302,9 @@ def _manifest(config: CollectConfig, shards: list[dict]) -> dict:
     return build_manifest(config.to_dict(), config.env_id, 4, config.controllers, shards, config.num_shards)
 
 
-def build_manifest(config: dict, env_id: str, action_dim: int, controllers, shards: list[dict], num_shards: int) -> dict:
+def build_manifest(
+    config: dict, env_id: str, action_dim: int, controllers, shards: list[dict], num_shards: int
+) -> dict:
     """A dataset's manifest: ``config`` (what made the data; its ``env_id`` names the state layout),
     the layout of ``env_id``, the counts summed over the written ``shards`` (their metadata) per
     source in ``controllers``, and whether all ``num_shards`` are written."""
@@ -382,7 +417,9 @@ def write_shard(out: Path, index: int, kept: list, meta: dict, state_dim: int, a
         return torch.from_numpy(np.concatenate([getattr(episode, attribute) for _, _, episode in kept]))
 
     steps = TensorDict(
-        states=stacked("states", state_dim), actions=stacked("actions", action_dim), raw_actions=stacked("raw_actions", action_dim),
+        states=stacked("states", state_dim),
+        actions=stacked("actions", action_dim),
+        raw_actions=stacked("raw_actions", action_dim),
         batch_size=[int(lengths.sum())],
     )
     trajectories = TensorDict(

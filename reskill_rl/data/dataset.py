@@ -62,7 +62,9 @@ def load_steps(root: str | Path, allow_incomplete: bool = False) -> tuple[dict, 
         if width != layout.state_dim:
             raise ValueError(f"shard {path} holds {width}-d states, but the dataset's layout is {layout.state_dim}-d")
         if int(shard_trajectories["length"].sum()) != shard_steps.shape[0]:
-            raise ValueError(f"shard {path} is corrupt: its trajectory lengths do not add up to its {shard_steps.shape[0]} steps")
+            raise ValueError(
+                f"shard {path} is corrupt: its trajectory lengths do not add up to its {shard_steps.shape[0]} steps"
+            )
         shard_trajectories["start"] += offset
         offset += shard_steps.shape[0]
         steps.append(shard_steps)
@@ -114,7 +116,9 @@ class SkillDataset:
         """Row of ``steps`` where each valid window begins, int64 ``[W]``."""
 
     @classmethod
-    def splits(cls, root: str | Path, horizon: int = 10, val_fraction: float = 0.01, split_seed: int = 0) -> tuple["SkillDataset", "SkillDataset"]:
+    def splits(
+        cls, root: str | Path, horizon: int = 10, val_fraction: float = 0.01, split_seed: int = 0
+    ) -> tuple[SkillDataset, SkillDataset]:
         """``(train, val)``, reading the dataset from disk once for both."""
         loaded = load_steps(root)
         return tuple(cls(root, horizon, split, val_fraction, split_seed, loaded) for split in ("train", "val"))

@@ -35,7 +35,11 @@ def shard_dir(root: str | os.PathLike, index: int) -> Path:
 
 def file_sizes(folder: Path) -> dict[str, int]:
     """Size in bytes of every file below ``folder`` but the shard's own ``shard.json``."""
-    return {str(p.relative_to(folder)): p.stat().st_size for p in sorted(folder.rglob("*")) if p.is_file() and p.name != SHARD_META}
+    return {
+        str(p.relative_to(folder)): p.stat().st_size
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.name != SHARD_META
+    }
 
 
 def verify_shard(folder: Path) -> dict:

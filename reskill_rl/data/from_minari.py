@@ -41,11 +41,13 @@ def load_minari(dataset_id: str):
     except FileNotFoundError as error:
         raise FileNotFoundError(
             f"the Minari dataset {dataset_id} is not on this machine ({error}); download it with "
-            f"`minari download {dataset_id}`, or point MINARI_DATASETS_PATH at the folder that holds it") from None
+            f"`minari download {dataset_id}`, or point MINARI_DATASETS_PATH at the folder that holds it"
+        ) from None
 
 
-def collect_from_minari(dataset_id: str, out: str | Path, env_id: str | None = None, min_length: int = 11,
-                        shard_size: int = 200) -> dict:
+def collect_from_minari(
+    dataset_id: str, out: str | Path, env_id: str | None = None, min_length: int = 11, shard_size: int = 200
+) -> dict:
     """Write the episodes of the local Minari dataset ``dataset_id`` to a dataset folder ``out``
     (shards of ``shard_size`` episodes and the manifest) and return its manifest.
 
@@ -69,14 +71,19 @@ def collect_from_minari(dataset_id: str, out: str | Path, env_id: str | None = N
     source = getattr(dataset.env_spec, "id", None)
     env_id = env_id or MINARI_ENVS.get(source)
     if env_id is None or env_id not in TASKS:
-        raise ValueError(f"no reskill env for the Minari dataset {dataset_id} (recorded on {source}); "
-                         f"known: {MINARI_ENVS}; pass one of {list(TASKS)}")
+        raise ValueError(
+            f"no reskill env for the Minari dataset {dataset_id} (recorded on {source}); "
+            f"known: {MINARI_ENVS}; pass one of {list(TASKS)}"
+        )
     layout = env_class(env_id).layout
     action_dim = int(np.prod(dataset.action_space.shape))
     expected = _action_dim(env_id)
     if layout.goal_dim or action_dim != expected:
-        raise ValueError(f"{env_id} takes states of the observation alone and actions of size {expected}; "
-                         f"{dataset_id} has actions of size {action_dim}" + (", and the env's state has a goal" if layout.goal_dim else ""))
+        raise ValueError(
+            f"{env_id} takes states of the observation alone and actions of size {expected}; "
+            f"{dataset_id} has actions of size {action_dim}"
+            + (", and the env's state has a goal" if layout.goal_dim else "")
+        )
     name = f"minari:{dataset_id}"
     config = {"env_id": env_id, "minari_dataset": dataset_id, "min_length": min_length, "shard_size": shard_size}
     (out / SHARDS).mkdir(parents=True, exist_ok=True)
@@ -84,9 +91,13 @@ def collect_from_minari(dataset_id: str, out: str | Path, env_id: str | None = N
 
     def flush() -> None:
         nonlocal kept, counts, started, index
-        meta = {"index": index, **{k: counts[k] for k in ("attempted", "kept", "steps", "env_steps")}, "unstable": 0,
-                "seconds": time.perf_counter() - started,
-                "controllers": {name: {k: counts[k] for k in ("attempted", "kept", "successes")}}}
+        meta = {
+            "index": index,
+            **{k: counts[k] for k in ("attempted", "kept", "steps", "env_steps")},
+            "unstable": 0,
+            "seconds": time.perf_counter() - started,
+            "controllers": {name: {k: counts[k] for k in ("attempted", "kept", "successes")}},
+        }
         write_shard(out, index, kept, meta, layout.state_dim, action_dim)
         metas.append(meta)
         kept, counts, started, index = [], _zero_counts(), time.perf_counter(), index + 1
@@ -94,8 +105,10 @@ def collect_from_minari(dataset_id: str, out: str | Path, env_id: str | None = N
     for episode in dataset.iterate_episodes():
         states = np.asarray(episode.observations["observation"], dtype=np.float32)[:-1]
         if states.shape[-1] != layout.state_dim:
-            raise ValueError(f"{dataset_id}: episode {episode.id} has observations of size {states.shape[-1]}, "
-                             f"but {env_id}'s state is {layout.state_dim}-d")
+            raise ValueError(
+                f"{dataset_id}: episode {episode.id} has observations of size {states.shape[-1]}, "
+                f"but {env_id}'s state is {layout.state_dim}-d"
+            )
         raw = np.asarray(episode.actions, dtype=np.float32).reshape(len(states), action_dim)
         success = bool(np.asarray(episode.terminations).any())
         counts["attempted"] += 1

@@ -34,11 +34,17 @@ FINGER_GEOMS = ("robot0:r_gripper_finger_link", "robot0:l_gripper_finger_link")
 INITIAL_ROBOT_QPOS = {"robot0:slide0": 0.405, "robot0:slide1": 0.48, "robot0:slide2": 0.0}
 TIMESTEP = 0.002
 """MuJoCo timestep of the Fetch assets (s); one env step is ``n_substeps`` of them."""
-INSTABILITY_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
+INSTABILITY_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
 """MuJoCo's warnings of a simulation gone bad (NaN, inf or > 1e10 in qpos, qvel or qacc); on each,
 MuJoCo resets the state to the model's rest pose and carries on, so the state jumps."""
 _WARNING_SLICE = slice(int(INSTABILITY_WARNINGS[0]), int(INSTABILITY_WARNINGS[-1]) + 1)
-assert [int(w) for w in INSTABILITY_WARNINGS] == list(range(_WARNING_SLICE.start, _WARNING_SLICE.stop))  # one slice reads them
+assert [int(w) for w in INSTABILITY_WARNINGS] == list(
+    range(_WARNING_SLICE.start, _WARNING_SLICE.stop)
+)  # one slice reads them
 FIXED_GRIPPER_QUAT = np.array([1.0, 0.0, 1.0, 0.0])
 """What gymnasium-robotics' Fetch adds to the mocap quaternion each step (it keeps the gripper
 pointing down)."""
@@ -143,9 +149,13 @@ class FetchTaskEnv(MujocoFetchEnv):
         # What gymnasium-robotics' mocap_set_action and ctrl_set_action look up on every step:
         # (mocap id, welded body id) of each weld, in the model's order, and each actuator's
         # qpos address where it is a position actuator (bias type not none), else None.
-        self._mocap_welds = [_weld_mocap_body(model, i) for i in range(model.neq) if model.eq_type[i] == mujoco.mjtEq.mjEQ_WELD]
-        self._ctrl_qpos = [None if model.actuator_biastype[i] == 0 else int(model.jnt_qposadr[model.actuator_trnid[i, 0]])
-                           for i in range(model.nu)]
+        self._mocap_welds = [
+            _weld_mocap_body(model, i) for i in range(model.neq) if model.eq_type[i] == mujoco.mjtEq.mjEQ_WELD
+        ]
+        self._ctrl_qpos = [
+            None if model.actuator_biastype[i] == 0 else int(model.jnt_qposadr[model.actuator_trnid[i, 0]])
+            for i in range(model.nu)
+        ]
 
     def _site_id(self, name: str) -> int:
         site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name)
@@ -303,8 +313,10 @@ class FetchTaskEnv(MujocoFetchEnv):
         """
         action = np.asarray(action)
         if action.shape != (4,) or action.dtype.kind not in "fiu":  # float or (unsigned) integer
-            raise ValueError(f"{type(self).__name__} takes an action of shape (4,) of numbers [dx, dy, dz, gripper], "
-                             f"got shape {action.shape} of {action.dtype}")
+            raise ValueError(
+                f"{type(self).__name__} takes an action of shape (4,) of numbers [dx, dy, dz, gripper], "
+                f"got shape {action.shape} of {action.dtype}"
+            )
         if not np.isfinite(action).all():
             raise ValueError(f"{type(self).__name__} got a non-finite action {action.tolist()}")
         warnings = self._instability_warnings()

@@ -53,14 +53,20 @@ class FrankaKitchenEnv(gym.Env):
     metadata = KitchenEnv.metadata
 
     def __init__(self, **kwargs: Any) -> None:
-        self.kitchen = KitchenEnv(tasks_to_complete=list(KITCHEN_TASKS), terminate_on_tasks_completed=False,
-                                  remove_task_when_completed=False, **kwargs)
+        self.kitchen = KitchenEnv(
+            tasks_to_complete=list(KITCHEN_TASKS),
+            terminate_on_tasks_completed=False,
+            remove_task_when_completed=False,
+            **kwargs,
+        )
         self.render_mode = self.kitchen.render_mode
         self.action_space = self.kitchen.action_space
-        self.observation_space = spaces.Dict({
-            keys.OBSERVATION: self.kitchen.observation_space[keys.OBSERVATION],
-            keys.DESIRED_GOAL: spaces.Box(-np.inf, np.inf, shape=(0,), dtype=np.float64),
-        })
+        self.observation_space = spaces.Dict(
+            {
+                keys.OBSERVATION: self.kitchen.observation_space[keys.OBSERVATION],
+                keys.DESIRED_GOAL: spaces.Box(-np.inf, np.inf, shape=(0,), dtype=np.float64),
+            }
+        )
         self.completed = 0
         """Sub-tasks of :data:`KITCHEN_TASKS` credited so far this episode."""
 

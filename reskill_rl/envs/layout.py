@@ -130,8 +130,9 @@ HOOK_LAYOUT = StateLayout("hook", _ROBOT_AND_OBJECT + _HOOK_EXTRA)
 """The 43-d state of the hook tasks (collection scene, Complex Hook): the block layout's fields, then
 the block's rotation and angular velocity and the hook's position, rotation, velocities and
 relative position."""
-KITCHEN_LAYOUT = StateLayout("kitchen", (("robot_qpos", 9), ("robot_qvel", 9), ("object_qpos", 21), ("object_qvel", 20)),
-                             goal_dim=0)
+KITCHEN_LAYOUT = StateLayout(
+    "kitchen", (("robot_qpos", 9), ("robot_qvel", 9), ("object_qpos", 21), ("object_qvel", 20)), goal_dim=0
+)
 """The 59-d state of Franka Kitchen: the robot's joint positions and velocities, then the objects'; no goal."""
 
 

@@ -14,8 +14,6 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from reskill_rl.envs.scene import TABLE_TOP_Z
-
 OBJECT_KINDS = ("box", "cylinder", "convex", "compound_l", "compound_t")
 MASS_RANGE = (0.5, 3.0)
 BUMP_COUNT_RANGE = (8, 9)
@@ -173,4 +171,3 @@ def _volume(part: Part) -> float:
         return float(np.pi * part.size[0] ** 2 * 2 * part.size[1])
     spread = np.ptp(np.asarray(part.vertices), axis=0)  # bounding box: only the ratio matters here
     return float(np.prod(spread))
-

@@ -20,8 +20,13 @@ TASKS: dict[str, tuple[str, int]] = {
 """Env id -> (class name in :mod:`reskill_rl.envs.tasks`, or ``module:Class`` for an env defined
 elsewhere; episode length of the paper)."""
 
-DOWNSTREAM_TASKS = ("reskill/SlipperyPush-v0", "reskill/TableCleanup-v0", "reskill/PyramidStack-v0", "reskill/ComplexHook-v0",
-                    "reskill/FrankaKitchen-v0")
+DOWNSTREAM_TASKS = (
+    "reskill/SlipperyPush-v0",
+    "reskill/TableCleanup-v0",
+    "reskill/PyramidStack-v0",
+    "reskill/ComplexHook-v0",
+    "reskill/FrankaKitchen-v0",
+)
 
 
 def register_envs() -> None:

@@ -125,9 +125,7 @@ def add_free_block(spec: mujoco.MjSpec, name: str, half: float, mass: float, rgb
     """Add a free cube ``name`` (geom and site of the same name, joint ``{name}:joint``)."""
     body = spec.worldbody.add_body(name=name, pos=list(pos))
     body.add_freejoint(name=f"{name}:joint")
-    body.add_geom(
-        name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[half] * 3, mass=mass, rgba=list(rgba), condim=3
-    )
+    body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[half] * 3, mass=mass, rgba=list(rgba), condim=3)
     body.add_site(name=name, size=[0.005] * 3, rgba=[0, 0, 0, 0])
 
 

@@ -37,13 +37,15 @@ def success_radius(default: float, doc: str = "success radius (m), 3-D") -> Para
 
 
 REWARD_STYLE = Choice(
-    "sparse", ("sparse", "reference"),
+    "sparse",
+    ("sparse", "reference"),
     doc="sparse: 1 exactly where the success test holds (the paper); reference: the reference code's shaped reward",
 )
 
 
 PYRAMID_REWARD_STYLE = Choice(
-    "sparse", ("sparse", "reference", "staged", "potential"),
+    "sparse",
+    ("sparse", "reference", "staged", "potential"),
     doc=REWARD_STYLE.doc + "; staged: the reference's stages, its top one replaced by the success test; "
     "potential: sparse plus the first stage as a shaping potential (gamma * phi(s') - phi(s))",
 )
@@ -254,7 +256,12 @@ class PyramidStackEnv(BlockEnv):
     def _build_spec(self) -> mujoco.MjSpec:
         spec = block_scene()
         add_free_block(
-            spec, "object1", self.BLUE_HALF, self.BLUE_MASS, (0.1, 0.2, 0.8, 1.0), (1.25, 0.85, TABLE_TOP_Z + self.BLUE_HALF)
+            spec,
+            "object1",
+            self.BLUE_HALF,
+            self.BLUE_MASS,
+            (0.1, 0.2, 0.8, 1.0),
+            (1.25, 0.85, TABLE_TOP_Z + self.BLUE_HALF),
         )
         return spec
 

@@ -87,11 +87,14 @@ def make_env(
     if num_envs is None:
         base = GymWrapper(single(), device=device, from_pixels=from_pixels, pixels_only=False)
     else:
-        vector = gymnasium.vector.SyncVectorEnv([single] * num_envs, autoreset_mode=gymnasium.vector.AutoresetMode.DISABLED)
+        vector = gymnasium.vector.SyncVectorEnv(
+            [single] * num_envs, autoreset_mode=gymnasium.vector.AutoresetMode.DISABLED
+        )
         base = GymWrapper(vector, device=device)
     batch = () if num_envs is None else (num_envs,)
-    flag_spec = Composite({key: Categorical(2, shape=(*batch, 1), dtype=torch.bool, device=device) for key in _FLAGS},
-                          shape=batch)
+    flag_spec = Composite(
+        {key: Categorical(2, shape=(*batch, 1), dtype=torch.bool, device=device) for key in _FLAGS}, shape=batch
+    )
     base.set_info_dict_reader(_FlagReader(spec=flag_spec))
     env = TransformedEnv(
         base,
@@ -121,8 +124,12 @@ class _FlagReader(default_info_dict_reader):
     def __call__(self, info_dict: dict, tensordict):
         for key in _FLAGS:
             flag = np.asarray(info_dict.get(key, False), dtype=bool)
-            tensordict.set(key, torch.from_numpy(np.broadcast_to(flag, self._shape[:-1]).reshape(self._shape).copy())
-                           .to(tensordict.device))
+            tensordict.set(
+                key,
+                torch.from_numpy(np.broadcast_to(flag, self._shape[:-1]).reshape(self._shape).copy()).to(
+                    tensordict.device
+                ),
+            )
         return tensordict
 
 
@@ -136,7 +143,8 @@ class Float32State(gymnasium.ObservationWrapper):
         state_dim = spaces[keys.OBSERVATION].shape[0] + spaces[keys.DESIRED_GOAL].shape[0]
         box = lambda shape: gymnasium.spaces.Box(-np.inf, np.inf, shape, np.float32)  # noqa: E731
         self.observation_space = gymnasium.spaces.Dict(
-            {**{key: box(space.shape) for key, space in spaces.items()}, keys.STATE: box((state_dim,))})
+            {**{key: box(space.shape) for key, space in spaces.items()}, keys.STATE: box((state_dim,))}
+        )
 
     def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         out = {key: value.astype(np.float32) for key, value in observation.items()}

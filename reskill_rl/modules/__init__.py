@@ -20,11 +20,11 @@ from reskill_rl.modules.skill_vae import (
     ACTIONS,
     DECODED_ACTIONS,
     STATES,
-    Z,
     Z_LOC,
     Z_SCALE,
     SkillDecoder,
     SkillEncoder,
+    Z,
     decoder_module,
     encoder_module,
 )

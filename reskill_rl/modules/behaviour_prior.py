@@ -104,7 +104,9 @@ def load_behaviour_prior(
         found = payload.get("kind", "a skill model") if isinstance(payload, dict) else type(payload).__name__
         raise SkillCheckpointError(f"{path} is not a behaviour-prior checkpoint (it holds {found})")
     if payload.get("format_version") != FORMAT_VERSION:
-        raise SkillCheckpointError(f"{path} has checkpoint format {payload.get('format_version')!r}; this code reads {FORMAT_VERSION}")
+        raise SkillCheckpointError(
+            f"{path} has checkpoint format {payload.get('format_version')!r}; this code reads {FORMAT_VERSION}"
+        )
     try:
         prior = BehaviourPrior(**payload["config"])
         prior.load_state_dict(payload["state_dict"])

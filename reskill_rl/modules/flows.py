@@ -117,9 +117,7 @@ class ConditionalRealNVP(nn.Module):
         for i in range(n_couplings):
             in_dim, out_dim = self._dims(i)
             if separate_nets:
-                self.nets.append(
-                    nn.ModuleList(_CouplingNet(in_dim, hidden, out_dim, activation) for _ in range(2))
-                )
+                self.nets.append(nn.ModuleList(_CouplingNet(in_dim, hidden, out_dim, activation) for _ in range(2)))
             else:
                 self.nets.append(_CouplingNet(in_dim, hidden, 2 * out_dim, activation))
         self._init_first_layers()
@@ -200,9 +198,7 @@ class ConditionalRealNVP(nn.Module):
 
     def sample(self, states: Tensor, generator: torch.Generator | None = None) -> Tensor:
         """One prior skill ``z = f^-1(g, s)``, ``g ~ N(0, I)``, per state ``[..., S]`` -> ``[..., Z]``."""
-        g = torch.randn(
-            *states.shape[:-1], self.z_dim, generator=generator, dtype=states.dtype, device=states.device
-        )
+        g = torch.randn(*states.shape[:-1], self.z_dim, generator=generator, dtype=states.dtype, device=states.device)
         return self.inverse(g, states)
 
 

@@ -86,17 +86,23 @@ class StateNormalizer(nn.Module):
         with torch.no_grad():
             self._gain.copy_(torch.where(self.constant, torch.zeros_like(self.scale), self.scale.reciprocal()))
 
-    def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs):
+    def _load_from_state_dict(
+        self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs
+    ):
         # Checkpoints from before the ``constant`` buffer: fit() had floored exactly those
         # dimensions' std at DEFAULT_MIN_SCALE (as BatchNorm fills in num_batches_tracked).
         scale_key, constant_key = prefix + "scale", prefix + "constant"
         if constant_key not in state_dict and scale_key in state_dict:
             state_dict[constant_key] = state_dict[scale_key] <= DEFAULT_MIN_SCALE * (1 + 1e-4)
-        super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs)
+        super()._load_from_state_dict(
+            state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs
+        )
         self._refresh_gain()
 
     @torch.no_grad()
-    def fit(self, states: Tensor, min_scale: float = DEFAULT_MIN_SCALE, ignore: Tensor | None = None) -> StateNormalizer:
+    def fit(
+        self, states: Tensor, min_scale: float = DEFAULT_MIN_SCALE, ignore: Tensor | None = None
+    ) -> StateNormalizer:
         """Set ``loc``/``scale`` to the mean and std of ``states`` ``[..., S]``; returns ``self``.
 
         Statistics are accumulated in float64. A dimension whose std is below ``min_scale``

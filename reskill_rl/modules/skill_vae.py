@@ -185,8 +185,6 @@ def encoder_module(
     )
 
 
-def decoder_module(
-    decoder: SkillDecoder, *, z_key=Z, states_key=STATES, out_key=DECODED_ACTIONS
-) -> TensorDictModule:
+def decoder_module(decoder: SkillDecoder, *, z_key=Z, states_key=STATES, out_key=DECODED_ACTIONS) -> TensorDictModule:
     """The decoder as a TensorDictModule: ``(z, states) -> decoded actions`` (window or step form)."""
     return TensorDictModule(decoder, in_keys=[z_key, states_key], out_keys=[out_key])

@@ -10,7 +10,7 @@ from torchrl.envs.utils import ExplorationType
 from torchrl.objectives import LossModule
 
 from reskill_rl.modules.skill_model import SkillModel
-from reskill_rl.modules.skill_vae import ACTIONS, DECODED_ACTIONS, STATES, Z, Z_LOC, Z_SCALE
+from reskill_rl.modules.skill_vae import ACTIONS, DECODED_ACTIONS, STATES, Z_LOC, Z_SCALE, Z
 
 DEFAULT_BETA = 1e-3
 """Default KL weight, on a KL summed over latent dims and averaged over windows, against a

@@ -63,20 +63,30 @@ def config_from_run(run_dir: str | Path, env_steps: int | None = None):
 
     path = Path(run_dir) / CONFIG
     if not path.is_file():
-        raise FileNotFoundError(f"nothing to resume in {run_dir}: no {CONFIG}; start a run there with "
-                                f"`reskill train --task TASK --out {run_dir}`")
+        raise FileNotFoundError(
+            f"nothing to resume in {run_dir}: no {CONFIG}; start a run there with "
+            f"`reskill train --task TASK --out {run_dir}`"
+        )
     try:
         values = json.loads(path.read_text())
     except json.JSONDecodeError as error:
-        raise ValueError(f"{path} is not valid JSON ({error}); start a new run with `reskill train --task TASK "
-                         "--out NEWDIR`") from error
+        raise ValueError(
+            f"{path} is not valid JSON ({error}); start a new run with `reskill train --task TASK --out NEWDIR`"
+        ) from error
     if env_steps is not None:
         values["env_steps"] = env_steps
     return recipe(algo_of(values)).Config.from_dict(values, source=str(path))
 
 
-def train(config, out: str | Path, *, resume: bool = False, logger: str = "csv", progress_bar: bool = True,
-          missing_replay_buffer: str = "refuse") -> dict[str, Any]:
+def train(
+    config,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    logger: str = "csv",
+    progress_bar: bool = True,
+    missing_replay_buffer: str = "refuse",
+) -> dict[str, Any]:
     """Train ``config``'s algorithm into the run folder ``out``; returns its summary.
     ``missing_replay_buffer`` (``"refuse"`` or ``"empty"``, :class:`~reskill_rl.training.runs.RunFolder`)
     is for the off-policy recipes, whose ``train`` takes it; ``ValueError`` for the others."""

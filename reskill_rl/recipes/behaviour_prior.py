@@ -72,7 +72,9 @@ class BehaviourPriorAgent(ppo.PPOAgent):
 
     def __init__(self, config: BehaviourPriorConfig, state_dim: int, action_dim: int) -> None:
         prior, _ = load_behaviour_prior(resolve_behaviour_prior(config.prior, config.env_id))
-        super().__init__(config, state_dim, action_dim, normalizer=copy.deepcopy(prior.normalizer).requires_grad_(False))
+        super().__init__(
+            config, state_dim, action_dim, normalizer=copy.deepcopy(prior.normalizer).requires_grad_(False)
+        )
         self.to_action = TensorDictModule(PriorAction(prior), in_keys=[BASE_ACTION, keys.STATE], out_keys=["action"])
 
     @property
@@ -86,8 +88,10 @@ def check_inputs(config: BehaviourPriorConfig) -> BehaviourPrior:
     prior, _ = load_behaviour_prior(resolve_behaviour_prior(config.prior, config.env_id))
     state_dim = env_class(config.env_id).layout.state_dim
     if int(prior.state_dim) != int(state_dim):
-        raise ValueError(f"behaviour prior takes states of size {prior.state_dim}, but {config.task} ({config.env_id}) "
-                         f"gives states of size {state_dim}")
+        raise ValueError(
+            f"behaviour prior takes states of size {prior.state_dim}, but {config.task} ({config.env_id}) "
+            f"gives states of size {state_dim}"
+        )
     return prior
 
 

@@ -113,17 +113,39 @@ class HACConfig(FlatConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        SubgoalBox(self.subgoal_centre, self.subgoal_half_range)  # a clear error for a bad box (of any size: tests use 2-d)
+        SubgoalBox(
+            self.subgoal_centre, self.subgoal_half_range
+        )  # a clear error for a bad box (of any size: tests use 2-d)
         if self.frames_per_batch < 1 or self.frames_per_batch % self.num_envs:
-            raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({self.num_envs})")
-        if not (self.subgoal_horizon >= 1 and self.subgoal_threshold > 0 and 0 <= self.test_prob <= 1
-                and self.hindsight_goals >= 1 and self.noise_high >= 0 and self.noise_low >= 0 and 0 <= self.random_action_prob <= 1):
-            raise ValueError("bad HAC config: subgoal_horizon, hindsight_goals >= 1; subgoal_threshold > 0; noise_high, noise_low >= 0; "
-                             "test_prob, random_action_prob in [0, 1]")
-        if not (self.updates_per_batch >= 1 and self.batch_size >= 1 and self.buffer_size >= self.batch_size and 0 < self.gamma <= 1
-                and 0 < self.tau <= 1 and self.lr > 0 and self.update_after >= 0):
-            raise ValueError("bad HAC config: updates_per_batch >= 1; buffer_size >= batch_size >= 1; gamma, tau in (0, 1]; "
-                             "lr > 0; update_after >= 0")
+            raise ValueError(
+                f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({self.num_envs})"
+            )
+        if not (
+            self.subgoal_horizon >= 1
+            and self.subgoal_threshold > 0
+            and 0 <= self.test_prob <= 1
+            and self.hindsight_goals >= 1
+            and self.noise_high >= 0
+            and self.noise_low >= 0
+            and 0 <= self.random_action_prob <= 1
+        ):
+            raise ValueError(
+                "bad HAC config: subgoal_horizon, hindsight_goals >= 1; subgoal_threshold > 0; noise_high, noise_low >= 0; "
+                "test_prob, random_action_prob in [0, 1]"
+            )
+        if not (
+            self.updates_per_batch >= 1
+            and self.batch_size >= 1
+            and self.buffer_size >= self.batch_size
+            and 0 < self.gamma <= 1
+            and 0 < self.tau <= 1
+            and self.lr > 0
+            and self.update_after >= 0
+        ):
+            raise ValueError(
+                "bad HAC config: updates_per_batch >= 1; buffer_size >= batch_size >= 1; gamma, tau in (0, 1]; "
+                "lr > 0; update_after >= 0"
+            )
 
 
 Config = HACConfig
@@ -170,16 +192,24 @@ class Level(nn.Module):
     def make_loss(self, config: HACConfig) -> DDPGLoss:
         """The loss (call once the normaliser is fitted: the targets copy its statistics)."""
         self.loss = DDPGLoss(self.actor, self.qvalue, loss_function="l2", delay_actor=True, delay_value=True)
-        estimator = ClippedTD0Estimator(bound=config.subgoal_horizon, gamma=config.gamma, value_network=self.loss.actor_critic)
+        estimator = ClippedTD0Estimator(
+            bound=config.subgoal_horizon, gamma=config.gamma, value_network=self.loss.actor_critic
+        )
         estimator.set_keys(value="state_action_value", reward="reward", done="done", terminated="terminated")
-        self.loss._value_estimator = estimator  # what make_value_estimator sets (nn.Module's setattr bypasses the property)
+        self.loss._value_estimator = (
+            estimator  # what make_value_estimator sets (nn.Module's setattr bypasses the property)
+        )
         return self.loss
 
     def make_optimizer(self, lr: float) -> torch.optim.Adam:
         """One Adam over the actor's and the critic's weights (``DDPGLoss``'s actor loss reads the
         critic detached), not the normaliser's buffers."""
-        params = [p for group in (self.loss.actor_network_params, self.loss.value_network_params)
-                  for p in group.values(True, True) if p.requires_grad]
+        params = [
+            p
+            for group in (self.loss.actor_network_params, self.loss.value_network_params)
+            for p in group.values(True, True)
+            if p.requires_grad
+        ]
         return torch.optim.Adam(params, lr=lr)
 
 
@@ -200,18 +230,31 @@ class HACAgent(nn.Module):
         a task whose own goal never moves."""
         fit_normalizer(self.normalizer, env, steps)
         g = self.box.dim
-        loc, scale, constant = self.normalizer.loc.clone(), self.normalizer.scale.clone(), self.normalizer.constant.clone()
+        loc, scale, constant = (
+            self.normalizer.loc.clone(),
+            self.normalizer.scale.clone(),
+            self.normalizer.constant.clone(),
+        )
         loc[-g:], scale[-g:], constant[-g:] = self.box.centre, self.box.half_range, False
         self.normalizer.set_stats(loc, scale, constant)
 
     def policy(self, config: HACConfig) -> HACPolicy:
         """A fresh :class:`HACPolicy` over both actors (each policy keeps its own envs' subgoals)."""
-        return HACPolicy(self.high.net, self.low.net, self.box, config.subgoal_horizon, config.subgoal_threshold,
-                         (config.noise_high, config.noise_low), config.random_action_prob, config.test_prob)
+        return HACPolicy(
+            self.high.net,
+            self.low.net,
+            self.box,
+            config.subgoal_horizon,
+            config.subgoal_threshold,
+            (config.noise_high, config.noise_low),
+            config.random_action_prob,
+            config.test_prob,
+        )
 
 
-def ddpg_update(loss: DDPGLoss, optimizer: torch.optim.Optimizer, target: SoftUpdate, buffer: TensorDictReplayBuffer,
-                updates: int) -> dict[str, float]:
+def ddpg_update(
+    loss: DDPGLoss, optimizer: torch.optim.Optimizer, target: SoftUpdate, buffer: TensorDictReplayBuffer, updates: int
+) -> dict[str, float]:
     """``updates`` gradient steps on minibatches from ``buffer``, each followed by the targets' soft
     update; returns the mean ``loss_actor``, ``loss_value`` and ``pred_value`` (the critic's mean Q)."""
     totals: dict[str, float] = {}
@@ -226,8 +269,13 @@ def ddpg_update(loss: DDPGLoss, optimizer: torch.optim.Optimizer, target: SoftUp
     return {key: value / updates for key, value in totals.items()}
 
 
-def update_levels(losses: dict[str, DDPGLoss], optimizers: dict[str, torch.optim.Optimizer], targets: dict[str, SoftUpdate],
-                  buffers: dict[str, TensorDictReplayBuffer], updates: int) -> dict[str, float]:
+def update_levels(
+    losses: dict[str, DDPGLoss],
+    optimizers: dict[str, torch.optim.Optimizer],
+    targets: dict[str, SoftUpdate],
+    buffers: dict[str, TensorDictReplayBuffer],
+    updates: int,
+) -> dict[str, float]:
     """:func:`ddpg_update` at each level (the dicts' keys, :data:`LEVELS`); returns ``hac/<level>/<loss>``."""
     scalars = {}
     for level in losses:
@@ -236,14 +284,22 @@ def update_levels(losses: dict[str, DDPGLoss], optimizers: dict[str, torch.optim
     return scalars
 
 
-def store_episodes(episodes: list[TensorDictBase], buffers: dict[str, TensorDictReplayBuffer], box: SubgoalBox, config: HACConfig,
-                   reached_subgoal: GoalTest, reached_task: GoalTest) -> dict[str, float]:
+def store_episodes(
+    episodes: list[TensorDictBase],
+    buffers: dict[str, TensorDictReplayBuffer],
+    box: SubgoalBox,
+    config: HACConfig,
+    reached_subgoal: GoalTest,
+    reached_task: GoalTest,
+) -> dict[str, float]:
     """Add HAC's transitions of the finished ``episodes`` (:func:`~reskill_rl.agent.hindsight.hac_transitions`)
     to the levels' ``buffers``; returns the fraction of their segments whose subgoal was reached
     (``hac/subgoals_reached``) and that were penalised (``hac/penalties``), none without episodes."""
     segments = reached = penalties = 0
     for episode in episodes:
-        parts = hac_transitions(episode, box, config.subgoal_horizon, config.hindsight_goals, reached_subgoal, reached_task)
+        parts = hac_transitions(
+            episode, box, config.subgoal_horizon, config.hindsight_goals, reached_subgoal, reached_task
+        )
         buffers["low"].extend(torch.cat([parts["low"], parts["low_goal"]]))
         buffers["high"].extend(torch.cat([parts["high_action"], parts["high_penalty"], parts["high_goal"]]))
         segments += parts["high_action"].numel()
@@ -252,19 +308,34 @@ def store_episodes(episodes: list[TensorDictBase], buffers: dict[str, TensorDict
     return {"hac/subgoals_reached": reached / segments, "hac/penalties": penalties / segments} if segments else {}
 
 
-def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
-          progress_bar: bool = True, missing_replay_buffer: str = "refuse") -> dict[str, Any]:
+def train(
+    config: HACConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    logger: str = "csv",
+    progress_bar: bool = True,
+    missing_replay_buffer: str = "refuse",
+) -> dict[str, Any]:
     """Train HAC per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
     ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer/{low,high}`` up to the (possibly
     larger) ``env_steps``; the episodes unfinished at the checkpoint are dropped (the resumed envs start new
     ones); ``missing_replay_buffer="empty"`` lets it go on without the buffers (:class:`RunFolder`)."""
     if not issubclass(env_class(config.env_id), FetchTaskEnv):  # these checks before the run folder is written
-        raise ValueError(f"HAC needs a task whose goal is an object's position (achieved_goal), a Fetch task; {config.task} has none")
+        raise ValueError(
+            f"HAC needs a task whose goal is an object's position (achieved_goal), a Fetch task; {config.task} has none"
+        )
     if len(config.subgoal_centre) != GOAL_DIM:
-        raise ValueError(f"the subgoal box must be {GOAL_DIM}-d, a position like every task's goal; got {config.subgoal_centre}")
-    buffers = {level: TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
-               for level in LEVELS}
-    run = RunFolder(out, config, resume, what="HAC", replay_buffers=buffers, missing_replay_buffer=missing_replay_buffer)
+        raise ValueError(
+            f"the subgoal box must be {GOAL_DIM}-d, a position like every task's goal; got {config.subgoal_centre}"
+        )
+    buffers = {
+        level: TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
+        for level in LEVELS
+    }
+    run = RunFolder(
+        out, config, resume, what="HAC", replay_buffers=buffers, missing_replay_buffer=missing_replay_buffer
+    )
     resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
     torch.manual_seed(config.seed)
     env = make_flat_env(config, run.episode_seed, config.num_envs)
@@ -286,22 +357,37 @@ def train(config: HACConfig, out: str | Path, *, resume: bool = False, logger: s
     eval_env = make_flat_env(config, eval_seed, eval_batch_size(config.eval_episodes, config.num_envs))
     eval_policy = agent.policy(config)
     run.open_log(logger, exp_name=f"hac_{config.task}")
-    remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
+    remaining = (
+        math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
+    )
 
     def run_evaluation() -> dict[str, float]:
         return evaluate_episodes(eval_env, eval_policy, config.eval_episodes, eval_seed, config.episode_steps)
 
     if not resume:
         run.evaluate_if_due(run_evaluation, force=True)
-    collector = (Collector(env, agent.policy(config), frames_per_batch=config.frames_per_batch, total_frames=remaining,
-                           auto_register_policy_transforms=False) if remaining else None)
+    collector = (
+        Collector(
+            env,
+            agent.policy(config),
+            frames_per_batch=config.frames_per_batch,
+            total_frames=remaining,
+            auto_register_policy_transforms=False,
+        )
+        if remaining
+        else None
+    )
     carry = [None] * config.num_envs
-    with run.training(collector, desc=f"hac {config.task}", progress_bar=progress_bar, closing=(env, eval_env, task_goal)) as batches:
+    with run.training(
+        collector, desc=f"hac {config.task}", progress_bar=progress_bar, closing=(env, eval_env, task_goal)
+    ) as batches:
         for data in batches:
             progress["env_steps"] += data.numel()  # data: [num_envs, T]
             episodes, carry = complete_episodes(data, carry)
             scalars = store_episodes(episodes, buffers, agent.box, config, reached_subgoal, task_goal)
-            updated = run.replay_ready(config.update_after) and all(len(b) >= config.batch_size for b in buffers.values())
+            updated = run.replay_ready(config.update_after) and all(
+                len(b) >= config.batch_size for b in buffers.values()
+            )
             if updated:
                 scalars.update(update_levels(losses, optimizers, targets, buffers, config.updates_per_batch))
             run.end_batch(data, scalars, data.numel(), run_evaluation, agent, optimizers, updated)

@@ -59,8 +59,14 @@ class PPORecipeConfig(FlatConfig):
         if isinstance(self.ppo, dict):
             self.ppo = _from_dict(PPOConfig, self.ppo, "ppo")
         super().__post_init__()
-        if not isinstance(self.frames_per_batch, int) or self.frames_per_batch < 1 or self.frames_per_batch % self.num_envs:
-            raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({self.num_envs})")
+        if (
+            not isinstance(self.frames_per_batch, int)
+            or self.frames_per_batch < 1
+            or self.frames_per_batch % self.num_envs
+        ):
+            raise ValueError(
+                f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({self.num_envs})"
+            )
 
 
 Config = PPORecipeConfig
@@ -76,13 +82,16 @@ class PPOAgent(nn.Module):
 
     action_key, log_prob_key = "action", ACTION_LOG_PROB
 
-    def __init__(self, config: PPORecipeConfig, state_dim: int, action_dim: int, normalizer: StateNormalizer | None = None) -> None:
+    def __init__(
+        self, config: PPORecipeConfig, state_dim: int, action_dim: int, normalizer: StateNormalizer | None = None
+    ) -> None:
         super().__init__()
         cfg = config.ppo
         self.normalizer = StateNormalizer(state_dim) if normalizer is None else normalizer
         mean = StateMLP(self.normalizer, 0, action_dim, cfg.hidden, cfg.activation, out_init_scale=0.01)
-        self.actor = gaussian_actor(GaussianHead(mean, cfg.init_log_std, tuple(cfg.std_range)), [keys.STATE],
-                                    self.action_key, self.log_prob_key)
+        self.actor = gaussian_actor(
+            GaussianHead(mean, cfg.init_log_std, tuple(cfg.std_range)), [keys.STATE], self.action_key, self.log_prob_key
+        )
         self.critic = ValueOperator(StateMLP(self.normalizer, 0, 1, cfg.hidden, cfg.activation), in_keys=[keys.STATE])
 
     @property
@@ -90,9 +99,16 @@ class PPOAgent(nn.Module):
         return self.actor
 
 
-def train(config: PPORecipeConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
-          progress_bar: bool = True, make_agent: Callable[..., PPOAgent] = PPOAgent,
-          check_inputs: Callable[[PPORecipeConfig], Any] | None = None) -> dict[str, Any]:
+def train(
+    config: PPORecipeConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    logger: str = "csv",
+    progress_bar: bool = True,
+    make_agent: Callable[..., PPOAgent] = PPOAgent,
+    check_inputs: Callable[[PPORecipeConfig], Any] | None = None,
+) -> dict[str, Any]:
     """Train flat PPO per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
     ``resume`` continues from ``out/checkpoint.pt`` up to the (possibly larger) ``env_steps`` (a
     folder without a checkpoint starts from the beginning). ``make_agent(config, state_dim,
@@ -117,16 +133,29 @@ def train(config: PPORecipeConfig, out: str | Path, *, resume: bool = False, log
     eval_seed = config.seed + EVAL_SEED_OFFSET
     eval_env = make_flat_env(config, eval_seed, eval_batch_size(config.eval_episodes, config.num_envs))
     run.open_log(logger, exp_name=f"{config.algo}_{config.task}")
-    remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
+    remaining = (
+        math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
+    )
 
     def run_evaluation() -> dict[str, float]:
         return evaluate_episodes(eval_env, agent.policy, config.eval_episodes, eval_seed, config.episode_steps)
 
     if not resume:
         run.evaluate_if_due(run_evaluation, force=True)
-    collector = (Collector(env, agent.policy, frames_per_batch=config.frames_per_batch, total_frames=remaining,
-                           auto_register_policy_transforms=False) if remaining else None)
-    with run.training(collector, desc=f"{config.algo} {config.task}", progress_bar=progress_bar, closing=(env, eval_env)) as batches:
+    collector = (
+        Collector(
+            env,
+            agent.policy,
+            frames_per_batch=config.frames_per_batch,
+            total_frames=remaining,
+            auto_register_policy_transforms=False,
+        )
+        if remaining
+        else None
+    )
+    with run.training(
+        collector, desc=f"{config.algo} {config.task}", progress_bar=progress_bar, closing=(env, eval_env)
+    ) as batches:
         for data in batches:
             progress["env_steps"] += data.numel()  # data: [num_envs, T]
             with torch.no_grad():
@@ -137,7 +166,9 @@ def train(config: PPORecipeConfig, out: str | Path, *, resume: bool = False, log
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
 
 
-def evaluator(config: PPORecipeConfig, agent_state: dict[str, Any], make_agent: Callable[..., PPOAgent] = PPOAgent) -> Evaluator:
+def evaluator(
+    config: PPORecipeConfig, agent_state: dict[str, Any], make_agent: Callable[..., PPOAgent] = PPOAgent
+) -> Evaluator:
     """The evaluation of a checkpoint's agent (``agent_state``, built by ``make_agent`` as in :func:`train`)."""
     agent = make_agent(config, *flat_dims(config))
     agent.load_state_dict(agent_state)

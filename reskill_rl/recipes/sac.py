@@ -38,7 +38,14 @@ from reskill_rl.modules import StateNormalizer
 from reskill_rl.training.flat import FlatConfig, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
 from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size, evaluate_episodes
 
-TRANSITION_KEYS = (keys.STATE, "action", ("next", keys.STATE), ("next", "reward"), ("next", "done"), ("next", "terminated"))
+TRANSITION_KEYS = (
+    keys.STATE,
+    "action",
+    ("next", keys.STATE),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+)
 """What the replay buffer keeps of each collected step."""
 
 
@@ -72,11 +79,23 @@ class SACSettings:
     def check_sac_settings(self, num_envs: int, what: str) -> None:
         """Raise a ``ValueError`` naming ``what`` (the recipe) if a setting is out of range."""
         if self.frames_per_batch < 1 or self.frames_per_batch % num_envs:
-            raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({num_envs})")
-        if not (self.utd_ratio > 0 and self.batch_size >= 1 and self.buffer_size >= self.batch_size and 0 < self.gamma <= 1
-                and 0 < self.tau <= 1 and self.lr > 0 and self.alpha_init > 0 and self.update_after >= 0):
-            raise ValueError(f"bad {what} config: utd_ratio, lr, alpha_init > 0; buffer_size >= batch_size >= 1; "
-                             f"gamma, tau in (0, 1]; update_after >= 0")
+            raise ValueError(
+                f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({num_envs})"
+            )
+        if not (
+            self.utd_ratio > 0
+            and self.batch_size >= 1
+            and self.buffer_size >= self.batch_size
+            and 0 < self.gamma <= 1
+            and 0 < self.tau <= 1
+            and self.lr > 0
+            and self.alpha_init > 0
+            and self.update_after >= 0
+        ):
+            raise ValueError(
+                f"bad {what} config: utd_ratio, lr, alpha_init > 0; buffer_size >= batch_size >= 1; "
+                f"gamma, tau in (0, 1]; update_after >= 0"
+            )
 
 
 @dataclass
@@ -116,24 +135,40 @@ class SACAgent(nn.Module):
         super().__init__()
         self.normalizer = StateNormalizer(state_dim)
         self.action_dim = action_dim
-        trunk = nn.Sequential(StateMLP(self.normalizer, 0, 2 * action_dim, config.hidden, config.activation), NormalParamExtractor())
-        self.actor = ProbabilisticActor(TensorDictModule(trunk, in_keys=[keys.STATE], out_keys=["loc", "scale"]),
-                                        in_keys=["loc", "scale"], out_keys=["action"], distribution_class=TanhNormal,
-                                        distribution_kwargs={"low": -1.0, "high": 1.0})
-        self.qvalue = ValueOperator(StateMLP(self.normalizer, action_dim, 1, config.hidden, config.activation),
-                                    in_keys=[keys.STATE, "action"], out_keys=["state_action_value"])
+        trunk = nn.Sequential(
+            StateMLP(self.normalizer, 0, 2 * action_dim, config.hidden, config.activation), NormalParamExtractor()
+        )
+        self.actor = ProbabilisticActor(
+            TensorDictModule(trunk, in_keys=[keys.STATE], out_keys=["loc", "scale"]),
+            in_keys=["loc", "scale"],
+            out_keys=["action"],
+            distribution_class=TanhNormal,
+            distribution_kwargs={"low": -1.0, "high": 1.0},
+        )
+        self.qvalue = ValueOperator(
+            StateMLP(self.normalizer, action_dim, 1, config.hidden, config.activation),
+            in_keys=[keys.STATE, "action"],
+            out_keys=["state_action_value"],
+        )
         self.loss: SACLoss | None = None
 
     def make_loss(self, config: SACRecipeConfig) -> SACLoss:
-        self.loss = SACLoss(self.actor, self.qvalue, num_qvalue_nets=2, loss_function="l2", alpha_init=config.alpha_init,
-                            target_entropy=-float(self.action_dim))
+        self.loss = SACLoss(
+            self.actor,
+            self.qvalue,
+            num_qvalue_nets=2,
+            loss_function="l2",
+            alpha_init=config.alpha_init,
+            target_entropy=-float(self.action_dim),
+        )
         self.loss.make_value_estimator(gamma=config.gamma)
         _ = self.loss.target_entropy  # registers its lazily made buffer now, so a checkpoint loads into a fresh loss
         return self.loss
 
 
-def sac_update(loss: SACLoss, optimizer: torch.optim.Optimizer, target: SoftUpdate, buffer: TensorDictReplayBuffer,
-               updates: int) -> dict[str, float]:
+def sac_update(
+    loss: SACLoss, optimizer: torch.optim.Optimizer, target: SoftUpdate, buffer: TensorDictReplayBuffer, updates: int
+) -> dict[str, float]:
     """``updates`` gradient steps on minibatches from ``buffer``, each followed by the targets' soft
     update; returns the mean ``loss_actor``, ``loss_qvalue``, ``loss_alpha``, ``alpha`` and ``entropy``."""
     totals: dict[str, float] = {}
@@ -151,20 +186,36 @@ def sac_update(loss: SACLoss, optimizer: torch.optim.Optimizer, target: SoftUpda
 
 def make_optimizer(loss: SACLoss, lr: float) -> torch.optim.Adam:
     """One Adam over the actor's, the Q-nets' and the temperature's parameters."""
+
     def trainable(params):
         return [p for p in params.values(True, True) if p.requires_grad]  # not the normaliser's buffers
 
-    return torch.optim.Adam([{"params": trainable(loss.actor_network_params)}, {"params": trainable(loss.qvalue_network_params)},
-                             {"params": [loss.log_alpha]}], lr=lr)
+    return torch.optim.Adam(
+        [
+            {"params": trainable(loss.actor_network_params)},
+            {"params": trainable(loss.qvalue_network_params)},
+            {"params": [loss.log_alpha]},
+        ],
+        lr=lr,
+    )
 
 
-def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
-          progress_bar: bool = True, missing_replay_buffer: str = "refuse") -> dict[str, Any]:
+def train(
+    config: SACRecipeConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    logger: str = "csv",
+    progress_bar: bool = True,
+    missing_replay_buffer: str = "refuse",
+) -> dict[str, Any]:
     """Train flat SAC per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
     ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger)
     ``env_steps``; ``missing_replay_buffer="empty"`` lets it go on without the buffer (:class:`RunFolder`)."""
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
-    run = RunFolder(out, config, resume, what="SAC", replay_buffers={"": buffer}, missing_replay_buffer=missing_replay_buffer)
+    run = RunFolder(
+        out, config, resume, what="SAC", replay_buffers={"": buffer}, missing_replay_buffer=missing_replay_buffer
+    )
     resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
     torch.manual_seed(config.seed)
     env = make_flat_env(config, run.episode_seed, config.num_envs)
@@ -181,17 +232,30 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
     eval_seed = config.seed + EVAL_SEED_OFFSET
     eval_env = make_flat_env(config, eval_seed, eval_batch_size(config.eval_episodes, config.num_envs))
     run.open_log(logger, exp_name=f"sac_{config.task}")
-    remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
+    remaining = (
+        math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
+    )
 
     def run_evaluation() -> dict[str, float]:
         return evaluate_episodes(eval_env, agent.actor, config.eval_episodes, eval_seed, config.episode_steps)
 
     if not resume:
         run.evaluate_if_due(run_evaluation, force=True)
-    collector = (Collector(env, agent.actor, frames_per_batch=config.frames_per_batch, total_frames=remaining,
-                           init_random_frames=max(0, config.init_random_frames - progress["env_steps"]),
-                           auto_register_policy_transforms=False) if remaining else None)
-    with run.training(collector, desc=f"sac {config.task}", progress_bar=progress_bar, closing=(env, eval_env)) as batches:
+    collector = (
+        Collector(
+            env,
+            agent.actor,
+            frames_per_batch=config.frames_per_batch,
+            total_frames=remaining,
+            init_random_frames=max(0, config.init_random_frames - progress["env_steps"]),
+            auto_register_policy_transforms=False,
+        )
+        if remaining
+        else None
+    )
+    with run.training(
+        collector, desc=f"sac {config.task}", progress_bar=progress_bar, closing=(env, eval_env)
+    ) as batches:
         for data in batches:
             progress["env_steps"] += data.numel()  # data: [num_envs, T]
             buffer.extend(data.select(*TRANSITION_KEYS).reshape(-1))
@@ -199,7 +263,9 @@ def train(config: SACRecipeConfig, out: str | Path, *, resume: bool = False, log
             updated = run.replay_ready(config.update_after)
             if updated:
                 updates = max(1, round(config.utd_ratio * data.numel()))
-                scalars.update({f"sac/{k}": v for k, v in sac_update(loss, optimizers["sac"], target, buffer, updates).items()})
+                scalars.update(
+                    {f"sac/{k}": v for k, v in sac_update(loss, optimizers["sac"], target, buffer, updates).items()}
+                )
                 collector.update_policy_weights_()
             run.end_batch(data, scalars, data.numel(), run_evaluation, agent, optimizers, updated)
         return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)

@@ -49,8 +49,15 @@ from reskill_rl.training.reskill import check_inputs, evaluate
 from reskill_rl.training.reskill_config import RecipeConfig
 from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size
 
-TRANSITION_KEYS = (keys.STATE, keys.HL_ACTION, ("next", keys.STATE), ("next", "reward"), ("next", "done"),
-                   ("next", "terminated"), ("next", keys.SKILL_LEN))
+TRANSITION_KEYS = (
+    keys.STATE,
+    keys.HL_ACTION,
+    ("next", keys.STATE),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+    ("next", keys.SKILL_LEN),
+)
 """What the replay buffer keeps of each skill step (``g`` is the skill latent itself here)."""
 
 
@@ -146,8 +153,16 @@ class PriorRatioTanhNormal(TanhNormal):
         per_dim: divide by Z (``SPiRLConfig.divergence_per_dim``).
     """
 
-    def __init__(self, loc: Tensor, scale: Tensor, state: Tensor, prior: ConditionalRealNVP,
-                 latent_range: float = 2.0, max_divergence: float = 100.0, per_dim: bool = True) -> None:
+    def __init__(
+        self,
+        loc: Tensor,
+        scale: Tensor,
+        state: Tensor,
+        prior: ConditionalRealNVP,
+        latent_range: float = 2.0,
+        max_divergence: float = 100.0,
+        per_dim: bool = True,
+    ) -> None:
         super().__init__(loc, scale, low=-latent_range, high=latent_range)
         self.state, self.prior, self.max_divergence, self.per_dim = state, prior, max_divergence, per_dim
 
@@ -181,14 +196,29 @@ class SPiRLAgent(nn.Module):
         trunk = nn.Sequential(StateMLP(norm, 0, 2 * z_dim, config.hidden, config.activation), NormalParamExtractor())
         self.actor = ProbabilisticActor(
             TensorDictModule(trunk, in_keys=[keys.STATE], out_keys=["loc", "scale"]),
-            in_keys={"loc": "loc", "scale": "scale", "state": keys.STATE}, out_keys=[keys.HL_ACTION],
+            in_keys={"loc": "loc", "scale": "scale", "state": keys.STATE},
+            out_keys=[keys.HL_ACTION],
             distribution_class=PriorRatioTanhNormal,
-            distribution_kwargs={"prior": skill_model.prior, "latent_range": config.latent_range,
-                                 "max_divergence": config.max_divergence, "per_dim": config.divergence_per_dim})
-        self.qvalue = ValueOperator(StateMLP(norm, z_dim, 1, config.hidden, config.activation),
-                                    in_keys=[keys.STATE, keys.HL_ACTION], out_keys=["state_action_value"])
-        self.loss = SACLoss(self.actor, self.qvalue, num_qvalue_nets=2, loss_function="l2", alpha_init=config.alpha_init,
-                            target_entropy=-float(config.target_divergence))
+            distribution_kwargs={
+                "prior": skill_model.prior,
+                "latent_range": config.latent_range,
+                "max_divergence": config.max_divergence,
+                "per_dim": config.divergence_per_dim,
+            },
+        )
+        self.qvalue = ValueOperator(
+            StateMLP(norm, z_dim, 1, config.hidden, config.activation),
+            in_keys=[keys.STATE, keys.HL_ACTION],
+            out_keys=["state_action_value"],
+        )
+        self.loss = SACLoss(
+            self.actor,
+            self.qvalue,
+            num_qvalue_nets=2,
+            loss_function="l2",
+            alpha_init=config.alpha_init,
+            target_entropy=-float(config.target_divergence),
+        )
         self.loss.set_keys(action=keys.HL_ACTION)
         self.loss.make_value_estimator(gamma=config.gamma)
         if config.timeout_is_terminal:  # SPiRL's sampler forces done at the timeout: TD(0) stops at any episode end
@@ -201,15 +231,24 @@ def make_skill_env(config: SPiRLConfig, skill_model: SkillModel, seed: int, num_
     return SkillEnv(config.env_id, skill_model, None, num_envs=num_envs, use_prior=False, seed=seed, **config.env)
 
 
-def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
-          progress_bar: bool = True, missing_replay_buffer: str = "refuse") -> dict[str, Any]:
+def train(
+    config: SPiRLConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    logger: str = "csv",
+    progress_bar: bool = True,
+    missing_replay_buffer: str = "refuse",
+) -> dict[str, Any]:
     """Train SPiRL per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
     ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger)
     ``env_steps``; ``missing_replay_buffer="empty"`` lets it go on without the buffer (:class:`RunFolder`)."""
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
     torch.manual_seed(config.seed)  # before the skill model is built: the random stream of a run is as it was
     skill_model = check_inputs(config)  # the skills and the task overrides, before anything is written
-    run = RunFolder(out, config, resume, what="SPiRL", replay_buffers={"": buffer}, missing_replay_buffer=missing_replay_buffer)
+    run = RunFolder(
+        out, config, resume, what="SPiRL", replay_buffers={"": buffer}, missing_replay_buffer=missing_replay_buffer
+    )
     resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
     agent = SPiRLAgent(skill_model, config)
     optimizers = {"sac": make_optimizer(agent.loss, config.lr)}
@@ -223,16 +262,30 @@ def train(config: SPiRLConfig, out: str | Path, *, resume: bool = False, logger:
     eval_env = make_skill_env(config, skill_model, eval_seed, eval_batch_size(config.eval_episodes, config.num_envs))
     run.open_log(logger, exp_name=f"spirl_{config.task}")
     horizon = skill_model.horizon
-    remaining = math.ceil(max(0, config.env_steps - progress["env_steps"]) / horizon / config.frames_per_batch) * config.frames_per_batch
+    remaining = (
+        math.ceil(max(0, config.env_steps - progress["env_steps"]) / horizon / config.frames_per_batch)
+        * config.frames_per_batch
+    )
 
     def run_evaluation() -> dict[str, float]:
         return evaluate(eval_env, agent.actor, config.eval_episodes, eval_seed)
 
     if not resume:
         run.evaluate_if_due(run_evaluation, force=True)
-    collector = (Collector(env, agent.actor, frames_per_batch=config.frames_per_batch, total_frames=remaining,
-                           auto_register_policy_transforms=False) if remaining else None)
-    with run.training(collector, desc=f"spirl {config.task}", progress_bar=progress_bar, closing=(env, eval_env)) as batches:
+    collector = (
+        Collector(
+            env,
+            agent.actor,
+            frames_per_batch=config.frames_per_batch,
+            total_frames=remaining,
+            auto_register_policy_transforms=False,
+        )
+        if remaining
+        else None
+    )
+    with run.training(
+        collector, desc=f"spirl {config.task}", progress_bar=progress_bar, closing=(env, eval_env)
+    ) as batches:
         for data in batches:
             steps = int(data.get(("next", keys.SKILL_LEN)).sum())  # data: [num_envs, T] skills
             progress["env_steps"] += steps

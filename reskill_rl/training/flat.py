@@ -66,6 +66,7 @@ def flat_dims(config: FlatConfig) -> tuple[int, int]:
 def flat_evaluator(config: FlatConfig, policy: TensorDictModuleBase) -> Evaluator:
     """The :data:`~reskill_rl.training.runs.Evaluator` of a flat recipe's trained ``policy``: its
     episodes in the task env, ``config.num_envs`` at most at once, as its training evaluated them."""
+
     def evaluate(episodes: int, seed: int, exploration: ExplorationType) -> dict[str, float]:
         env = make_flat_env(config, seed, eval_batch_size(episodes, config.num_envs))
         try:

@@ -17,8 +17,15 @@ from reskill_rl.training.reskill_config import PPOConfig
 
 def make_loss(actor, value, cfg: PPOConfig, action_key: str, log_prob_key: str, steps_key=None):
     """``ClipPPOLoss`` and its ``GAE``; ``steps_key`` makes GAE discount by ``gamma ** steps``."""
-    loss = ClipPPOLoss(actor, value, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
-                       critic_coeff=cfg.critic_coeff, loss_critic_type="l2", normalize_advantage=True)
+    loss = ClipPPOLoss(
+        actor,
+        value,
+        clip_epsilon=cfg.clip_epsilon,
+        entropy_coeff=cfg.entropy_coeff,
+        critic_coeff=cfg.critic_coeff,
+        loss_critic_type="l2",
+        normalize_advantage=True,
+    )
     loss.set_keys(action=action_key, sample_log_prob=log_prob_key)
     advantage = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=value, average_gae=False)
     if steps_key is not None:
@@ -28,11 +35,14 @@ def make_loss(actor, value, cfg: PPOConfig, action_key: str, log_prob_key: str, 
 
 def make_optimizer(actor, value, cfg: PPOConfig) -> torch.optim.Adam:
     """One Adam over actor and critic, at ``cfg.lr`` and ``cfg.critic_lr``."""
-    return torch.optim.Adam([{"params": actor.parameters(), "lr": cfg.lr},
-                             {"params": value.parameters(), "lr": cfg.critic_lr}])
+    return torch.optim.Adam(
+        [{"params": actor.parameters(), "lr": cfg.lr}, {"params": value.parameters(), "lr": cfg.critic_lr}]
+    )
 
 
-def ppo_update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, batch: TensorDictBase, cfg: PPOConfig) -> dict[str, float]:
+def ppo_update(
+    loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, batch: TensorDictBase, cfg: PPOConfig
+) -> dict[str, float]:
     """Up to ``cfg.epochs`` passes of ``cfg.minibatches`` minibatches over ``batch`` (flat, advantages
     already computed), stopping once ``kl_approx > 1.5 * cfg.target_kl``, each step followed by
     projecting the actor's log-stds into their range (:func:`~reskill_rl.agent.networks.project_log_stds_`);
@@ -42,8 +52,12 @@ def ppo_update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, batch: Tenso
     # compilable: plain tensors for the buffer's counters instead of multiprocessing.Values, each of
     # which holds a named semaphore (five per buffer, two buffers per update; a killed run leaked
     # them into /dev/shm); the minibatches and the random stream are the same
-    buffer = TensorDictReplayBuffer(storage=TensorStorage(batch, compilable=True), sampler=SamplerWithoutReplacement(),
-                                    batch_size=size, compilable=True)
+    buffer = TensorDictReplayBuffer(
+        storage=TensorStorage(batch, compilable=True),
+        sampler=SamplerWithoutReplacement(),
+        batch_size=size,
+        compilable=True,
+    )
     params = [p for group in optimizer.param_groups for p in group["params"]]
     totals: dict[str, float] = {}
     count = epochs = 0

@@ -52,8 +52,10 @@ class _PlainDataUnpickler(pickle.Unpickler):
         raise pickle.UnpicklingError(f"it refers to {module}.{name}")
 
 
-_WAY_ON = ("The run's checkpoint is untouched: move {folder} away and resume with empty buffers "
-           "(`--missing-replay-buffer empty`, recorded in summary.json), or restore the folder from where the run ran.")
+_WAY_ON = (
+    "The run's checkpoint is untouched: move {folder} away and resume with empty buffers "
+    "(`--missing-replay-buffer empty`, recorded in summary.json), or restore the folder from where the run ran."
+)
 
 
 def check_saved_buffer(folder: Path) -> None:
@@ -75,15 +77,19 @@ def check_saved_buffer(folder: Path) -> None:
             with path.open("rb") as file:
                 _PlainDataUnpickler(file).load()
         except Exception as error:
-            raise ValueError(f"replay buffer file {path} is not a pickle of plain data ({error}), and unpickling it "
-                             f"could run code, so it is not read. {way_on}") from error
+            raise ValueError(
+                f"replay buffer file {path} is not a pickle of plain data ({error}), and unpickling it "
+                f"could run code, so it is not read. {way_on}"
+            ) from error
     for meta in sorted(folder.rglob("meta.json")):
         for path, expected in _tensor_file_sizes(meta, way_on):
             size = path.stat().st_size if path.is_file() else None
             if size != expected:
                 found = "missing" if size is None else f"{size} bytes"
-                raise ValueError(f"replay buffer file {path} is {found}, where {meta} makes it {expected} bytes: "
-                                 f"the buffer is incomplete. {way_on}")
+                raise ValueError(
+                    f"replay buffer file {path} is {found}, where {meta} makes it {expected} bytes: "
+                    f"the buffer is incomplete. {way_on}"
+                )
 
 
 def _tensor_file_sizes(meta: Path, way_on: str) -> list[tuple[Path, int]]:
@@ -144,7 +150,8 @@ class SavedReplayBuffers:
             raise FileNotFoundError(
                 f"{self.what} run {self.out}: its replay buffer ({self.folder}) is missing{self._mismatch(env_steps)}; "
                 "it is saved beside the checkpoint but not in git. Continue the run where it ran, or resume with empty "
-                f"buffers: `reskill train --resume {self.out} --missing-replay-buffer empty` (recorded in summary.json)")
+                f"buffers: `reskill train --resume {self.out} --missing-replay-buffer empty` (recorded in summary.json)"
+            )
 
     def _mismatch(self, env_steps: int) -> str:
         tag = self.folder / SAVED_AT
@@ -162,9 +169,11 @@ class SavedReplayBuffers:
         folder = self.saved_folder(env_steps)
         if folder is None:
             progress.setdefault("replay_buffer_restarts", []).append(env_steps)
-            warnings.warn(f"{self.what} run {self.out}: no saved replay buffer ({self.folder}{self._mismatch(env_steps)}); "
-                          f"resuming at {env_steps} env steps with empty buffers, updates held until they refill",
-                          stacklevel=3)
+            warnings.warn(
+                f"{self.what} run {self.out}: no saved replay buffer ({self.folder}{self._mismatch(env_steps)}); "
+                f"resuming at {env_steps} env steps with empty buffers, updates held until they refill",
+                stacklevel=3,
+            )
             return
         for name, buffer in self.buffers.items():
             path = folder / name
@@ -172,8 +181,10 @@ class SavedReplayBuffers:
             try:
                 buffer.loads(path)
             except Exception as error:
-                raise ValueError(f"{self.what} run {self.out}: its replay buffer {path} cannot be read "
-                                 f"({type(error).__name__}: {error}). {_WAY_ON.format(folder=path)}") from error
+                raise ValueError(
+                    f"{self.what} run {self.out}: its replay buffer {path} cannot be read "
+                    f"({type(error).__name__}: {error}). {_WAY_ON.format(folder=path)}"
+                ) from error
 
     def save(self, env_steps: int) -> None:
         """Dump the buffers as they are at ``env_steps`` into ``replay_buffer/`` (the previous

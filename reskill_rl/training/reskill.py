@@ -50,11 +50,31 @@ from reskill_rl.modules import SkillModel, check_state_size, load_skill_model
 from reskill_rl.shipped import resolve_skills
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.reskill_config import PPOConfig, ReSkillConfig
-from reskill_rl.training.runs import (CHECKPOINT, CONFIG, EVAL_SEED_OFFSET, RunFolder, check_task_overrides, eval_batch_size,
-                                     evaluate_episodes, local_worker_failures, read_checkpoint)
+from reskill_rl.training.runs import (
+    CHECKPOINT,
+    CONFIG,
+    EVAL_SEED_OFFSET,
+    RunFolder,
+    check_task_overrides,
+    eval_batch_size,
+    evaluate_episodes,
+    local_worker_failures,
+    read_checkpoint,
+)
 
-__all__ = ["CHECKPOINT", "CONFIG", "Agent", "check_inputs", "evaluate", "load_agent", "make_collector", "make_skill_env",
-           "read_checkpoint", "record_episode", "train_reskill"]
+__all__ = [
+    "CHECKPOINT",
+    "CONFIG",
+    "Agent",
+    "check_inputs",
+    "evaluate",
+    "load_agent",
+    "make_collector",
+    "make_skill_env",
+    "read_checkpoint",
+    "record_episode",
+    "train_reskill",
+]
 
 
 # -- building blocks ------------------------------------------------------------------------------
@@ -94,16 +114,31 @@ class Agent(nn.Module):
         gate = ResidualGate(config.gate_center, config.gate_rate, enabled=config.residual)
         self.residual = ResidualPolicy(head(ll, z_dim + a_dim, a_dim), gate, config.residual_noise_correlation)
         self.ll_actor = residual_actor(self.residual)
-        self.ll_critic = ValueOperator(StateMLP(norm, z_dim + a_dim, 1, ll.hidden, ll.activation),
-                                       in_keys=RESIDUAL_IN_KEYS)
+        self.ll_critic = ValueOperator(
+            StateMLP(norm, z_dim + a_dim, 1, ll.hidden, ll.activation), in_keys=RESIDUAL_IN_KEYS
+        )
         self.policy = ReSkillPolicy(self.hl_actor, self.residual)
 
 
-def make_skill_env(config: ReSkillConfig, skill_model: SkillModel, residual: ResidualPolicy | None, seed: int,
-                   num_envs: int | None = None, **env_kwargs: Any) -> SkillEnv:
+def make_skill_env(
+    config: ReSkillConfig,
+    skill_model: SkillModel,
+    residual: ResidualPolicy | None,
+    seed: int,
+    num_envs: int | None = None,
+    **env_kwargs: Any,
+) -> SkillEnv:
     """The task's skill env; ``env_kwargs`` go to :class:`SkillEnv` (``record_frames``, ``frame_size``)."""
-    return SkillEnv(config.env_id, skill_model, residual, num_envs=num_envs or config.num_envs, seed=seed,
-                    use_prior=config.prior, **env_kwargs, **config.env)
+    return SkillEnv(
+        config.env_id,
+        skill_model,
+        residual,
+        num_envs=num_envs or config.num_envs,
+        seed=seed,
+        use_prior=config.prior,
+        **env_kwargs,
+        **config.env,
+    )
 
 
 def make_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent, total_skills: int):
@@ -117,7 +152,9 @@ def make_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent,
     silently run without a residual."""
     if config.backend == "ray":
         return _ray_collector(config, skill_model, agent, total_skills)
-    common = dict(frames_per_batch=config.skills_per_batch, total_frames=total_skills, auto_register_policy_transforms=False)
+    common = dict(
+        frames_per_batch=config.skills_per_batch, total_frames=total_skills, auto_register_policy_transforms=False
+    )
     if config.workers == 1 and config.collector == "sync":
         env = make_skill_env(config, skill_model, agent.residual, config.seed)
         return Collector(env, agent.policy, **common)
@@ -148,15 +185,25 @@ def _ray_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent,
     factories = [
         functools.partial(_worker_env, config, skill_model, config.seed + 1000 * rank) for rank in range(config.workers)
     ]
-    collector = RayCollector(factories, agent.policy, frames_per_batch=config.skills_per_batch, total_frames=total_skills,
-                             sync=True, num_collectors=config.workers, collector_class=Collector,
-                             collector_kwargs=[{"auto_register_policy_transforms": False} for _ in factories],
-                             remote_configs={"num_cpus": 1}, weight_sync_schemes={})
+    collector = RayCollector(
+        factories,
+        agent.policy,
+        frames_per_batch=config.skills_per_batch,
+        total_frames=total_skills,
+        sync=True,
+        num_collectors=config.workers,
+        collector_class=Collector,
+        collector_kwargs=[{"auto_register_policy_transforms": False} for _ in factories],
+        remote_configs={"num_cpus": 1},
+        weight_sync_schemes={},
+    )
     # the actors exist only now: the updater is set on the built collector (weight_sync_schemes={}: no scheme)
-    collector.weight_updater = RayWeightUpdater(policy_weights=collector.policy_weights,
-                                                remote_collectors=collector.remote_collectors)
-    warnings.filterwarnings("ignore", message="RayCollector iteration started before weight synchronization",
-                            category=UserWarning)  # said of schemes only; the updater has sent the weights below
+    collector.weight_updater = RayWeightUpdater(
+        policy_weights=collector.policy_weights, remote_collectors=collector.remote_collectors
+    )
+    warnings.filterwarnings(
+        "ignore", message="RayCollector iteration started before weight synchronization", category=UserWarning
+    )  # said of schemes only; the updater has sent the weights below
     collector.update_policy_weights_()  # a resumed run's weights reach the workers before the first batch
     return collector
 
@@ -169,8 +216,13 @@ def _worker_env(config: ReSkillConfig, skill_model: SkillModel, seed: int) -> Sk
 
 
 # -- evaluation -----------------------------------------------------------------------------------
-def evaluate(env: SkillEnv, policy: ReSkillPolicy, episodes: int, seed: int,
-             exploration: ExplorationType = ExplorationType.DETERMINISTIC) -> dict[str, float]:
+def evaluate(
+    env: SkillEnv,
+    policy: ReSkillPolicy,
+    episodes: int,
+    seed: int,
+    exploration: ExplorationType = ExplorationType.DETERMINISTIC,
+) -> dict[str, float]:
     """Deterministic policy (``g`` and the residual at their means, the gate as it is now; or
     sampled, ``exploration=ExplorationType.RANDOM``) on ``episodes`` episodes seeded ``seed + i``:
     success rate (``is_success`` at the episode's last step) and mean episode return
@@ -182,7 +234,9 @@ def evaluate(env: SkillEnv, policy: ReSkillPolicy, episodes: int, seed: int,
 def record_episode(agent: Agent, skill_model: SkillModel, config: ReSkillConfig, seed: int, frame_size: int = 320):
     """Frames (uint8 ``[frame_size, frame_size, 3]``) of one deterministic episode seeded ``seed``,
     and whether it succeeded."""
-    env = make_skill_env(config, skill_model, agent.residual, seed, num_envs=1, record_frames=True, frame_size=frame_size)
+    env = make_skill_env(
+        config, skill_model, agent.residual, seed, num_envs=1, record_frames=True, frame_size=frame_size
+    )
     try:
         result = evaluate(env, agent.policy, 1, seed)
         return env.frames, bool(result["success_rate"])
@@ -192,16 +246,20 @@ def record_episode(agent: Agent, skill_model: SkillModel, config: ReSkillConfig,
 
 # -- checkpoints ----------------------------------------------------------------------------------
 def _optimizers(agent: Agent, config: ReSkillConfig) -> dict[str, torch.optim.Optimizer]:
-    return {"hl": make_optimizer(agent.hl_actor, agent.hl_critic, config.hl),
-            "ll": make_optimizer(agent.ll_actor, agent.ll_critic, config.ll)}
+    return {
+        "hl": make_optimizer(agent.hl_actor, agent.hl_critic, config.hl),
+        "ll": make_optimizer(agent.ll_actor, agent.ll_critic, config.ll),
+    }
 
 
 def load_agent(run_dir: str | Path) -> tuple[Agent, SkillModel, ReSkillConfig, dict[str, Any]]:
     """The agent of a run folder's last checkpoint: ``(agent, skill_model, config, progress)``."""
     path = Path(run_dir) / CHECKPOINT
     if not path.is_file():
-        raise FileNotFoundError(f"no ReSkill checkpoint at {path}: train one with `reskill train --task TASK --out {run_dir}` "
-                                "(a run writes its first at checkpoint_every env steps)")
+        raise FileNotFoundError(
+            f"no ReSkill checkpoint at {path}: train one with `reskill train --task TASK --out {run_dir}` "
+            "(a run writes its first at checkpoint_every env steps)"
+        )
     payload = read_checkpoint(path)
     config = ReSkillConfig.from_dict(payload["config"], source=str(run_dir))
     skill_model, _ = load_skill_model(skills_path(config))
@@ -225,8 +283,9 @@ def check_inputs(config: ReSkillConfig) -> SkillModel:
 
 
 # -- the loop -------------------------------------------------------------------------------------
-def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = False, logger: str = "csv",
-                  progress_bar: bool = True) -> dict[str, Any]:
+def train_reskill(
+    config: ReSkillConfig, out: str | Path, *, resume: bool = False, logger: str = "csv", progress_bar: bool = True
+) -> dict[str, Any]:
     """Train ReSkill per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
 
     ``resume`` continues from ``out/checkpoint.pt``: same weights, optimisers, env-step count,
@@ -248,13 +307,28 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
     if resume:
         run.restore(agent, optimizers)
     progress = run.progress
-    run_config = ReSkillConfig.from_dict({**config.to_dict(), "seed": run.episode_seed}) if run.episode_seed != config.seed else config
+    run_config = (
+        ReSkillConfig.from_dict({**config.to_dict(), "seed": run.episode_seed})
+        if run.episode_seed != config.seed
+        else config
+    )
 
-    hl_loss, hl_gae = make_loss(agent.hl_actor, agent.hl_critic, config.hl, keys.HL_ACTION, keys.HL_ACTION_LOG_PROB,
-                                ("next", keys.SKILL_LEN) if config.hl_discount == "env_step" else None)
+    hl_loss, hl_gae = make_loss(
+        agent.hl_actor,
+        agent.hl_critic,
+        config.hl,
+        keys.HL_ACTION,
+        keys.HL_ACTION_LOG_PROB,
+        ("next", keys.SKILL_LEN) if config.hl_discount == "env_step" else None,
+    )
     ll_loss, ll_gae = make_loss(agent.ll_actor, agent.ll_critic, config.ll, keys.RESIDUAL, keys.RESIDUAL_LOG_PROB)
-    eval_env = make_skill_env(config, skill_model, agent.residual, config.seed + EVAL_SEED_OFFSET,
-                              num_envs=eval_batch_size(config.eval_episodes, config.num_envs))
+    eval_env = make_skill_env(
+        config,
+        skill_model,
+        agent.residual,
+        config.seed + EVAL_SEED_OFFSET,
+        num_envs=eval_batch_size(config.eval_episodes, config.num_envs),
+    )
     log = run.open_log(logger, exp_name=f"reskill_{config.task}")
     horizon = skill_model.horizon
     remaining_skills = max(0, math.ceil((config.env_steps - progress["env_steps"]) / horizon))
@@ -268,7 +342,9 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
         return {"residual_weight": agent.residual.gate.weight()}
 
     if not resume:
-        run.evaluate_if_due(run_evaluation, residual_weight, force=True)  # the untrained policy: the prior's skills, residual nearly off
+        run.evaluate_if_due(
+            run_evaluation, residual_weight, force=True
+        )  # the untrained policy: the prior's skills, residual nearly off
     ray_session = contextlib.ExitStack()
     if config.backend == "ray" and remaining_skills:
         from reskill_rl.ray_backend import connect
@@ -287,10 +363,18 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
     if config.backend == "ray" and collector is not None:
         from reskill_rl.ray_backend import named_failures
 
-        watched = named_failures(collector, "a Ray collector worker",
-                                 f"the run folder keeps its last checkpoint: continue with `reskill train --resume {out}`")
-    with run.training(collector, batches=watched, desc=f"reskill {config.task}", progress_bar=progress_bar,
-                      closing=(ray_session, eval_env)) as batches:
+        watched = named_failures(
+            collector,
+            "a Ray collector worker",
+            f"the run folder keeps its last checkpoint: continue with `reskill train --resume {out}`",
+        )
+    with run.training(
+        collector,
+        batches=watched,
+        desc=f"reskill {config.task}",
+        progress_bar=progress_bar,
+        closing=(ray_session, eval_env),
+    ) as batches:
         for data in batches:
             data = data.reshape(-1, data.shape[-1])  # [workers * num_envs, T]: one row per env
             steps = int(data.get(("next", keys.SKILL_LEN)).sum())
@@ -307,14 +391,37 @@ def train_reskill(config: ReSkillConfig, out: str | Path, *, resume: bool = Fals
                 with torch.no_grad():
                     ll_gae(ll_data)
                 ll_rows = valid_steps(ll_data)
-                scalars.update({f"ll/{k}": v for k, v in ppo_update(ll_loss, optimizers["ll"], ll_rows, config.ll).items()})
+                scalars.update(
+                    {f"ll/{k}": v for k, v in ppo_update(ll_loss, optimizers["ll"], ll_rows, config.ll).items()}
+                )
             agent.residual.gate.set_env_steps(progress["env_steps"])
             collector.update_policy_weights_()
 
             weight = agent.residual.gate.weight()
-            scalars.update({"train/residual_weight": weight, "train/skill_reward": float(data.get(("next", "reward")).mean()),
-                            "hl/std": float(hl_data.get("scale").mean())})
-            run.end_batch(data, scalars, steps, run_evaluation, agent, optimizers, extra_row=residual_weight,
-                          postfix={"w": f"{weight:.2f}"})
-        return run.finish(agent, optimizers, run_evaluation, residual_weight,
-                          workers=config.workers, backend=config.backend, seed=config.seed, skills=config.skills)
+            scalars.update(
+                {
+                    "train/residual_weight": weight,
+                    "train/skill_reward": float(data.get(("next", "reward")).mean()),
+                    "hl/std": float(hl_data.get("scale").mean()),
+                }
+            )
+            run.end_batch(
+                data,
+                scalars,
+                steps,
+                run_evaluation,
+                agent,
+                optimizers,
+                extra_row=residual_weight,
+                postfix={"w": f"{weight:.2f}"},
+            )
+        return run.finish(
+            agent,
+            optimizers,
+            run_evaluation,
+            residual_weight,
+            workers=config.workers,
+            backend=config.backend,
+            seed=config.seed,
+            skills=config.skills,
+        )

@@ -66,10 +66,20 @@ class PPOConfig:
     std_range: list[float] = field(default_factory=lambda: [0.2, 1.0])
 
     def __post_init__(self):
-        if not (self.lr > 0 and self.critic_lr > 0 and 0 < self.clip_epsilon and 0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1):
-            raise ValueError(f"bad PPO config: lr, critic_lr, clip_epsilon > 0; gamma in (0, 1]; gae_lambda in [0, 1]; got {asdict(self)}")
+        if not (
+            self.lr > 0
+            and self.critic_lr > 0
+            and self.clip_epsilon > 0
+            and 0 < self.gamma <= 1
+            and 0 <= self.gae_lambda <= 1
+        ):
+            raise ValueError(
+                f"bad PPO config: lr, critic_lr, clip_epsilon > 0; gamma in (0, 1]; gae_lambda in [0, 1]; got {asdict(self)}"
+            )
         if self.epochs < 1 or self.minibatches < 1:
-            raise ValueError(f"bad PPO config: epochs and minibatches must be >= 1, got {self.epochs}, {self.minibatches}")
+            raise ValueError(
+                f"bad PPO config: epochs and minibatches must be >= 1, got {self.epochs}, {self.minibatches}"
+            )
 
 
 @dataclass
@@ -142,9 +152,12 @@ class ReSkillConfig:
         if self.task not in TASK_IDS:
             raise ValueError(f"unknown task {self.task!r}; tasks: {', '.join(TASK_IDS)}")
         betas = self.residual_noise_correlation
-        if not all(isinstance(b, (int, float)) and 0.0 <= b <= 1.0 for b in (betas if isinstance(betas, list) else [betas])):
-            raise ValueError(f"residual_noise_correlation must be in [0, 1] (a number or one per action dimension), "
-                             f"got {betas!r}")
+        if not all(
+            isinstance(b, (int, float)) and 0.0 <= b <= 1.0 for b in (betas if isinstance(betas, list) else [betas])
+        ):
+            raise ValueError(
+                f"residual_noise_correlation must be in [0, 1] (a number or one per action dimension), got {betas!r}"
+            )
         if self.backend not in ("local", "ray"):
             raise ValueError(f"backend must be 'local' or 'ray', got {self.backend!r}")
         if self.collector not in ("sync", "async"):
@@ -153,7 +166,15 @@ class ReSkillConfig:
             raise ValueError(f"collector 'async' runs on the local backend only, got backend {self.backend!r}")
         if self.hl_discount not in ("env_step", "skill"):
             raise ValueError(f"hl_discount must be 'env_step' or 'skill', got {self.hl_discount!r}")
-        positive = ("env_steps", "num_envs", "workers", "skills_per_batch", "eval_every", "eval_episodes", "checkpoint_every")
+        positive = (
+            "env_steps",
+            "num_envs",
+            "workers",
+            "skills_per_batch",
+            "eval_every",
+            "eval_episodes",
+            "checkpoint_every",
+        )
         bad = [name for name in positive if not isinstance(getattr(self, name), int) or getattr(self, name) < 1]
         if bad:
             raise ValueError(f"{', '.join(bad)} must be integers >= 1; got {[getattr(self, name) for name in bad]}")
@@ -181,7 +202,9 @@ class ReSkillConfig:
         Nested sections merge key by key, e.g. ``overrides={"hl": {"lr": 1e-4}}`` changes only
         the high-level learning rate.
         """
-        return cls.from_dict(composed(task, RECIPES_DIR / f"{task}.yaml", overlays, overrides), source=f"the {task} recipe")
+        return cls.from_dict(
+            composed(task, RECIPES_DIR / f"{task}.yaml", overlays, overrides), source=f"the {task} recipe"
+        )
 
 
 def residual_ppo() -> PPOConfig:
@@ -248,7 +271,9 @@ class RecipeConfig:
     def for_task(cls, task: str, overlays: tuple[str | Path, ...] = (), **overrides: Any):
         """The recipe's shipped yaml (``reskill_rl/recipes/<algo>.yaml``, the same for every task),
         then each yaml of ``overlays``, then ``overrides`` (nested sections merge key by key)."""
-        return cls.from_dict(composed(task, RECIPES_DIR / f"{cls.ALGO}.yaml", overlays, overrides), source=f"the {cls.ALGO} recipe")
+        return cls.from_dict(
+            composed(task, RECIPES_DIR / f"{cls.ALGO}.yaml", overlays, overrides), source=f"the {cls.ALGO} recipe"
+        )
 
 
 def composed(task: str, recipe: Path, overlays: tuple[str | Path, ...], overrides: dict[str, Any]) -> dict[str, Any]:

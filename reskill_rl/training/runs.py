@@ -74,8 +74,9 @@ def local_worker_failures(batches: Iterable) -> Iterator:
     except ValueError as error:
         if "Cannot close a process while it is still running" not in str(error):
             raise
-        raise RuntimeError(f"At least one process failed: a collector worker died, and closing the others failed "
-                           f"({error})") from error
+        raise RuntimeError(
+            f"At least one process failed: a collector worker died, and closing the others failed ({error})"
+        ) from error
 
 
 def shut_down(collector) -> None:
@@ -92,12 +93,20 @@ def shut_down(collector) -> None:
     except Exception as error:
         if not failing:
             raise
-        warnings.warn(f"the collector's shutdown failed too, after the error below: {error}", RuntimeWarning, stacklevel=2)
+        warnings.warn(
+            f"the collector's shutdown failed too, after the error below: {error}", RuntimeWarning, stacklevel=2
+        )
 
 
 @torch.no_grad()
-def evaluate_episodes(env: EnvBase, policy: Callable, episodes: int, seed: int, steps: int,
-                      exploration: ExplorationType = ExplorationType.DETERMINISTIC) -> dict[str, float]:
+def evaluate_episodes(
+    env: EnvBase,
+    policy: Callable,
+    episodes: int,
+    seed: int,
+    steps: int,
+    exploration: ExplorationType = ExplorationType.DETERMINISTIC,
+) -> dict[str, float]:
     """The deterministic policy (each distribution's mode; ``exploration=ExplorationType.RANDOM``:
     the exploring policy, sampling as in training) on ``episodes`` episodes of ``steps``
     env calls (env steps for a task env, skills for a skill env), ``n = env.batch_size.numel()``
@@ -164,21 +173,29 @@ def prepare_run(out: Path, config: RunConfig, resume: bool, what: str = "ReSkill
     path = out / CONFIG
     if (out / CHECKPOINT).is_file():
         if not resume:
-            raise FileExistsError(f"{out} already holds a {what} run; continue it with `reskill train --resume {out}`, "
-                                  "or choose another --out")
+            raise FileExistsError(
+                f"{out} already holds a {what} run; continue it with `reskill train --resume {out}`, "
+                "or choose another --out"
+            )
         on_disk = type(config).from_dict(json.loads(path.read_text()), source=str(path)).to_dict()  # fills new defaults
         mine = config.to_dict()
         differs = sorted(k for k in mine if k != "env_steps" and on_disk.get(k) != mine[k])
         if differs:
-            raise ValueError(f"{out} was trained with another config (differs in {differs}); continue it with its own, "
-                             f"`reskill train --resume {out}`, or choose another --out")
+            raise ValueError(
+                f"{out} was trained with another config (differs in {differs}); continue it with its own, "
+                f"`reskill train --resume {out}`, or choose another --out"
+            )
         remove_stale_tmp(out)
         return True
     if resume and not path.is_file():
-        raise FileNotFoundError(f"nothing to resume in {out}: no {CONFIG}; start a run there with {_start_command(config, out)}")
+        raise FileNotFoundError(
+            f"nothing to resume in {out}: no {CONFIG}; start a run there with {_start_command(config, out)}"
+        )
     if path.is_file():
-        print(f"{out} holds no checkpoint yet (its run stopped before the first one): starting from the beginning",
-              file=sys.stderr)
+        print(
+            f"{out} holds no checkpoint yet (its run stopped before the first one): starting from the beginning",
+            file=sys.stderr,
+        )
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_tmp(out)
     (out / SUMMARY).unlink(missing_ok=True)
@@ -186,8 +203,13 @@ def prepare_run(out: Path, config: RunConfig, resume: bool, what: str = "ReSkill
     return False
 
 
-def save_checkpoint(path: Path, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer], config: RunConfig,
-                    progress: dict[str, Any]) -> None:
+def save_checkpoint(
+    path: Path,
+    agent: nn.Module,
+    optimizers: dict[str, torch.optim.Optimizer],
+    config: RunConfig,
+    progress: dict[str, Any],
+) -> None:
     """``{config, agent, optimizers, progress, torch RNG}``, written atomically (every random draw of
     training is torch's; the envs draw from their own seeded gymnasium RNGs)."""
     payload = {
@@ -215,9 +237,16 @@ def source_commit() -> str | None:
     it started from. (The resolved config is in the run's ``config.json``.)"""
     root = Path(__file__).resolve().parents[2]
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "reskill_rl"], cwd=root, capture_output=True,
-                               text=True, check=True).stdout.strip()
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", "reskill_rl"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return None
     return commit + ("+dirty" if dirty else "")
@@ -244,15 +273,29 @@ class RunFolder:
             saved before each checkpoint, refilled by :meth:`restore`.
     """
 
-    def __init__(self, out: str | Path, config: RunConfig, resume: bool, what: str = "ReSkill",
-                 replay_buffers: dict[str, Any] | None = None, missing_replay_buffer: str = "refuse") -> None:
+    def __init__(
+        self,
+        out: str | Path,
+        config: RunConfig,
+        resume: bool,
+        what: str = "ReSkill",
+        replay_buffers: dict[str, Any] | None = None,
+        missing_replay_buffer: str = "refuse",
+    ) -> None:
         self.out, self.config, self.what = Path(out), config, what
         self.replay = SavedReplayBuffers(self.out, replay_buffers or {}, missing_replay_buffer, what)
         check_task_overrides(config)
         self.resume = prepare_run(self.out, config, resume, what)
-        self.progress: dict[str, Any] = {"env_steps": 0, "updates": 0, "wall_time_s": 0.0, "evaluations": [], "next_eval": 0,
-                                         "next_checkpoint": config.checkpoint_every, "commit": source_commit(),
-                                         "unstable_episodes": 0}
+        self.progress: dict[str, Any] = {
+            "env_steps": 0,
+            "updates": 0,
+            "wall_time_s": 0.0,
+            "evaluations": [],
+            "next_eval": 0,
+            "next_checkpoint": config.checkpoint_every,
+            "commit": source_commit(),
+            "unstable_episodes": 0,
+        }
         self.log: RunLogger | None = None
         self.bar: tqdm | None = None
         self._checkpointed_at = -1  # env steps of the last checkpoint this process wrote
@@ -290,8 +333,15 @@ class RunFolder:
         return self.log
 
     @contextlib.contextmanager
-    def training(self, collector, *, desc: str, progress_bar: bool = True, closing: Iterable = (),
-                 batches: Iterable | None = None) -> Iterator[Iterable]:
+    def training(
+        self,
+        collector,
+        *,
+        desc: str,
+        progress_bar: bool = True,
+        closing: Iterable = (),
+        batches: Iterable | None = None,
+    ) -> Iterator[Iterable]:
         """The frame of every recipe's loop: a progress bar of env steps (``desc``, hidden unless
         ``progress_bar``; :meth:`end_batch` moves it), the wall clock started (:meth:`start_clock`),
         and the batches to loop over: ``batches`` if given (the collector's, wrapped), else
@@ -299,11 +349,19 @@ class RunFolder:
         out, however the loop ends, the bar is closed, the collector shut down (:func:`shut_down`)
         and each of ``closing`` closed in order (an env the collector's shutdown closed already,
         ``is_closed``, is left alone). Call :meth:`finish` inside, while the evaluation env is open."""
-        self.bar = tqdm(total=self.config.env_steps, initial=self.progress["env_steps"], unit="step", desc=desc,
-                        disable=not progress_bar, dynamic_ncols=True)
+        self.bar = tqdm(
+            total=self.config.env_steps,
+            initial=self.progress["env_steps"],
+            unit="step",
+            desc=desc,
+            disable=not progress_bar,
+            dynamic_ncols=True,
+        )
         self.start_clock()
         try:
-            yield batches if batches is not None else (collector if collector is not None else ())  # not `or`: RayCollector has no len()
+            yield (
+                batches if batches is not None else (collector if collector is not None else ())
+            )  # not `or`: RayCollector has no len()
         finally:
             self.bar.close()
             shut_down(collector)
@@ -334,8 +392,12 @@ class RunFolder:
         scalars = {"train/unstable_episodes": float(unstable)}
         ended = finished_episodes(data)
         if ended["success"].numel():
-            scalars.update({"train/success_rate": float(ended["success"].float().mean()),
-                            "train/episode_return": float(ended["episode_return"].mean())})
+            scalars.update(
+                {
+                    "train/success_rate": float(ended["success"].float().mean()),
+                    "train/episode_return": float(ended["episode_return"].mean()),
+                }
+            )
         return scalars
 
     def tick(self, updated: bool = True) -> None:
@@ -343,8 +405,12 @@ class RunFolder:
         self.progress["updates"] += int(updated)
         self.progress["wall_time_s"] = time.perf_counter() - self._started
 
-    def evaluate_if_due(self, evaluate: Callable[[], dict[str, float]], extra: Callable[[], dict[str, float]] | None = None,
-                        force: bool = False) -> None:
+    def evaluate_if_due(
+        self,
+        evaluate: Callable[[], dict[str, float]],
+        extra: Callable[[], dict[str, float]] | None = None,
+        force: bool = False,
+    ) -> None:
         """When ``force`` or ``eval_every`` env steps have passed: run ``evaluate`` (``success_rate``,
         ``episode_return``), add the row ``{env_steps, **result, **extra(), wall_time_s}`` to the
         progress and ``metrics.csv``, and log ``eval/*``."""
@@ -352,16 +418,29 @@ class RunFolder:
         if not force and progress["env_steps"] < progress["next_eval"]:
             return
         result = evaluate()
-        row = {"env_steps": progress["env_steps"], **result, **(extra() if extra else {}),
-               "wall_time_s": round(progress["wall_time_s"], 2)}
+        row = {
+            "env_steps": progress["env_steps"],
+            **result,
+            **(extra() if extra else {}),
+            "wall_time_s": round(progress["wall_time_s"], 2),
+        }
         progress["evaluations"].append(row)
         progress["next_eval"] = progress["env_steps"] + self.config.eval_every
         self.log.row(row)
         self.log.scalars({f"eval/{k}": v for k, v in result.items()}, step=progress["env_steps"])
 
-    def end_batch(self, data, scalars: dict[str, float], env_steps: int, evaluate: Callable[[], dict[str, float]],
-                  agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer], updated: bool = True,
-                  extra_row: Callable[[], dict[str, float]] | None = None, postfix: dict[str, str] | None = None) -> None:
+    def end_batch(
+        self,
+        data,
+        scalars: dict[str, float],
+        env_steps: int,
+        evaluate: Callable[[], dict[str, float]],
+        agent: nn.Module,
+        optimizers: dict[str, torch.optim.Optimizer],
+        updated: bool = True,
+        extra_row: Callable[[], dict[str, float]] | None = None,
+        postfix: dict[str, str] | None = None,
+    ) -> None:
         """What every recipe's loop does after a batch of ``env_steps`` env steps: count it
         (:meth:`tick`), log ``scalars`` with the batch's own (:meth:`batch_scalars`), evaluate when
         due (``extra_row`` as in :meth:`evaluate_if_due`), move :meth:`training`'s progress bar,
@@ -374,9 +453,12 @@ class RunFolder:
         self.log.scalars({**scalars, **batch}, step=self.progress["env_steps"])
         self.evaluate_if_due(evaluate, extra_row)
         self.bar.update(env_steps)
-        self.bar.set_postfix(success=f"{self.progress['evaluations'][-1]['success_rate']:.2f}",
-                             train_success=f"{batch.get('train/success_rate', float('nan')):.2f}",
-                             steps_per_s=f"{self.env_steps_per_s():.0f}", **(postfix or {}))
+        self.bar.set_postfix(
+            success=f"{self.progress['evaluations'][-1]['success_rate']:.2f}",
+            train_success=f"{batch.get('train/success_rate', float('nan')):.2f}",
+            steps_per_s=f"{self.env_steps_per_s():.0f}",
+            **(postfix or {}),
+        )
         self.checkpoint_if_due(agent, optimizers)
         reason = stop_reason()
         if reason is not None and self.progress["env_steps"] < self.config.env_steps:
@@ -395,8 +477,14 @@ class RunFolder:
             self.checkpoint(agent, optimizers)
             self.progress["next_checkpoint"] = self.progress["env_steps"] + self.config.checkpoint_every
 
-    def finish(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer], evaluate: Callable[[], dict[str, float]],
-               extra_row: Callable[[], dict[str, float]] | None = None, **summary: Any) -> dict[str, Any]:
+    def finish(
+        self,
+        agent: nn.Module,
+        optimizers: dict[str, torch.optim.Optimizer],
+        evaluate: Callable[[], dict[str, float]],
+        extra_row: Callable[[], dict[str, float]] | None = None,
+        **summary: Any,
+    ) -> dict[str, Any]:
         """Evaluate at the last step unless done there, checkpoint, close the log and write
         ``summary.json``: ``task``, ``env_steps``, ``final_success_rate``, ``best_success_rate``,
         ``wall_time_s``, ``updates``, then ``summary``'s entries (``seed``, ...), ``commit`` and
@@ -409,10 +497,17 @@ class RunFolder:
         self.checkpoint(agent, optimizers)
         self.log.close()
         rates = [row["success_rate"] for row in progress["evaluations"]]
-        result = {"task": self.config.task, "env_steps": progress["env_steps"], "final_success_rate": rates[-1],
-                  "best_success_rate": max(rates), "wall_time_s": round(progress["wall_time_s"], 2),
-                  "updates": progress["updates"], **summary, "commit": progress.get("commit"),
-                  "unstable_episodes": progress.get("unstable_episodes", 0)}
+        result = {
+            "task": self.config.task,
+            "env_steps": progress["env_steps"],
+            "final_success_rate": rates[-1],
+            "best_success_rate": max(rates),
+            "wall_time_s": round(progress["wall_time_s"], 2),
+            "updates": progress["updates"],
+            **summary,
+            "commit": progress.get("commit"),
+            "unstable_episodes": progress.get("unstable_episodes", 0),
+        }
         if progress.get("replay_buffer_restarts"):
             result["replay_buffer_restarts"] = progress["replay_buffer_restarts"]
         write_json_atomic(self.out / SUMMARY, result)

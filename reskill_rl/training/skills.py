@@ -108,19 +108,30 @@ class SkillTrainingConfig:
     model: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self):
-        positive = ("steps", "batch_size", "horizon", "val_every", "val_windows", "log_every", "checkpoint_every", "rollout_every")
+        positive = (
+            "steps",
+            "batch_size",
+            "horizon",
+            "val_every",
+            "val_windows",
+            "log_every",
+            "checkpoint_every",
+            "rollout_every",
+        )
         bad = [name for name in positive if not isinstance(getattr(self, name), int) or getattr(self, name) < 1]
         if not isinstance(self.rollout_episodes, int) or self.rollout_episodes < 0:
             bad.append("rollout_episodes")
         if bad or not self.lr > 0 or self.beta < 0:
-            raise ValueError(f"bad skill-training config {bad or ['lr/beta']}: integers >= 1, lr > 0, beta >= 0; got {asdict(self)}")
+            raise ValueError(
+                f"bad skill-training config {bad or ['lr/beta']}: integers >= 1, lr > 0, beta >= 0; got {asdict(self)}"
+            )
         if self.ignore_fields and not self.normalize_states:
             raise ValueError("ignore_fields needs normalize_states: the normaliser is what zeroes them")
         if self.kind not in KINDS:
             raise ValueError(f"unknown training kind {self.kind!r}; choose one of {sorted(KINDS)}")
 
     @classmethod
-    def from_dict(cls, values: dict[str, Any], source: str = "config") -> "SkillTrainingConfig":
+    def from_dict(cls, values: dict[str, Any], source: str = "config") -> SkillTrainingConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
@@ -150,7 +161,9 @@ def train_skills(
     """
     out = Path(out_dir)
     single_step = config.kind == "behaviour_prior"
-    train, val = SkillDataset.splits(data_dir, 1 if single_step else config.horizon, config.val_fraction)  # checked first
+    train, val = SkillDataset.splits(
+        data_dir, 1 if single_step else config.horizon, config.val_fraction
+    )  # checked first
     ignore = field_mask(train.manifest["config"]["env_id"], config.ignore_fields) if config.ignore_fields else None
     resume = _prepare_run(out, config, data_dir, resume)
     torch.manual_seed(config.seed)
@@ -166,11 +179,19 @@ def train_skills(
     sampler = torch.Generator().manual_seed(config.seed)
     start_step = 0
     if resume:
-        start_step = _load_checkpoint(out / CHECKPOINT, KINDS[config.kind], model, optimizer, sampler, train.state_dim, data_dir)
+        start_step = _load_checkpoint(
+            out / CHECKPOINT, KINDS[config.kind], model, optimizer, sampler, train.state_dim, data_dir
+        )
     val_batch = val.sample(config.val_windows, torch.Generator().manual_seed(config.seed + 1))
     log = RunLogger(out, logger, exp_name=config.kind, metrics_name=METRICS)
     log.trim("step", start_step)  # 0 when starting afresh: every row and scalar is logged at a step >= 1
-    bar = tqdm(range(start_step, config.steps), initial=start_step, total=config.steps, desc=f"train {config.kind}", disable=not progress)
+    bar = tqdm(
+        range(start_step, config.steps),
+        initial=start_step,
+        total=config.steps,
+        desc=f"train {config.kind}",
+        disable=not progress,
+    )
     metrics: dict[str, float] = {}
     rollouts = config.rollout_episodes > 0 and not single_step
     best = _best_success(out / BEST_MODEL) if rollouts and resume else -1.0
@@ -185,10 +206,14 @@ def train_skills(
         done = step + 1
         if done % config.log_every == 0:
             scalars = {f"train/{key}": float(value.detach()) for key, value in losses.items()}
-            scalars["train/windows_per_s"] = config.log_every * config.batch_size / max(time.perf_counter() - started, 1e-9)
+            scalars["train/windows_per_s"] = (
+                config.log_every * config.batch_size / max(time.perf_counter() - started, 1e-9)
+            )
             started = time.perf_counter()
             log.scalars(scalars, done)
-            postfix = {"rec": f"{scalars['train/loss_reconstruction']:.4f}"} if "train/loss_reconstruction" in scalars else {}
+            postfix = (
+                {"rec": f"{scalars['train/loss_reconstruction']:.4f}"} if "train/loss_reconstruction" in scalars else {}
+            )
             bar.set_postfix(postfix, nll=f"{scalars['train/prior_nll']:.2f}")
         if done % config.val_every == 0 or done == config.steps:
             metrics = validate(loss_fn, val_batch)
@@ -199,8 +224,11 @@ def train_skills(
                     metrics["closed_loop_success"] = success
                     if success > best:
                         best = success
-                        save_skill_model(out / BEST_MODEL, model, {"steps": done, "dataset": str(data_dir), "val": metrics,
-                                                                   "closed_loop_success": success})
+                        save_skill_model(
+                            out / BEST_MODEL,
+                            model,
+                            {"steps": done, "dataset": str(data_dir), "val": metrics, "closed_loop_success": success},
+                        )
             log.scalars({f"val/{key}": value for key, value in metrics.items()}, done)
             log.row({"step": done, **metrics})
         if done % config.checkpoint_every == 0 or done == config.steps:
@@ -213,7 +241,9 @@ def train_skills(
         save_behaviour_prior(out / BEHAVIOUR_MODEL, model, extra)
         return metrics
     save_skill_model(out / MODEL, model, extra)
-    if plots and "grip_pos" in env_class(train.manifest["config"]["env_id"]).layout.names():  # the pictures draw gripper paths
+    if (
+        plots and "grip_pos" in env_class(train.manifest["config"]["env_id"]).layout.names()
+    ):  # the pictures draw gripper paths
         from reskill_rl.analysis.skill_plots import plot_prior_skills, plot_reconstructions
 
         trained, _ = load_skill_model(out / MODEL)
@@ -277,20 +307,26 @@ def _prepare_run(out: Path, config: SkillTrainingConfig, data_dir, resume: bool)
     record = {"config": asdict(config), "data": str(Path(data_dir).resolve())}
     if (out / CHECKPOINT).is_file():
         if not resume:
-            raise FileExistsError(f"{out} already holds a skill-training run; continue it by running the same "
-                                  "`reskill train-skills` command with --resume, or choose another --out")
+            raise FileExistsError(
+                f"{out} already holds a skill-training run; continue it by running the same "
+                "`reskill train-skills` command with --resume, or choose another --out"
+            )
         on_disk = json.loads(config_path.read_text())
         defaults = asdict(SkillTrainingConfig())  # runs from before a setting existed ran as its default
         on_disk["config"] = {**{key: defaults[key] for key in record["config"]}, **on_disk["config"]}
         if on_disk["config"] != record["config"]:
             differs = sorted(k for k in record["config"] if on_disk["config"].get(k) != record["config"][k])
-            raise ValueError(f"{out} was trained with another config (differs in {differs}); resume with the one in "
-                             f"{config_path}, or choose another --out")
+            raise ValueError(
+                f"{out} was trained with another config (differs in {differs}); resume with the one in "
+                f"{config_path}, or choose another --out"
+            )
         remove_stale_tmp(out)
         return True
     if config_path.is_file():
-        print(f"{out} holds no checkpoint yet (its run stopped before the first one): starting from the beginning",
-              file=sys.stderr)
+        print(
+            f"{out} holds no checkpoint yet (its run stopped before the first one): starting from the beginning",
+            file=sys.stderr,
+        )
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_tmp(out)
     write_json_atomic(config_path, record)
@@ -309,7 +345,9 @@ def _save_checkpoint(path: Path, model, optimizer, sampler: torch.Generator, ste
     save_torch_atomic(path, payload)
 
 
-def _load_checkpoint(path: Path, model_class: type, model, optimizer, sampler: torch.Generator, state_dim: int, data_dir) -> int:
+def _load_checkpoint(
+    path: Path, model_class: type, model, optimizer, sampler: torch.Generator, state_dim: int, data_dir
+) -> int:
     payload = load_weights_only(path, "skill-training checkpoint")
     check_state_size(model_class(**payload["config"]), state_dim, f"the dataset at {data_dir}")
     model.load_state_dict(payload["model"])

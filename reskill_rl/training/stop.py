@@ -22,8 +22,10 @@ class TrainingStopped(Exception):
     written: ``reskill train --resume out`` continues it as if it had not stopped."""
 
     def __init__(self, out: Path, env_steps: int, budget: int, reason: str) -> None:
-        super().__init__(f"stopped at {env_steps} of {budget} env steps ({reason}), checkpoint written: "
-                         f"continue with `reskill train --resume {out}`")
+        super().__init__(
+            f"stopped at {env_steps} of {budget} env steps ({reason}), checkpoint written: "
+            f"continue with `reskill train --resume {out}`"
+        )
         self.out, self.env_steps = out, env_steps
 
 
@@ -44,7 +46,9 @@ def request_stop(reason: str = "stop requested") -> None:
 
 
 @contextlib.contextmanager
-def stop_requests(time_limit_s: float | None = None, signals: tuple[int, ...] = (signal.SIGTERM, signal.SIGUSR1)) -> Iterator[None]:
+def stop_requests(
+    time_limit_s: float | None = None, signals: tuple[int, ...] = (signal.SIGTERM, signal.SIGUSR1)
+) -> Iterator[None]:
     """Within it, each of ``signals`` (SIGTERM: a scheduler's or ``kill``'s; SIGUSR1: SLURM's
     ``--signal``) and, after ``time_limit_s`` seconds, a timer call :func:`request_stop`: the run
     stops cleanly at its next batch boundary instead of dying between checkpoints. A SIGTERM
