@@ -19,7 +19,8 @@ import argparse
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from reskill_rl.recipes import algo_of, behaviour_prior, config_from_run, ppo
+from reskill_rl.cli.recipes import config_from_run
+from reskill_rl.recipes import behaviour_prior, ppo
 from reskill_rl.training.flat import flat_dims, make_flat_env
 from reskill_rl.training.runs import CHECKPOINT, eval_batch_size, read_checkpoint
 
@@ -32,7 +33,7 @@ def action_sizes(run_dir: str, episodes: int, seed: int, window: int) -> dict[st
     """``"deterministic"``/``"sampled"`` -> (success rate, mean ``|action[:3]|`` per window of ``window`` env steps)
     over ``episodes`` episodes seeded ``seed + i``."""
     config = config_from_run(run_dir)
-    algo = algo_of(config.to_dict())
+    algo = config.method
     if algo not in AGENTS:
         raise SystemExit(f"{run_dir} is a {algo} run; this reads {', '.join(AGENTS)} runs")
     agent = AGENTS[algo](config, *flat_dims(config))

@@ -32,12 +32,13 @@ def main() -> None:
     raw = rows[next(iter(rows))]["baseline_steps_per_s"]
     print(f"raw {args.env} step, replaying the collected actions: {raw:.0f} steps/s (1 process)")
     print(
-        f"{'workers':>7s} {'wall steps/s':>13s} {'vs raw':>7s} {'per worker':>11s} {'vs raw':>7s} {'not collecting s':>17s}"
+        f"{'workers':>7s} {'wall steps/s':>13s} {'vs raw':>7s} {'per worker':>11s} {'vs raw':>7s} "
+        f"{'not collecting s':>17s}"
     )
     for row in rows.values():
         print(
-            f"{row['workers']:7d} {row['steps_per_s']:13.0f} {row['ratio']:7.2f} {row['steady_per_worker_steps_per_s']:11.0f} "
-            f"{row['steady_ratio']:7.2f} {row['not_collecting_s']:17.1f}"
+            f"{row['workers']:7d} {row['steps_per_s']:13.0f} {row['ratio']:7.2f} "
+            f"{row['steady_per_worker_steps_per_s']:11.0f} {row['steady_ratio']:7.2f} {row['not_collecting_s']:17.1f}"
         )
     if "speedup_vs_1_worker" in rows.get("collect", {}):
         print(f"{rows['collect']['workers']} workers / 1 worker (wall): {rows['collect']['speedup_vs_1_worker']:.2f}x")

@@ -7,17 +7,21 @@
 A setting is ``SKILLS[+OVERLAY...]`` or ``ALGO[+OVERLAY...]``: a shipped skill model's name
 (``block``, ``block_ref``, ``hook``) passed to ReSkill as ``--skills``, or an algorithm of
 ``reskill train --algo`` (``spirl``, ``ppo``, ``reskill_no_residual``, ...: a baseline of Figure 5,
-with its recipe's default skills), then yaml overlays of ``reskill_rl/recipes/`` (e.g.
-``block+correlated_residual`` adds ``--config reskill_rl/recipes/correlated_residual.yaml``), so a
+with its recipe's default skills), then yaml overlays of ``recipes/overlays/`` (e.g.
+``block+correlated_residual`` adds ``--config recipes/overlays/correlated_residual.yaml``), so a
 run differs from its recipe in exactly the setting it is filed under:
 
     python benchmarks/learning_curves.py slippery_push/spirl:0,1,2 slippery_push/reskill_no_residual:0
 
 Every run is a separate ``reskill train`` process (``--parallel`` at a time, one torch thread
 and, for the ReSkill recipes, one collector process each: ``--workers 1``, since the runs already
-share the cores; a run started with another worker count keeps its own on resume). A run whose ``summary.json`` already has the budget is skipped and one with a checkpoint
-is resumed with the new budget, so a killed sweep continues where it stopped and a finished one
-can be extended (``--env-steps 2000000``). Each run's log is ``<run folder>.log``. With
+share the cores; a run started with another worker count keeps its own on resume). A run whose
+``summary.json`` already has the budget is skipped and one with a checkpoint is resumed with the
+new budget, so a killed sweep continues where it stopped and a finished one can be extended
+(``--env-steps 2000000``). A run that finishes is slimmed for the store
+(:func:`~reskill_rl.analysis.results_store.slim_run`: its scalars as means over 20,000 env steps,
+its checkpoint and replay buffer removed unless it is a headline run), so extending a finished run
+of another setting trains it again from the start. Each run's log is ``<run folder>.log``. With
 ``--time-limit 170m`` the sweep ends by then: the running runs checkpoint and stop (``reskill train
 --time-limit``), the unstarted ones wait, and the same command later goes on. The replay
 buffer of a SAC, SPiRL or HAC run is not in git: from another checkout, its resume is refused unless
@@ -36,9 +40,11 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from reskill_rl.analysis.results_store import slim_run
+from reskill_rl.cli.recipes import ALGOS, recipe
 from reskill_rl.cli.train import STOPPED, duration_s
-from reskill_rl.recipes import ALGOS, keeps_replay_buffer, recipe
-from reskill_rl.training.reskill_config import RECIPES_DIR, TASK_IDS
+from reskill_rl.envs.registration import task_names
+from reskill_rl.training.reskill_config import OVERLAYS_DIR
 
 
 def setting_arguments(setting: str) -> list[str]:
@@ -51,7 +57,7 @@ def setting_arguments(setting: str) -> list[str]:
     else:
         arguments = ["--skills", first, "--workers", "1"]
     for name in overlays:
-        path = RECIPES_DIR / f"{name}.yaml"
+        path = OVERLAYS_DIR / f"{name}.yaml"
         if not path.is_file():
             raise SystemExit(f"setting {setting!r}: no overlay {path}")
         arguments += ["--config", str(path)]
@@ -77,7 +83,7 @@ def run(
         if (folder / "checkpoint.pt").is_file():
             command = ["--resume", str(folder)]
             algo = setting.split("+")[0]
-            if algo in ALGOS and keeps_replay_buffer(algo):
+            if algo in ALGOS and recipe(algo).Config.REPLAY_BUFFER:
                 command += ["--missing-replay-buffer", missing_replay_buffer]
         else:
             command = ["--task", task, "--seed", str(seed), "--out", str(folder), *setting_arguments(setting)]
@@ -98,6 +104,7 @@ def run(
             return None
         if code:
             raise SystemExit(f"{task}/{setting} seed {seed}: reskill train exited with {code}; see {folder}.log")
+        slim_run(folder)
     return json.loads(summary.read_text())
 
 
@@ -108,8 +115,8 @@ def parse_job(spec: str) -> list[tuple[str, str, int]]:
         task, setting = path.split("/")
     except ValueError:
         raise SystemExit(f"a run is TASK/SETTING:SEEDS, e.g. table_cleanup/block:0,1,2; got {spec!r}") from None
-    if task not in TASK_IDS:
-        raise SystemExit(f"unknown task {task!r}; tasks: {', '.join(TASK_IDS)}")
+    if task not in task_names():
+        raise SystemExit(f"unknown task {task!r}; tasks: {', '.join(task_names())}")
     setting_arguments(setting)
     return [(task, setting, int(seed)) for seed in seeds.split(",")]
 
@@ -142,13 +149,14 @@ def main() -> None:
         summaries = list(
             pool.map(lambda job: run(*job, args.env_steps, args.root, args.missing_replay_buffer, deadline), jobs)
         )
-    for (task, setting, seed), summary in zip(jobs, summaries):
+    for (task, setting, seed), summary in zip(jobs, summaries, strict=True):
         if summary is None:
             print(f"{task}/{setting} seed {seed}: stopped at the time limit; the same command continues it")
             continue
         print(
             f"{task}/{setting} seed {seed}: final success {summary['final_success_rate']:.2f}, best "
-            f"{summary['best_success_rate']:.2f}, {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min"
+            f"{summary['best_success_rate']:.2f}, {summary['env_steps']} env steps in "
+            f"{summary['wall_time_s'] / 60:.1f} min"
         )
 
 

@@ -3,7 +3,8 @@
     python benchmarks/plot_results.py --root benchmarks/results --png docs/images/results.png \\
         --scripted benchmarks/results/scripted.json [--measure-scripted]
 
-Run folders are ``<root>/<task>/<setting>/seed<N>/`` as ``reskill train`` writes them. The
+Run folders are ``<root>/<task>/<setting>/seed<N>/`` as ``reskill train`` writes them (their
+``metrics.csv`` and ``scalars.csv``, or an older folder's ``logs/``). The
 scripted controllers' success rates (the dotted reference lines) come from ``--scripted`` if that
 file exists; ``--measure-scripted`` measures them first, for the tasks present (runs the
 simulator, ``--episodes`` per controller and task), and writes the file.

@@ -38,8 +38,8 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from reskill_rl import keys
-from reskill_rl.agent.numpy_step import NumpyDecoder
 from reskill_rl.agent.skill_env import flat_state
+from reskill_rl.modules import NumpyDecoder
 from reskill_rl.training.reskill import load_agent, make_skill_env
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -159,7 +159,7 @@ def main() -> None:
         return
     task = gym.make(config.env_id, **config.env).unwrapped  # no time limit: skills start mid-episode
     task.reset(seed=args.seed)
-    decoder = NumpyDecoder(skill_model.decoder)
+    decoder = skill_model.decoder.numpy_kernel()
     generator = torch.Generator().manual_seed(args.seed)
     stacked = {mode: [] for mode in ("prior", "opened", "still and open")}
     released, own = [], []

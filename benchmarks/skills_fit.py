@@ -15,9 +15,9 @@ timed blocks, to damp noise from other processes; ratios come from the same run.
 
 ``--quality N`` also trains both architectures for ``N`` steps (``--seeds`` seeds each; a single
 run is not enough, the spread between initialisations is as large as the difference) on the same
-seeded synthetic windows (:func:`reskill_rl.bench.skills_fit.synthetic_windows`) and prints held-out reconstruction MSE, the
-prior's NLL of the posterior means, and how well decoded prior samples match the data (see
-:func:`prior_sample_errors`).
+seeded synthetic windows (:func:`reskill_rl.bench.skills_fit.synthetic_windows`) and prints held-out
+reconstruction MSE, the prior's NLL of the posterior means, and how well decoded prior samples
+match the data (see :func:`prior_sample_errors`).
 """
 
 from __future__ import annotations
@@ -145,18 +145,20 @@ def main() -> None:
         model = make().eval()
         n_prior = sum(p.numel() for p in model.prior.parameters())
         with torch.inference_mode():
-            inv = latency(lambda: model.prior.inverse(g, s), 2000, args.repeats)
-            dec = latency(lambda: model.decoder(g, s), 2000, args.repeats)
+            inv = latency(lambda model=model: model.prior.inverse(g, s), 2000, args.repeats)
+            dec = latency(lambda model=model: model.decoder(g, s), 2000, args.repeats)
         times[name] = (inv, dec, n_prior)
 
     print(f"training throughput, batch {BATCH}, H={HORIZON}, S={STATE_DIM}, joint VAE + prior Adam step")
     print(
-        f"{'architecture':16s} {'prior params':>12s} {'threads':>7s} {'windows/s':>10s} {'epoch (1.2M win)':>17s} {'ratio':>6s}"
+        f"{'architecture':16s} {'prior params':>12s} {'threads':>7s} {'windows/s':>10s} "
+        f"{'epoch (1.2M win)':>17s} {'ratio':>6s}"
     )
     for (name, threads), rate in rates.items():
         ratio = rate / rates["reference", threads]
         print(
-            f"{name:16s} {times[name][2]:12,d} {threads:7d} {rate:10,.0f} {EPOCH_WINDOWS / rate / 60:14.1f} min {ratio:6.2f}"
+            f"{name:16s} {times[name][2]:12,d} {threads:7d} {rate:10,.0f} "
+            f"{EPOCH_WINDOWS / rate / 60:14.1f} min {ratio:6.2f}"
         )
     print("\nbatch-1 latency, 1 thread, inference_mode, eval")
     print(f"{'architecture':16s} {'flow inverse':>13s} {'decoder step':>13s}")

@@ -8,7 +8,7 @@ recipe (the high level's initial Gaussian over the prior's base space; the resid
 initial mean, about 0, with the given std, its gate fully open) runs the same seeded episodes
 stochastically, as a first training batch would, and the table reports the share of episodes
 with any reward, the rewarded steps per episode and the success test at the last step. The
-measurement behind ``reskill_rl/recipes/late_gate.yaml`` (docs/agent.md); with ``--no-prior``,
+measurement behind ``recipes/overlays/late_gate.yaml`` (docs/agent.md); with ``--no-prior``,
 the same for the ``reskill_no_prior`` ablation's untrained agent (docs/baselines.md).
 """
 

@@ -1,21 +1,22 @@
 """Behaviour-prior RL (PARROT, Singh et al.): flat PPO acting every env step in the base space of the
 single-step behaviour prior (the exploration study's, shipped as ``behaviour_block``) (Figure 5).
 
-    python -m reskill_rl.recipes.behaviour_prior --task slippery_push --out runs/behaviour_prior/slippery_push/seed0
-    reskill train --algo behaviour_prior --task slippery_push --out runs/behaviour_prior/slippery_push/seed0   # the same
+    python recipes/behaviour_prior.py --task slippery_push --out runs/behaviour_prior/slippery_push/seed0
+    reskill train --algo behaviour_prior --task slippery_push --out runs/behaviour_prior/slippery_push/seed0  # same
 
 The composition is :mod:`reskill_rl.recipes.ppo`'s with another agent: the actor picks
 ``g [A] ~ N(loc(s), scale)``, the frozen real NVP maps it to the action ``a = f^-1(g, s)``
 (clipped to ``[-1, 1]``), so the untrained policy (``g ~ N(0, I)``: ``init_log_std: 0``) samples
 the demonstrations' actions. ``ClipPPOLoss`` and ``GAE`` act on ``g``. The networks read states
 through the prior's normaliser (fitted on the demonstrations), as ReSkill's through the skill
-model's. Settings: ``reskill_rl/recipes/behaviour_prior.yaml`` (PPO's, plus ``prior``).
+model's. Settings: ``recipes/configs/behaviour_prior/default.yaml`` (PPO's, plus ``prior``).
 """
 
 from __future__ import annotations
 
 import copy
 import functools
+import sys
 from dataclasses import dataclass, field
 
 from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
@@ -102,7 +103,7 @@ evaluator = functools.partial(ppo.evaluator, make_agent=BehaviourPriorAgent)
 """A checkpoint's evaluation (:func:`reskill_rl.recipes.ppo.evaluator` with this agent)."""
 
 
-if __name__ == "__main__":
-    from reskill_rl.recipes import recipe_main
+if __name__ == "__main__":  # python recipes/THIS.py ARGS: reskill train --recipe THIS.py ARGS
+    from reskill_rl.cli import main
 
-    raise SystemExit(recipe_main("behaviour_prior"))
+    raise SystemExit(main(["train", "--recipe", __file__, *sys.argv[1:]]))

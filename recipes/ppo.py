@@ -1,6 +1,6 @@
 """Flat PPO on raw actions: the paper's PPO baseline (Figure 5).
 
-    python -m reskill_rl.recipes.ppo --task slippery_push --out runs/ppo/slippery_push/seed0
+    python recipes/ppo.py --task slippery_push --out runs/ppo/slippery_push/seed0
     reskill train --algo ppo --task slippery_push --out runs/ppo/slippery_push/seed0   # the same
 
 The composition, in the shape of TorchRL's ``sota-implementations/ppo``:
@@ -11,12 +11,14 @@ The composition, in the shape of TorchRL's ``sota-implementations/ppo``:
     loss       GAE (gamma per env step) + ClipPPOLoss, minibatch epochs (reskill_rl.training.ppo)
     loop       per batch: GAE, PPO update; evaluate / log / checkpoint when due (reskill_rl.training.runs)
 
-Settings: ``reskill_rl/recipes/ppo.yaml`` (:class:`PPORecipeConfig`).
+Settings: ``recipes/configs/ppo/default.yaml`` (:class:`PPORecipeConfig`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -163,7 +165,8 @@ def train(
             scalars = {f"ppo/{k}": v for k, v in ppo_update(loss, optimizers["ppo"], data, config.ppo).items()}
             collector.update_policy_weights_()
             run.end_batch(data, scalars, data.numel(), run_evaluation, agent, optimizers)
-        return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
+        final = functools.partial(evaluator, make_agent=make_agent)
+        return run.finish(agent, optimizers, run_evaluation, evaluator=final, seed=config.seed, algo=config.algo)
 
 
 def evaluator(
@@ -175,7 +178,7 @@ def evaluator(
     return flat_evaluator(config, agent.policy)
 
 
-if __name__ == "__main__":
-    from reskill_rl.recipes import recipe_main
+if __name__ == "__main__":  # python recipes/THIS.py ARGS: reskill train --recipe THIS.py ARGS
+    from reskill_rl.cli import main
 
-    raise SystemExit(recipe_main("ppo"))
+    raise SystemExit(main(["train", "--recipe", __file__, *sys.argv[1:]]))

@@ -19,10 +19,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 ROOT=${ROOT:-runs/figure5}
-TASKS=${TASKS:-"slippery_push table_cleanup pyramid_stack complex_hook"}
+RESKILL=${RESKILL:-"python -m reskill_rl.cli"}   # or: reskill (the installed command)
+TASKS=${TASKS:-$($RESKILL envs --names figure5)}  # the task registry's (reskill_rl/envs/registration.py)
 ALGOS=${ALGOS:-"reskill reskill_no_residual reskill_no_prior spirl behaviour_prior ppo sac hac"}
 SEEDS=${SEEDS:-"0 1 2"}
-RESKILL=${RESKILL:-"python -m reskill_rl.cli"}   # or: reskill (the installed command)
 
 budget() {
   case "$1" in

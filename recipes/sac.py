@@ -1,6 +1,6 @@
 """Flat SAC on raw actions: the paper's SAC baseline (Figure 5).
 
-    python -m reskill_rl.recipes.sac --task slippery_push --out runs/sac/slippery_push/seed0
+    python recipes/sac.py --task slippery_push --out runs/sac/slippery_push/seed0
     reskill train --algo sac --task slippery_push --out runs/sac/slippery_push/seed0   # the same
 
 The composition, in the shape of TorchRL's ``sota-implementations/sac``:
@@ -14,13 +14,14 @@ The composition, in the shape of TorchRL's ``sota-implementations/sac``:
 
 SpinningUp's SAC defaults. The replay buffer is saved beside the checkpoint (``replay_buffer/``,
 TorchRL's ``dumps``), so a resumed run continues with the same data.
-Settings: ``reskill_rl/recipes/sac.yaml`` (:class:`SACRecipeConfig`).
+Settings: ``recipes/configs/sac/default.yaml`` (:class:`SACRecipeConfig`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,7 @@ from reskill_rl.agent.networks import StateMLP
 from reskill_rl.modules import StateNormalizer
 from reskill_rl.training.flat import FlatConfig, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
 from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size, evaluate_episodes
+from reskill_rl.training.sac import SACSettings, make_optimizer, sac_update
 
 TRANSITION_KEYS = (
     keys.STATE,
@@ -50,58 +52,9 @@ TRANSITION_KEYS = (
 
 
 @dataclass
-class SACSettings:
-    """What a SAC learner needs, shared by flat SAC (:class:`SACRecipeConfig`, per env step) and
-    SPiRL's high level (per skill); each sets its own defaults.
-
-    Attributes:
-        frames_per_batch: steps collected between two rounds of updates (over all envs, a
-            multiple of ``num_envs``). utd_ratio: gradient updates per collected step.
-        batch_size: transitions per update. buffer_size: replay capacity in transitions.
-        update_after: env steps before the first update.
-        gamma: discount per step. tau: target networks' soft-update rate.
-        lr: Adam's learning rate (actor, critics, temperature). alpha_init: the starting temperature.
-        hidden, activation: actor and Q MLPs.
-    """
-
-    frames_per_batch: int = 50
-    utd_ratio: float = 1.0
-    batch_size: int = 256
-    buffer_size: int = 1_000_000
-    update_after: int = 1_000
-    gamma: float = 0.99
-    tau: float = 0.005
-    lr: float = 3e-4
-    alpha_init: float = 1.0
-    hidden: list[int] = field(default_factory=lambda: [256, 256])
-    activation: str = "relu"
-
-    def check_sac_settings(self, num_envs: int, what: str) -> None:
-        """Raise a ``ValueError`` naming ``what`` (the recipe) if a setting is out of range."""
-        if self.frames_per_batch < 1 or self.frames_per_batch % num_envs:
-            raise ValueError(
-                f"frames_per_batch ({self.frames_per_batch}) must be a positive multiple of num_envs ({num_envs})"
-            )
-        if not (
-            self.utd_ratio > 0
-            and self.batch_size >= 1
-            and self.buffer_size >= self.batch_size
-            and 0 < self.gamma <= 1
-            and 0 < self.tau <= 1
-            and self.lr > 0
-            and self.alpha_init > 0
-            and self.update_after >= 0
-        ):
-            raise ValueError(
-                f"bad {what} config: utd_ratio, lr, alpha_init > 0; buffer_size >= batch_size >= 1; "
-                f"gamma, tau in (0, 1]; update_after >= 0"
-            )
-
-
-@dataclass
 class SACRecipeConfig(SACSettings, FlatConfig):
-    """Flat SAC: :class:`~reskill_rl.training.flat.FlatConfig` and :class:`SACSettings` (steps are
-    env steps; SpinningUp's defaults) plus
+    """Flat SAC: :class:`~reskill_rl.training.flat.FlatConfig` and
+    :class:`~reskill_rl.training.sac.SACSettings` (steps are env steps; SpinningUp's defaults) plus
 
     Attributes:
         init_random_frames: the first env steps take uniformly random actions (SpinningUp's
@@ -109,6 +62,7 @@ class SACRecipeConfig(SACSettings, FlatConfig):
     """
 
     ALGO = "sac"
+    REPLAY_BUFFER = True
     algo: str = "sac"
     num_envs: int = 1
     init_random_frames: int = 10_000
@@ -164,40 +118,6 @@ class SACAgent(nn.Module):
         self.loss.make_value_estimator(gamma=config.gamma)
         _ = self.loss.target_entropy  # registers its lazily made buffer now, so a checkpoint loads into a fresh loss
         return self.loss
-
-
-def sac_update(
-    loss: SACLoss, optimizer: torch.optim.Optimizer, target: SoftUpdate, buffer: TensorDictReplayBuffer, updates: int
-) -> dict[str, float]:
-    """``updates`` gradient steps on minibatches from ``buffer``, each followed by the targets' soft
-    update; returns the mean ``loss_actor``, ``loss_qvalue``, ``loss_alpha``, ``alpha`` and ``entropy``."""
-    totals: dict[str, float] = {}
-    for _ in range(updates):
-        out = loss(buffer.sample())
-        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]  # actor loss reads detached Q-params
-        optimizer.zero_grad()
-        total.backward()
-        optimizer.step()
-        target.step()
-        for key in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"):
-            totals[key] = totals.get(key, 0.0) + float(out[key].detach())
-    return {key: value / max(updates, 1) for key, value in totals.items()}
-
-
-def make_optimizer(loss: SACLoss, lr: float) -> torch.optim.Adam:
-    """One Adam over the actor's, the Q-nets' and the temperature's parameters."""
-
-    def trainable(params):
-        return [p for p in params.values(True, True) if p.requires_grad]  # not the normaliser's buffers
-
-    return torch.optim.Adam(
-        [
-            {"params": trainable(loss.actor_network_params)},
-            {"params": trainable(loss.qvalue_network_params)},
-            {"params": [loss.log_alpha]},
-        ],
-        lr=lr,
-    )
 
 
 def train(
@@ -268,7 +188,7 @@ def train(
                 )
                 collector.update_policy_weights_()
             run.end_batch(data, scalars, data.numel(), run_evaluation, agent, optimizers, updated)
-        return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo)
+        return run.finish(agent, optimizers, run_evaluation, evaluator=evaluator, seed=config.seed, algo=config.algo)
 
 
 def evaluator(config: SACRecipeConfig, agent_state: dict[str, Any]) -> Evaluator:
@@ -279,7 +199,7 @@ def evaluator(config: SACRecipeConfig, agent_state: dict[str, Any]) -> Evaluator
     return flat_evaluator(config, agent.actor)
 
 
-if __name__ == "__main__":
-    from reskill_rl.recipes import recipe_main
+if __name__ == "__main__":  # python recipes/THIS.py ARGS: reskill train --recipe THIS.py ARGS
+    from reskill_rl.cli import main
 
-    raise SystemExit(recipe_main("sac"))
+    raise SystemExit(main(["train", "--recipe", __file__, *sys.argv[1:]]))

@@ -1,6 +1,6 @@
 """SPiRL with a closed-loop decoder (clvrai/spirl's ``spirl_cl``), on this package's skills (Figure 5).
 
-    python -m reskill_rl.recipes.spirl --task slippery_push --out runs/spirl/slippery_push/seed0
+    python recipes/spirl.py --task slippery_push --out runs/spirl/slippery_push/seed0
     reskill train --algo spirl --task slippery_push --out runs/spirl/slippery_push/seed0   # the same
 
 A high-level SAC picks a skill latent ``z`` every H env steps; the skill model's closed-loop
@@ -12,7 +12,7 @@ learned toward a target divergence per dimension (SPiRL's kitchen and block conf
 
     env        SkillEnv(use_prior=False, no residual): action z [Z] -> H decoded env steps, summed reward
     modules    tanh-Gaussian actor over z in [-2, 2] (state-dependent std) whose log_prob is the divergence
-               to the prior (:class:`PriorRatioTanhNormal`), Q(s, z), MLPs over the skill model's state normaliser
+               to the prior (reskill_rl.agent.spirl.PriorRatioTanhNormal), Q(s, z), MLPs over the skills' normaliser
     collector  Collector(env, actor, frames_per_batch skills)
     buffer     TensorDictReplayBuffer(LazyTensorStorage(buffer_size)) of skill transitions
     loss       TorchRL's SACLoss on that actor, D = (log pi - log p) / Z: actor alpha * D - Q, target
@@ -20,34 +20,36 @@ learned toward a target divergence per dimension (SPiRL's kitchen and block conf
                has it, alpha's loss -log(alpha) * (D - target): SPiRL's
     loop       per batch: extend, utd_ratio x skills updates; evaluate / log / checkpoint when due
 
-gamma discounts per skill, as SPiRL's high level does. Settings: ``reskill_rl/recipes/spirl.yaml``.
+gamma discounts per skill, as SPiRL's high level does. Settings: ``recipes/configs/spirl/default.yaml``.
 """
 
 from __future__ import annotations
 
 import copy
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
 from tensordict.nn import NormalParamExtractor, TensorDictModule
-from torch import Tensor, nn
+from torch import nn
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs.utils import ExplorationType
-from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.modules import ProbabilisticActor, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
 
 from reskill_rl import keys
 from reskill_rl.agent.networks import StateMLP
 from reskill_rl.agent.skill_env import SkillEnv
-from reskill_rl.modules import ConditionalRealNVP, SkillModel
-from reskill_rl.recipes.sac import SACSettings, make_optimizer, sac_update
+from reskill_rl.agent.spirl import PriorRatioTanhNormal
+from reskill_rl.modules import SkillModel
 from reskill_rl.training.reskill import check_inputs, evaluate
 from reskill_rl.training.reskill_config import RecipeConfig
 from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size
+from reskill_rl.training.sac import SACSettings, make_optimizer, sac_update
 
 TRANSITION_KEYS = (
     keys.STATE,
@@ -64,7 +66,7 @@ TRANSITION_KEYS = (
 @dataclass
 class SPiRLConfig(SACSettings, RecipeConfig):
     """SPiRL: :class:`~reskill_rl.training.reskill_config.RecipeConfig` and the high level's
-    :class:`~reskill_rl.recipes.sac.SACSettings`, whose steps are skills (``frames_per_batch``,
+    :class:`~reskill_rl.training.sac.SACSettings`, whose steps are skills (``frames_per_batch``,
     ``utd_ratio`` per skill, ``batch_size`` and ``buffer_size`` in skill transitions, 100k: every
     skill of 1M env steps; ``gamma`` per skill; ``update_after`` still in env steps, while the
     policy near the prior's scale collects), plus
@@ -83,7 +85,7 @@ class SPiRLConfig(SACSettings, RecipeConfig):
             support the flow's log-density has no floor, and one such sample times a large
             ``alpha`` swamps the Q-targets (seed 0 on Slippery Push without the clamp: Q-loss from
             1e3 to 3e4 after 700k env steps, alpha from 1 to 17, success to 0). The clamp bounds
-            the value only: its gradient is the unclamped one (:class:`PriorRatioTanhNormal`).
+            the value only: its gradient is the unclamped one (:class:`~reskill_rl.agent.spirl.PriorRatioTanhNormal`).
         latent_range: the high level's ``z`` is ``latent_range * tanh(u)`` (SPiRL's
             ``max_action_range``, 2, for its unit-variance prior; the skill VAE's latent prior is a
             unit Gaussian too). Unbounded, the policy went where the critic extrapolates: seed 0 on
@@ -100,6 +102,7 @@ class SPiRLConfig(SACSettings, RecipeConfig):
     """
 
     ALGO = "spirl"
+    REPLAY_BUFFER = True
     algo: str = "spirl"
     skills: str | None = None
     frames_per_batch: int = 8
@@ -125,66 +128,8 @@ Config = SPiRLConfig
 """The recipe's config, by the name :mod:`reskill_rl.recipes` looks up."""
 
 
-class PriorRatioTanhNormal(TanhNormal):
-    """The high-level policy over ``z [..., Z]``: ``z = latent_range * tanh(u)``, ``u ~ N(loc, scale)``
-    (TorchRL's ``TanhNormal``; SPiRL squashes its high-level actions the same way,
-    ``max_action_range`` 2 against its unit-variance prior). Its log-probability is replaced by the
-    divergence to the skill prior, ``D = (log pi(z|s) - log p(z|s)) / Z`` ``[...]`` (not divided by
-    Z without ``per_dim``): on a sample of ``pi`` it is the one-sample Monte-Carlo estimate of
-    ``KL(pi || p)`` per latent dimension, as SPiRL's analytic KL is averaged over them, so TorchRL's
-    ``SACLoss`` reading it as a log-probability optimises SPiRL's objective. Sampling, the
-    deterministic action (``latent_range * tanh(loc)``) and the reparameterisation are the
-    ``TanhNormal``'s.
-
-    ``D`` is clamped to ``[-max_divergence, max_divergence]``, as SPiRL clamps its divergence, but
-    its gradient is that of the unclamped ``D``. SPiRL's ``torch.clamp`` passes no gradient beyond
-    the bound, which against a flow is a trap: seed 0 on Slippery Push (unsquashed, total KL) had
-    every sample at the clamp from 357k env steps on, so nothing pulled the policy back toward the
-    prior while alpha, its loss reading 100 against a target of 5, rose without bound (8e4 at
-    680k) and the Q-loss with it (1e30). Written by hand (a straight-through clamp) because
-    neither TorchRL nor torch has one.
-
-    Args:
-        loc, scale: ``[..., Z]``, of ``u``. state: the raw states ``[..., S]`` the prior is
-            conditioned on.
-        prior: the skill model's flow (frozen); ``prior.log_prob(z, state)`` is ``log p(z|s)``.
-        latent_range: the bound on ``|z|`` (``SPiRLConfig.latent_range``).
-        max_divergence: the clamp's bound (``SPiRLConfig.max_divergence``).
-        per_dim: divide by Z (``SPiRLConfig.divergence_per_dim``).
-    """
-
-    def __init__(
-        self,
-        loc: Tensor,
-        scale: Tensor,
-        state: Tensor,
-        prior: ConditionalRealNVP,
-        latent_range: float = 2.0,
-        max_divergence: float = 100.0,
-        per_dim: bool = True,
-    ) -> None:
-        super().__init__(loc, scale, low=-latent_range, high=latent_range)
-        self.state, self.prior, self.max_divergence, self.per_dim = state, prior, max_divergence, per_dim
-
-    def divergence(self, z: Tensor, log_pi: Tensor) -> Tensor:
-        """``D [...]`` of latents ``z [..., Z]`` whose log-probability under the policy is ``log_pi [...]``."""
-        ratio = log_pi - self.prior.log_prob(z, self.state)
-        if self.per_dim:
-            ratio = ratio / z.shape[-1]
-        clamped = ratio.detach().clamp(-self.max_divergence, self.max_divergence)
-        return clamped + (ratio - ratio.detach())  # exactly the clamped value; the ratio's gradient
-
-    def log_prob(self, value: Tensor) -> Tensor:
-        return self.divergence(value, super().log_prob(value))
-
-    def rsample_and_log_prob(self, sample_shape: torch.Size | tuple[int, ...] = ()) -> tuple[Tensor, Tensor]:
-        """A reparameterised sample and its ``D``, scored on the pre-tanh draw itself (``SACLoss``'s path)."""
-        z, log_pi = super().rsample_and_log_prob(sample_shape)
-        return z, self.divergence(z, log_pi)
-
-
 class SPiRLAgent(nn.Module):
-    """The actor (``state [S] -> g = z [Z]``, :class:`PriorRatioTanhNormal`), the Q-network
+    """The actor (``state [S] -> g = z [Z]``, :class:`~reskill_rl.agent.spirl.PriorRatioTanhNormal`), the Q-network
     (``(state, g) -> state_action_value [1]``) and :attr:`loss`, TorchRL's ``SACLoss`` over them
     with ``target_entropy = -target_divergence`` (its two Q-nets, targets and ``log_alpha`` are in
     this module's ``state_dict``). The skill model's flow is read, never trained."""
@@ -200,7 +145,7 @@ class SPiRLAgent(nn.Module):
             out_keys=[keys.HL_ACTION],
             distribution_class=PriorRatioTanhNormal,
             distribution_kwargs={
-                "prior": skill_model.prior,
+                "prior": skill_model.prior_forward_module(),
                 "latent_range": config.latent_range,
                 "max_divergence": config.max_divergence,
                 "per_dim": config.divergence_per_dim,
@@ -299,7 +244,15 @@ def train(
                 scalars.update({f"spirl/{k}": v for k, v in result.items()})
                 collector.update_policy_weights_()
             run.end_batch(data, scalars, steps, run_evaluation, agent, optimizers, updated)
-        return run.finish(agent, optimizers, run_evaluation, seed=config.seed, algo=config.algo, skills=config.skills)
+        return run.finish(
+            agent,
+            optimizers,
+            run_evaluation,
+            evaluator=evaluator,
+            seed=config.seed,
+            algo=config.algo,
+            skills=config.skills,
+        )
 
 
 def evaluator(config: SPiRLConfig, agent_state: dict[str, Any]) -> Evaluator:
@@ -318,7 +271,7 @@ def evaluator(config: SPiRLConfig, agent_state: dict[str, Any]) -> Evaluator:
     return run_evaluation
 
 
-if __name__ == "__main__":
-    from reskill_rl.recipes import recipe_main
+if __name__ == "__main__":  # python recipes/THIS.py ARGS: reskill train --recipe THIS.py ARGS
+    from reskill_rl.cli import main
 
-    raise SystemExit(recipe_main("spirl"))
+    raise SystemExit(main(["train", "--recipe", __file__, *sys.argv[1:]]))

@@ -17,6 +17,23 @@ def _silence_adroit_notice() -> None:
 
 _silence_adroit_notice()
 
+
+def _silence_torchrl_legacy_updaters() -> None:
+    """TorchRL 0.14.1 warns (``DeprecationWarning``) as it defines its own four legacy weight
+    updaters on the first import of ``torchrl.collectors``, whoever imports it: a notice about
+    TorchRL's internals that no caller can act on (tutorial outputs showed four of them). Only
+    that message is filtered; a deprecated API a caller uses still warns."""
+    import warnings
+
+    warnings.filterwarnings(
+        "ignore",
+        message=r"Creating \w+ which inherits from WeightUpdaterBase is deprecated",
+        category=DeprecationWarning,
+    )
+
+
+_silence_torchrl_legacy_updaters()
+
 from reskill_rl.envs.registration import register_envs  # noqa: E402
 
 register_envs()

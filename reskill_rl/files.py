@@ -5,10 +5,14 @@ through :func:`write_atomic`: it is written to ``<name>.tmp`` next to its destin
 over it with ``os.replace`` only when whole. A process killed mid-write leaves at most the
 ``.tmp`` file (:func:`remove_stale_tmp` clears those on resume); a failed write (a full disk)
 removes its ``.tmp`` and raises an ``OSError`` naming the destination.
+
+Files that grow by lines (``metrics.csv``) are appended with :func:`append_whole`, a line whole or
+not at all; a line cut by a crash of the machine is dropped on resume (:func:`drop_torn_last_line`).
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import re
@@ -55,6 +59,45 @@ def save_torch_atomic(path: str | os.PathLike, payload: Any) -> Path:
     import torch
 
     return write_atomic(path, lambda tmp: torch.save(payload, tmp))
+
+
+def append_whole(path: str | os.PathLike, text: str) -> None:
+    """Append ``text`` (whole lines) to ``path`` in one ``write`` (made if missing), or not at all.
+
+    One ``O_APPEND`` write cannot be interleaved or cut by a kill of this process; a short or
+    failed write (a full disk) is cut back to the file's previous end, so no half line stays.
+
+    Raises:
+        OSError: the write failed; the message names ``path``, which is as it was.
+    """
+    data = text.encode()
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    try:
+        end = os.fstat(fd).st_size
+        try:
+            written = os.write(fd, data)
+            if written != len(data):
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        except OSError as error:
+            os.ftruncate(fd, end)
+            raise OSError(error.errno, f"cannot append to {path}: {error.strerror or error}") from error
+    finally:
+        os.close(fd)
+
+
+def drop_torn_last_line(path: str | os.PathLike) -> str | None:
+    """Cut a last line without its newline (a write a crash or a full disk cut short) from ``path``;
+    returns the dropped text, or ``None`` if the file ends whole (or is missing)."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return None
+    if not data or data.endswith(b"\n"):
+        return None
+    keep = data.rfind(b"\n") + 1
+    os.truncate(path, keep)
+    return data[keep:].decode(errors="replace")
 
 
 def remove_stale_tmp(folder: str | os.PathLike) -> list[Path]:

@@ -4,7 +4,8 @@ Each key is named once here; shapes are given for one env (leading batch dims om
 """
 
 STATE = "state"
-"""Flat policy state, float32 ``[S]``: ``observation`` followed by ``desired_goal`` (see :mod:`reskill_rl.envs.layout`)."""
+"""Flat policy state, float32 ``[S]``: ``observation`` followed by ``desired_goal``
+(see :mod:`reskill_rl.envs.layout`)."""
 
 OBSERVATION = "observation"
 """Robot and object state, float32 ``[O]`` (19 for block tasks, 40 for hook tasks)."""
@@ -55,6 +56,12 @@ SKILL_Z = "z"
 
 DECODED_ACTIONS = "decoded_actions"
 """The decoder's actions for a window, float32 ``[H, 4]``."""
+
+PRIOR_LOG_DET = "prior_log_det"
+"""``log|det dg/dz|`` of the skill prior's flow ``g = f(z, s)`` at a latent, float32 ``[]``."""
+
+PRIOR_LOG_PROB = "prior_log_prob"
+"""``log p(z | s)``, a latent's log-density under the skill prior, float32 ``[]`` (nats)."""
 
 
 # The ReSkill agent (reskill_rl.agent). Outer (skill-level) keys, one row per skill:

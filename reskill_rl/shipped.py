@@ -9,35 +9,25 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from reskill_rl.envs.registration import TASKS
 from reskill_rl.modules import BehaviourPrior, SkillModel, load_behaviour_prior, load_skill_model
 
 SKILLS_DIR = Path(__file__).parent / "assets" / "skills"
-FAMILIES = {
-    "block": (
-        "reskill/FetchBlockSkills-v0",
-        "reskill/SlipperyPush-v0",
-        "reskill/TableCleanup-v0",
-        "reskill/PyramidStack-v0",
-    ),
-    "hook": ("reskill/FetchHookSkills-v0", "reskill/ComplexHook-v0"),
-    "kitchen": ("reskill/FrankaKitchen-v0",),
-}
-"""Skill family -> the envs whose state layout it reads (no kitchen model is shipped: it is made
-from the D4RL demonstrations, docs/kitchen.md)."""
 
 
 def family_of(env_id: str) -> str:
-    """The skill family (``"block"`` or ``"hook"``) that serves ``env_id``."""
-    for family, env_ids in FAMILIES.items():
-        if env_id in env_ids:
-            return family
-    raise ValueError(f"no shipped skill family serves {env_id!r}; families: {FAMILIES}")
+    """The skill family (``"block"``, ``"hook"``, ``"kitchen"``) that serves ``env_id``: its
+    :data:`~reskill_rl.envs.registration.TASKS` entry's."""
+    if env_id not in TASKS:
+        raise ValueError(f"no shipped skill family serves {env_id!r}, not a registered task; tasks: {', '.join(TASKS)}")
+    return TASKS[env_id].family
 
 
 SHIPPED: dict[str, str] = {"block": "block", "block_ref": "block", "hook": "hook"}
 """Shipped model name -> the family it serves. ``block`` is the paper's setting (pick-and-place
 lifts at most 3 cm); ``block_ref`` learned from the reference code's pick-and-place, which carries
-the block 10 cm above the goal and drops it there. A family's default model has its name."""
+the block 10 cm above the goal and drops it there. A task's default is its registry entry's
+``skills`` (:data:`~reskill_rl.envs.registration.TASKS`)."""
 
 
 BEHAVIOUR_PRIORS: dict[str, str] = {"behaviour_block": "block"}
@@ -72,9 +62,17 @@ def shipped_behaviour_prior_path(name: str) -> Path:
 
 
 def resolve_skills(skills: str | None, env_id: str) -> Path:
-    """The checkpoint that ``skills`` names for ``env_id``: ``None`` is the default model of the
-    env's family, a key of :data:`SHIPPED` a shipped model (it must serve the env's family),
-    anything else a path to a ``skills.pt``."""
+    """The checkpoint that ``skills`` names for ``env_id``: ``None`` is the task's default model
+    (its :data:`~reskill_rl.envs.registration.TASKS` entry's ``skills``), a key of :data:`SHIPPED`
+    a shipped model (it must serve the env's family), anything else a path to a ``skills.pt``."""
+    if skills is None:
+        family = family_of(env_id)
+        skills = TASKS[env_id].skills
+        if skills is None:
+            raise ValueError(
+                f"no skill model is shipped for the {family} tasks ({env_id}); make one (docs/{family}.md) "
+                "and pass its skills.pt"
+            )
     return _resolve(skills, env_id, SHIPPED, shipped_skills_path, "skill model", "skills.pt")
 
 
@@ -96,17 +94,10 @@ def resolve_behaviour_prior(prior: str | None, env_id: str) -> Path:
     )
 
 
-def _resolve(name: str | None, env_id: str, registry: dict[str, str], shipped_path, what: str, file: str) -> Path:
-    """``None`` -> the family's default model (named as the family), a shipped name of
-    ``registry`` -> its file (it must serve the env's family), else ``name`` as a path that must exist."""
+def _resolve(name: str, env_id: str, registry: dict[str, str], shipped_path, what: str, file: str) -> Path:
+    """A shipped name of ``registry`` -> its file (it must serve the env's family), else ``name``
+    as a path that must exist."""
     family = family_of(env_id)
-    if name is None:
-        if family not in registry:
-            raise ValueError(
-                f"no {what} is shipped for the {family} tasks ({env_id}); make one (docs/{family}.md) "
-                f"and pass its {file}"
-            )
-        return shipped_path(family)
     if name in registry:
         if registry[name] != family:
             raise ValueError(f"the shipped {name} {what} serves the {registry[name]} tasks, not {env_id} ({family})")

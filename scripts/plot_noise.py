@@ -48,7 +48,7 @@ def main() -> None:
     grip, block, goal = BLOCK_LAYOUT.slice("grip_pos"), BLOCK_LAYOUT.slice("object_pos"), BLOCK_LAYOUT.slice("goal")
     fig, axes = plt.subplots(1, 2, figsize=(10, 5), sharex=True, sharey=True)
     clean = paths(args.controller, None, [0])[0]
-    for ax, (title, noise) in zip(axes, SETTINGS.items()):
+    for ax, (title, noise) in zip(axes, SETTINGS.items(), strict=True):
         for states in paths(args.controller, noise, range(1, 7)):
             ax.plot(states[:, grip][:, 0], states[:, grip][:, 1], color="tab:orange", alpha=0.6, lw=1)
         ax.plot(clean[:, grip][:, 0], clean[:, grip][:, 1], color="black", lw=2, label="clean")

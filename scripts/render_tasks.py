@@ -42,7 +42,7 @@ def main() -> None:
     parser.add_argument("--size", type=int, default=400)
     args = parser.parse_args()
     fig, axes = plt.subplots(2, 3, figsize=(12, 8.4))
-    for ax, env_id in zip(axes.ravel(), TASKS):
+    for ax, env_id in zip(axes.ravel(), TASKS, strict=False):  # 2 x 3 axes: the six Fetch tasks, not the kitchen
         ax.imshow(render(env_id, args.seed, args.size))
         ax.set_title(env_id, fontsize=11)
         ax.axis("off")

@@ -17,9 +17,11 @@ from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.agent.skill_transform import skill_transform_env
 from reskill_rl.envs import env_class
 from reskill_rl.envs.params import resolve
+from reskill_rl.recipes.reskill import train as train_reskill
 from reskill_rl.shipped import load_shipped_skills
-from reskill_rl.training.reskill import Agent, check_inputs, make_collector, read_checkpoint, train_reskill
-from reskill_rl.training.reskill_config import RECIPES_DIR, TASK_IDS, ReSkillConfig
+from reskill_rl.training.reskill import Agent, check_inputs, make_collector
+from reskill_rl.training.reskill_config import OVERLAYS_DIR, ReSkillConfig
+from reskill_rl.training.runs import read_checkpoint
 
 PUSH = "reskill/SlipperyPush-v0"
 
@@ -138,7 +140,7 @@ def test_the_fast_residual_sample_has_the_loss_actors_log_prob(block_skills):
 
 
 def test_the_inner_step_matches_the_torch_modules_run_step_by_step(block_skills):
-    """The skill env's numpy inner step (numpy_step.py) against the torch modules, step by step from
+    """The skill env's numpy inner step (the modules' numpy kernels) against the torch modules, step by step from
     the same seeds: one skill, sub-envs seeded as the env seeds them. Each step is recomputed from
     the env's recorded state and the simulator stepped with its recorded action, so the float32 gap
     of numpy and torch arithmetic stays rounding: fed forward, the contacts amplify it by a factor
@@ -157,7 +159,10 @@ def test_the_inner_step_matches_the_torch_modules_run_step_by_step(block_skills)
 
     torch.manual_seed(11)
     envs = [gym.make(PUSH, disable_env_checker=True) for _ in range(2)]
-    step = lambda actions: torch.stack([torch.from_numpy(flat_state(e.step(a)[0])) for e, a in zip(envs, actions)])  # noqa: E731
+
+    def step(actions):
+        return torch.stack([torch.from_numpy(flat_state(e.step(a)[0])) for e, a in zip(envs, actions, strict=True)])
+
     state = torch.stack([torch.from_numpy(flat_state(e.reset(seed=5 + i)[0])) for i, e in enumerate(envs)])
     close = torch.testing.assert_close
     with torch.no_grad():
@@ -178,40 +183,6 @@ def test_the_inner_step_matches_the_torch_modules_run_step_by_step(block_skills)
     close(inner[keys.NEXT_DECODED_ACTION][:, -1], block_skills.decoder(z, state))
 
 
-@pytest.mark.parametrize("activation", ["tanh", "relu", "elu"])
-def test_the_numpy_passes_match_the_modules(activation):
-    from reskill_rl.agent.numpy_step import NumpyDecoder, NumpyResidual
-    from reskill_rl.modules import SkillModel
-
-    torch.manual_seed(0)
-    model = SkillModel.reference(22)  # leaky ReLU
-    model.normalizer.fit(torch.randn(100, 22) * 3 + 1)
-    for norm in (m for m in model.decoder.net if isinstance(m, torch.nn.BatchNorm1d)):
-        norm.running_mean.normal_()
-        norm.running_var.uniform_(0.1, 2.0)
-        norm.weight.data.normal_()
-        norm.bias.data.normal_()
-    model.eval()
-    config = ReSkillConfig.for_task("slippery_push", ll={"activation": activation}, residual_noise_correlation=0.5)
-    residual = Agent(model, config).residual
-    with torch.no_grad():
-        residual.head.mean.net[-1].weight.normal_()  # a trained residual, not the fresh near-zero one
-    state, z = torch.randn(6, 22) * 3, torch.randn(6, 4)
-    with torch.no_grad():
-        decoded = model.decoder(z, state)
-        torch.testing.assert_close(torch.from_numpy(NumpyDecoder(model.decoder)(z.numpy(), state.numpy())), decoded)
-        fast = NumpyResidual(residual)
-        for deterministic in (False, True):
-            torch.manual_seed(1)
-            expected = residual.act(state, z, decoded, 0.7, deterministic, None)
-            expected = expected[:3] + residual.act(state, z, decoded, 0.7, deterministic, expected[3])[:3]
-            torch.manual_seed(1)
-            got = fast.act(state.numpy(), z.numpy(), decoded.numpy(), 0.7, deterministic, None)
-            got = got[:3] + fast.act(state.numpy(), z.numpy(), decoded.numpy(), 0.7, deterministic, got[3])[:3]
-            for value, want in zip(got, expected):
-                torch.testing.assert_close(torch.from_numpy(np.asarray(value, dtype=np.float32)), want)
-
-
 def test_skill_env_rejects_a_wrong_state_size_and_action_shape(block_skills):
     with pytest.raises(ValueError, match="states of size 22"):
         SkillEnv("reskill/ComplexHook-v0", block_skills)
@@ -229,6 +200,7 @@ def tiny_config(**overrides):
         skills_per_batch=20,
         eval_every=200,
         eval_episodes=2,
+        final_eval_episodes=2,
         checkpoint_every=200,
         env={"horizon": 50},
     )
@@ -244,7 +216,7 @@ def test_both_batches_have_the_documented_keys_and_shapes(block_skills):
     collector.shutdown()
     assert data.batch_size == torch.Size([2, 10])  # num_envs x skills per env
     hl = high_level_batch(data)
-    assert keys.INNER not in hl.keys() and keys.INNER not in hl["next"].keys()
+    assert keys.INNER not in hl and keys.INNER not in hl["next"]
     for key in (
         keys.STATE,
         keys.HL_ACTION,
@@ -361,10 +333,9 @@ def test_a_corrupt_checkpoint_is_reported_with_its_path(tmp_path):
 
 
 def _logged(out, name):
-    import csv
+    from reskill_rl.training.run_logger import read_scalars
 
-    (path,) = out.glob(f"logs/*/scalars/{name}.csv")
-    return torch.tensor([float(row[1]) for row in csv.reader(path.open())])
+    return torch.tensor(read_scalars(out, [name])[name][1].tolist())
 
 
 def test_reskill_learns_a_nearby_goal(tmp_path):
@@ -378,6 +349,7 @@ def test_reskill_learns_a_nearby_goal(tmp_path):
         skills_per_batch=160,
         eval_every=5_000,
         eval_episodes=16,
+        final_eval_episodes=2,
         env={"horizon": 30, "friction": 1.0, "distance_threshold": 0.08},
     )
     out = tmp_path / "run"
@@ -435,11 +407,8 @@ def test_a_partial_residual_section_keeps_the_residual_defaults():
 
 
 FETCH_TASKS = ("slippery_push", "table_cleanup", "pyramid_stack", "complex_hook")
-OVERLAYS = sorted(
-    path for path in RECIPES_DIR.glob("*.yaml") if path.stem not in TASK_IDS and not path.with_suffix(".py").is_file()
-)
-"""ReSkill overlays: the yamls of reskill_rl/recipes/ that are neither a task's recipe nor an
-algorithm's settings (those sit beside their recipe module, e.g. ppo.yaml and ppo.py)."""
+OVERLAYS = sorted(OVERLAYS_DIR.glob("*.yaml"))
+"""ReSkill overlays: the yamls of recipes/overlays/."""
 
 
 @pytest.mark.parametrize("overlay", OVERLAYS, ids=lambda path: path.stem)

@@ -16,13 +16,14 @@ from torchrl.envs.utils import ExplorationType, exploration_type, set_exploratio
 from torchrl.modules import TanhNormal
 from torchrl.objectives import SoftUpdate
 
-from reskill_rl import keys, recipes
-from reskill_rl.cli import main
+from reskill_rl import keys
+from reskill_rl.cli import main, recipes
 from reskill_rl.recipes import behaviour_prior, ppo, sac, spirl
 from reskill_rl.training.flat import flat_evaluator
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.replay import SAVED_AT, SavedReplayBuffers
 from reskill_rl.training.reskill_config import PPOConfig
+from reskill_rl.training.run_logger import read_scalars
 from reskill_rl.training.runs import EVAL_SEED_OFFSET
 
 TINY = {
@@ -31,6 +32,7 @@ TINY = {
     "num_envs": 2,
     "eval_every": 200,
     "eval_episodes": 2,
+    "final_eval_episodes": 2,
     "checkpoint_every": 200,
 }
 TINY_ALGO = {
@@ -211,7 +213,7 @@ def test_a_baseline_run_has_no_dead_ends(tmp_path, capsys, algo):
     argv = ["train", "--algo", algo, "--task", "slippery_push", "--config", config, "--out"]
     assert main([*argv, str(tmp_path / "a_file")]) == 2 and "is a file, not a" in capsys.readouterr().err
     bad = tmp_path / "bad.yaml"
-    bad.write_text(json.dumps({**json.loads(open(config).read()), "env": {"horizon": 20, "fricton": 0.1}}))
+    bad.write_text(json.dumps({**json.loads(Path(config).read_text()), "env": {"horizon": 20, "fricton": 0.1}}))
     assert (
         main(["train", "--algo", algo, "--task", "slippery_push", "--config", str(bad), "--out", str(tmp_path / "bad")])
         == 2
@@ -225,9 +227,8 @@ def test_a_baseline_run_has_no_dead_ends(tmp_path, capsys, algo):
     assert main(["train", "--resume", str(run)]) == 0
     assert "starting from the beginning" in capsys.readouterr().err
     assert rows(run) == [0, 200, 400] and not list(run.glob("*.tmp"))
-    for path in run.glob("logs/*/scalars/**/*.csv"):  # TorchRL's logs: each step once
-        steps = [int(line.split(",")[0]) for line in path.read_text().splitlines()]
-        assert steps == sorted(set(steps)), path
+    for key, (steps, _) in read_scalars(run).items():  # each step once
+        assert list(steps) == sorted(set(steps)), key
     assert json.loads((run / "summary.json").read_text())["unstable_episodes"] == 0
 
 
@@ -510,6 +511,7 @@ def test_the_reskill_ablations_are_named_algorithms(tmp_path, algo, switches):
         "skills_per_batch": 20,
         "eval_every": 200,
         "eval_episodes": 2,
+        "final_eval_episodes": 2,
         "checkpoint_every": 200,
         "env": {"horizon": 50},
         "workers": 1,
@@ -518,7 +520,7 @@ def test_the_reskill_ablations_are_named_algorithms(tmp_path, algo, switches):
     path.write_text(json.dumps(tiny))
     assert main(["train", "--algo", algo, "--task", "slippery_push", "--out", str(run), "--config", str(path)]) == 0
     config = json.loads((run / "config.json").read_text())
-    assert {k: config[k] for k in switches} == switches and recipes.algo_of(config) == algo
+    assert {k: config[k] for k in switches} == switches and recipes.config_from_run(run).method == algo
     assert rows(run) == [0, 200]
     assert main(["train", "--resume", str(run), "--env-steps", "400"]) == 0
     assert rows(run) == [0, 200, 400]
@@ -571,7 +573,7 @@ def test_spirl_clamps_the_divergence_but_passes_its_gradient(spirl_batch):
     noise = torch.randn_like(scale)
 
     def divergence(loc, clamped=True):
-        dist = spirl.PriorRatioTanhNormal(loc, scale, state, model.prior, max_divergence=1.0)
+        dist = spirl.PriorRatioTanhNormal(loc, scale, state, model.prior_forward_module(), max_divergence=1.0)
         z = dist.transforms[0](loc + scale * noise)  # the reparameterised sample SAC draws
         return dist.log_prob(z) if clamped else log_ratio(dist, model, z, state) / model.z_dim
 
@@ -616,7 +618,8 @@ def test_spirl_stops_its_target_at_the_time_limit_as_spirls_sampler_does():
 
 @pytest.mark.parametrize("offset, direction", [(-3.0, 1.0), (3.0, -1.0)])
 def test_spirl_temperature_rises_above_the_target_divergence_and_falls_below(spirl_batch, offset, direction):
-    """The target is set 3 nats below (above) the batch's KL estimate: one step on alpha's loss raises (lowers) alpha."""
+    """The target is set 3 nats below (above) the batch's KL estimate: one step on alpha's loss raises
+    (lowers) alpha."""
     model, batch = spirl_batch
     torch.manual_seed(0)
     agent = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32]))

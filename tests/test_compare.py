@@ -5,9 +5,9 @@ from pathlib import Path
 
 import pytest
 
-from reskill_rl import recipes
 from reskill_rl.analysis.compare import collect_runs, compare
 from reskill_rl.cli import main
+from reskill_rl.cli.recipes import config_for, config_from_run
 
 EVERY = 20_000
 
@@ -16,7 +16,7 @@ def write_run(run_dir: Path, algo: str, task: str, seed: int, success, last_step
     """A run folder: the ``config.json`` of ``algo`` on ``task`` and a ``metrics.csv`` evaluated every
     20k env steps, ``success(step)``."""
     run_dir.mkdir(parents=True)
-    config = recipes.config_for(algo, task, seed=seed, **settings).to_dict()
+    config = config_for(algo, task, seed=seed, **settings).to_dict()
     (run_dir / "config.json").write_text(json.dumps(config))
     lines = ["env_steps,success_rate,episode_return,wall_time_s"]
     lines += [f"{s},{success(s)},0.0,{s / 1000}" for s in range(0, last_step + 1, EVERY)]
@@ -62,7 +62,9 @@ def test_compare_draws_a_panel_per_task_and_writes_the_table(root, tmp_path, sav
     assert "| slippery_push | reskill_no_prior | 1 | 100k | 0.90 (0.90-0.90) | 0.90 | 40k | 40k |" in lines
     assert "| table_cleanup | ppo | 2 | 60k | 0.00 (0.00-0.00) | 0.05 | - | - |" in lines
     assert "| table_cleanup | reskill | 2 | 100k | 0.75 (0.50-1.00) | 0.75 | 80k | - |" in lines
-    assert len(lines) == 2 + 3
+    curves = lines[: lines.index("")]  # the curves' table, then the final evaluations' section
+    assert len(curves) == 2 + 3
+    assert lines[-1].startswith("without a final evaluation (`reskill evaluate RUN --final`): ")  # none here
 
 
 def test_compare_cuts_every_run_at_the_budget_asked(root, tmp_path, saved_figure):
@@ -75,17 +77,22 @@ def test_compare_cuts_every_run_at_the_budget_asked(root, tmp_path, saved_figure
     assert "| table_cleanup | reskill | 2 | 60k | 0.45 (0.30-0.60) | 0.45 | - | - |" in lines
     assert "| table_cleanup | ppo | 2 | 60k | 0.00 (0.00-0.00) | 0.00 | - | - |" in lines
     with pytest.raises(ValueError, match="no evaluations at or below -1 env steps"):
-        compare([root / "tc"], png, max_env_steps=-1)
+        compare([root / "tc"], png, config_from_run, max_env_steps=-1)
 
 
 def test_compare_on_the_training_episodes_success_reads_the_logged_batches(tmp_path, saved_figure):
     # the deterministic policy never succeeds; the exploring one does from 40k (seed 0 always, seed 1 half the time)
+    # seed 0 logged as scalars.csv, seed 1 in an older folder's TorchRL logs/: the same reader
+    batches = range(4_000, 100_001, 4_000)  # a batch every 4k env steps, each logging its episodes' success
     for seed, rate in ((0, 1.0), (1, 0.5)):
         run_dir = tmp_path / "bp" / f"seed{seed}"
         write_run(run_dir, "behaviour_prior", "slippery_push", seed, lambda s: 0.0)
+        if seed == 0:
+            rows = "".join(f"{b},train/success_rate,{rate if b > 40_000 else 0.0}\n{b},hl/std,0.5\n" for b in batches)
+            (run_dir / "scalars.csv").write_text("env_steps,key,value\n" + rows)
+            continue
         scalars = run_dir / "logs" / "behaviour_prior_slippery_push" / "scalars" / "train"
         scalars.mkdir(parents=True)
-        batches = range(4_000, 100_001, 4_000)  # a batch every 4k env steps, each logging its episodes' success
         (scalars / "success_rate.csv").write_text("".join(f"{b},{rate if b > 40_000 else 0.0}\n" for b in batches))
     png = tmp_path / "train.png"
     assert main(["compare", str(tmp_path / "bp"), "--out", str(png), "--success", "train"]) == 0
@@ -101,14 +108,14 @@ def test_compare_on_the_training_episodes_success_reads_the_logged_batches(tmp_p
     (
         tmp_path / "bp" / "seed1" / "logs" / "behaviour_prior_slippery_push" / "scalars" / "train" / "success_rate.csv"
     ).unlink()
-    with pytest.raises(FileNotFoundError, match=r"seed1: expected one logs/\*/scalars/train/success_rate.csv"):
-        compare([tmp_path / "bp"], png, metric="train_success_rate")
+    with pytest.raises(FileNotFoundError, match=r"seed1: no train/success_rate logged"):
+        compare([tmp_path / "bp"], png, config_from_run, metric="train_success_rate")
 
 
 def test_compare_refuses_to_average_runs_of_different_settings(root, capsys):
     write_run(root / "tc" / "reskill_ref" / "seed2", "reskill", "table_cleanup", 2, lambda s: 0.0, skills="block_ref")
     with pytest.raises(ValueError, match=r"differ in \['skills'\]"):
-        collect_runs([root / "tc"])
+        collect_runs([root / "tc"], config_from_run)
     assert main(["compare", str(root / "nowhere"), "--out", str(root / "x.png")]) == 2
     assert "no run folder" in capsys.readouterr().err
 
@@ -116,7 +123,7 @@ def test_compare_refuses_to_average_runs_of_different_settings(root, capsys):
 def test_a_label_files_a_folders_runs_apart_from_their_algorithms_other_runs(root, tmp_path, saved_figure):
     # the same config as tc/reskill's seeds (runs made before a fix, say): unlabelled they would be averaged as seeds
     write_run(tmp_path / "old" / "seed0", "reskill", "table_cleanup", 0, lambda s: 0.0)
-    assert set(collect_runs([root / "tc", tmp_path / "old"])["table_cleanup"]["reskill"]) == {
+    assert set(collect_runs([root / "tc", tmp_path / "old"], config_from_run)["table_cleanup"]["reskill"]) == {
         root / "tc" / "reskill" / "seed0",
         root / "tc" / "reskill" / "seed1",
         tmp_path / "old" / "seed0",
@@ -131,6 +138,6 @@ def test_a_label_files_a_folders_runs_apart_from_their_algorithms_other_runs(roo
     )
     eq = tmp_path / "a=b"  # an existing folder whose name holds "=" is a path, not a label
     write_run(eq / "seed0", "ppo", "slippery_push", 0, lambda s: 0.0)
-    assert list(collect_runs([eq])["slippery_push"]) == ["ppo"]
+    assert list(collect_runs([eq], config_from_run)["slippery_push"]) == ["ppo"]
     with pytest.raises(FileNotFoundError, match="no run folder .*nowhere"):
-        collect_runs([f"label={tmp_path / 'nowhere'}"])
+        collect_runs([f"label={tmp_path / 'nowhere'}"], config_from_run)

@@ -16,8 +16,6 @@ from pathlib import Path
 import pytest
 import yaml
 
-import reskill_rl
-
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 HAVE_MKDOCS = all(importlib.util.find_spec(name) for name in ("mkdocs", "material", "mkdocstrings", "mkdocs_gallery"))
@@ -96,14 +94,20 @@ def test_the_strict_build_fails_on_a_broken_link_anchor_or_image(tmp_path):
 # -- the API reference ----------------------------------------------------------------------------
 def test_every_public_module_is_on_an_api_page():
     """Each module of the package (not ``_private`` ones) has a ``::: module`` directive on a page
-    of ``docs/api/``: a new module without one fails here."""
-    modules = {"reskill_rl"} | {
+    of ``docs/api/``: a new module without one fails here. The recipes are documented from their
+    files (``::: recipes.ppo``, the top-level ``recipes/``), which is the package ``reskill_rl.recipes``."""
+    import reskill_rl.recipes
+
+    modules = {"reskill_rl", "reskill_rl.recipes"} | {
         m.name
-        for m in pkgutil.walk_packages(reskill_rl.__path__, "reskill_rl.")
+        for path, prefix in ((reskill_rl.__path__, "reskill_rl."), (reskill_rl.recipes.__path__, "reskill_rl.recipes."))
+        for m in pkgutil.walk_packages(path, prefix)
         if not any(part.startswith("_") for part in m.name.split("."))
     }
     documented = {
-        m for page in (DOCS / "api").glob("*.md") for m in re.findall(r"^::: ([\w.]+)", page.read_text(), re.M)
+        re.sub(r"^recipes\b", "reskill_rl.recipes", m)
+        for page in (DOCS / "api").glob("*.md")
+        for m in re.findall(r"^::: ([\w.]+)", page.read_text(), re.M)
     }
     assert modules - documented == set(), "modules on no page of docs/api/"
     assert documented - modules == set(), "docs/api/ names modules that do not exist"

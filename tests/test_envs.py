@@ -98,7 +98,9 @@ def test_make_env_gives_what_torchrls_cast_and_concat_transforms_give():
     for env in (ours, reference):
         actions = torch.Generator().manual_seed(0)
         policy = TensorDictModule(
-            lambda s: torch.rand(4, generator=actions) * 2 - 1, in_keys=[keys.STATE], out_keys=["action"]
+            lambda s, actions=actions: torch.rand(4, generator=actions) * 2 - 1,
+            in_keys=[keys.STATE],
+            out_keys=["action"],
         )
         rollouts.append(env.rollout(45, policy, break_when_any_done=False))
     assert set(rollouts[0].keys(True, True)) == set(rollouts[1].keys(True, True))

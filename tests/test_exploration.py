@@ -85,7 +85,7 @@ def test_the_skill_prior_strategy_executes_what_the_skill_env_executes(factory, 
     run = explore(
         env, SkillStrategy(factory.skill_model, "prior", torch.Generator().manual_seed(5)), InteractionProbe(), [11], 10
     )
-    # SkillEnv's decoder runs as numpy passes (agent/numpy_step.py), the strategy's as the torch
+    # SkillEnv's decoder runs as its numpy kernel (SkillDecoder.numpy_kernel), the strategy's as the torch
     # module: equal to float32 rounding, which 8 contact-rich inner steps amplify to about 1e-6.
     np.testing.assert_allclose(run.actions, expected, atol=1e-5)
 

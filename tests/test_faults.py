@@ -25,6 +25,7 @@ from reskill_rl.data import CollectConfig, SkillDataset, collect
 from reskill_rl.modules import load_skill_model
 from reskill_rl.training import SkillTrainingConfig, train_skills
 from reskill_rl.training.reskill import read_checkpoint
+from reskill_rl.training.run_logger import read_scalars
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(
@@ -55,7 +56,8 @@ sys.exit(main(argv))
 
 
 def killed(target: str, when: int, where: str, argv) -> None:
-    """Run ``reskill ARGV``, SIGKILLed ``where`` ("before"/"after") the ``when``-th call of ``target`` (``module:name``)."""
+    """Run ``reskill ARGV``, SIGKILLed ``where`` ("before"/"after") the ``when``-th call of ``target``
+    (``module:name``)."""
     module, name = target.split(":")
     proc = subprocess.run(
         [sys.executable, "-c", DRIVER, module, name, str(when), where, *map(str, argv)],
@@ -169,7 +171,7 @@ def skills_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("skills")
     collect(CollectConfig(BLOCK, ("push", "pick_place"), episodes=20, shard_size=10), root / "data", progress=False)
     (root / "tiny.yaml").write_text("".join(f"{k}: {v}\n" for k, v in TINY_SKILLS.items()))
-    train_skills(SkillTrainingConfig(**TINY_SKILLS), root / "data", root / "whole", progress=False, plots=False)
+    train_skills(SkillTrainingConfig(**TINY_SKILLS), root / "data", root / "whole", progress=False)
     return root, load_skill_model(root / "whole" / "skills.pt")[0]
 
 
@@ -215,14 +217,15 @@ def test_train_skills_killed_resumes_to_the_model_of_an_uninterrupted_run(
     assert not leftovers(out)
     resumed, extra = load_skill_model(out / "skills.pt")
     assert extra["steps"] == 60
-    for (name, a), (_, b) in zip(whole.state_dict().items(), resumed.state_dict().items()):
+    for (name, a), (_, b) in zip(whole.state_dict().items(), resumed.state_dict().items(), strict=True):
         torch.testing.assert_close(a, b, msg=f"{name} differs after the resume")
     assert [line.split(",")[0] for line in (out / "metrics.csv").read_text().splitlines()[1:]] == ["30", "60"]
 
 
 # -- train ----------------------------------------------------------------------------------------
 TINY_RESKILL = (
-    "num_envs: 2\nskills_per_batch: 20\neval_every: 200\neval_episodes: 2\ncheckpoint_every: 400\n"
+    "num_envs: 2\nskills_per_batch: 20\neval_every: 200\neval_episodes: 2\nfinal_eval_episodes: 2\n"
+    "checkpoint_every: 400\n"
     "env: {horizon: 50}\n"
 )  # 200 env steps per batch, checkpoints at 400 and at the end
 
@@ -230,7 +233,7 @@ TINY_RESKILL = (
 @pytest.mark.parametrize(
     "target, when, where, checkpoint",
     [
-        ("reskill_rl.training.reskill:ppo_update", 5, "before", True),  # between batches 2 and 3 (two updates each)
+        ("reskill_rl.recipes.reskill:ppo_update", 5, "before", True),  # between batches 2 and 3 (two updates each)
         ("reskill_rl.training.runs:save_checkpoint", 1, "after", True),  # right after the step-400 checkpoint
         (
             "reskill_rl.training.runs:save_checkpoint",
@@ -238,7 +241,7 @@ TINY_RESKILL = (
             "before",
             True,
         ),  # at the last checkpoint, all of step 600 logged
-        ("reskill_rl.training.reskill:ppo_update", 1, "before", False),  # before any checkpoint (the issue's dead end)
+        ("reskill_rl.recipes.reskill:ppo_update", 1, "before", False),  # before any checkpoint (the issue's dead end)
     ],
 )
 def test_train_killed_resumes_from_its_last_checkpoint(tmp_path, target, when, where, checkpoint):
@@ -274,9 +277,8 @@ def test_train_killed_resumes_from_its_last_checkpoint(tmp_path, target, when, w
         400,
         600,
     ]
-    for path in out.glob("logs/*/scalars/**/*.csv"):  # TorchRL's logs: each step once
-        steps = [int(line.split(",")[0]) for line in path.read_text().splitlines()]
-        assert steps == sorted(set(steps)), path
+    for key, (steps, _) in read_scalars(out).items():  # each step once
+        assert list(steps) == sorted(set(steps)), key
 
 
 def test_torchrls_failed_close_of_a_worker_still_reads_as_a_dead_worker():

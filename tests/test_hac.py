@@ -17,7 +17,9 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from reskill_rl import keys
 from reskill_rl.agent.hac import HACPolicy, SubgoalBox, TaskGoalTest, with_goal, within
 from reskill_rl.agent.hindsight import complete_episodes, hac_transitions
+from reskill_rl.modules import StateNormalizer
 from reskill_rl.recipes import hac
+from reskill_rl.training.hac import Level
 
 H = 3
 BOX = SubgoalBox([0.0], [10.0])  # a 1-d goal space: action = goal / 10
@@ -161,7 +163,7 @@ def test_a_tested_subgoal_is_pursued_without_noise(test_prob):
 
 def test_q_targets_are_clipped_to_minus_h_and_zero():
     config = hac.Config.for_task("slippery_push", hidden=[8], subgoal_horizon=10, gamma=0.98)
-    level = hac.Level(hac.StateNormalizer(4), 2, config)
+    level = Level(StateNormalizer(4), 2, config)
     with torch.no_grad():
         level.qvalue.module.mlp.net[-1].bias.fill_(20.0)  # Q = -10 sigmoid(20) ~ -10 everywhere
     loss = level.make_loss(config)  # its targets copy these weights

@@ -150,7 +150,7 @@ def test_collect_from_minari_writes_skill_windows_of_the_episodes(minari_root, k
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("MINARI_DATASETS_PATH", str(minari_root))
         episodes = list(minari.load_dataset(MINARI_ID).iterate_episodes())
-    for row, episode in zip(range(3), episodes):  # states are the observations before each action
+    for row, episode in zip(range(3), episodes, strict=False):  # states are the observations before each action
         start, length = int(trajectories["start"][row]), int(trajectories["length"][row])
         np.testing.assert_allclose(
             steps["states"][start : start + length].numpy(), episode.observations["observation"][:-1], rtol=1e-6
@@ -178,6 +178,7 @@ TINY_RUN = {
     "num_envs": 2,
     "eval_every": 120,
     "eval_episodes": 2,
+    "final_eval_episodes": 2,
     "checkpoint_every": 240,
 }
 TINY_ALGO = {
@@ -188,13 +189,13 @@ TINY_ALGO = {
 
 @pytest.fixture(scope="module")
 def kitchen_skills(kitchen_data, tmp_path_factory):
-    """``reskill train-skills`` with recipes/skills_kitchen.yaml, 40 steps: the skills.pt."""
+    """``reskill train-skills`` with recipes/configs/skills/kitchen.yaml, 40 steps: the skills.pt."""
     from pathlib import Path
 
     from reskill_rl.cli import main
 
     out = tmp_path_factory.mktemp("skills") / "kitchen"
-    recipe = Path(__file__).resolve().parents[1] / "recipes" / "skills_kitchen.yaml"
+    recipe = Path(__file__).resolve().parents[1] / "recipes" / "configs" / "skills" / "kitchen.yaml"
     assert (
         main(["train-skills", "--data", str(kitchen_data), "--out", str(out), "--config", str(recipe), "--steps", "40"])
         == 0

@@ -3,8 +3,8 @@
 The lean step (ids resolved at model load, no per-step name lookups, no unused
 ``compute_reward``) must not change a single output. :class:`GymRoboticsPath` restores the path
 the envs took before: gymnasium-robotics' ``BaseRobotEnv.step`` with its Fetch ``_set_action``
-and ``_step_callback``, one ``mat2euler`` per site, wrapped in the project's instability check as first written. Both envs
-get the same seeds and the same random actions (float32 and float64, some beyond the [-1, 1]
+and ``_step_callback``, one ``mat2euler`` per site, wrapped in the project's instability check as
+first written. Both envs get the same seeds and the same random actions (float32 and float64, some beyond the [-1, 1]
 clip), and each rollout also blows the simulator up twice (a huge velocity, then a NaN) so the
 truncation path is compared too. No stored data: the reference runs in the test.
 """
@@ -78,7 +78,7 @@ def assert_same(lean, ref, where: str) -> None:
     assert type(lean) is type(ref), f"{where}: {type(lean)} != {type(ref)}"
     if isinstance(lean, tuple):
         assert len(lean) == len(ref), f"{where}: {len(lean)} != {len(ref)} items"
-        for i, (a, b) in enumerate(zip(lean, ref)):
+        for i, (a, b) in enumerate(zip(lean, ref, strict=True)):
             assert_same(a, b, f"{where}[{i}]")
     elif isinstance(lean, dict):
         assert list(lean) == list(ref), f"{where}: keys {list(lean)} != {list(ref)}"

@@ -251,7 +251,10 @@ def test_reskill_train_command_on_ray_writes_its_metrics(ray_local, tmp_path, ca
     from reskill_rl.cli import main
 
     overlay = tmp_path / "tiny.yaml"
-    overlay.write_text("num_envs: 2\nskills_per_batch: 8\neval_every: 80\neval_episodes: 2\ncheckpoint_every: 160\n")
+    overlay.write_text(
+        "num_envs: 2\nskills_per_batch: 8\neval_every: 80\neval_episodes: 2\nfinal_eval_episodes: 2\n"
+        "checkpoint_every: 160\n"
+    )
     run = tmp_path / "run"
     assert (
         main(
@@ -284,7 +287,8 @@ def test_reskill_train_command_on_ray_writes_its_metrics(ray_local, tmp_path, ca
         and summary["updates"] >= 2
     )
     assert json.loads((run / "config.json").read_text())["backend"] == "ray"
-    rows = list(csv.DictReader(open(run / "metrics.csv")))
+    with open(run / "metrics.csv") as metrics:
+        rows = list(csv.DictReader(metrics))
     assert int(rows[0]["env_steps"]) == 0 and int(rows[-1]["env_steps"]) == summary["env_steps"] and len(rows) >= 3
     assert (run / "checkpoint.pt").is_file()
 
@@ -324,7 +328,7 @@ def test_remote_workers_run_the_synced_residual_and_a_dead_one_is_named(ray_loca
                 parameter.add_(0.3)
         collector.update_policy_weights_()
         after = [outputs(residual) for residual in collector.get_distant_attr("env.residual")]
-        for old, new in zip(before, after):
+        for old, new in zip(before, after, strict=True):
             assert not torch.allclose(old, new)
             torch.testing.assert_close(new, outputs(agent.residual))
 

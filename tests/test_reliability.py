@@ -34,7 +34,8 @@ from reskill_rl.shipped import SKILLS_DIR, load_shipped_skills
 
 BLOCK, HOOK, PUSH = "reskill/FetchBlockSkills-v0", "reskill/FetchHookSkills-v0", "reskill/SlipperyPush-v0"
 TINY_RESKILL = (
-    "num_envs: 2\nskills_per_batch: 20\neval_every: 200\neval_episodes: 2\ncheckpoint_every: 200\nenv: {horizon: 50}\n"
+    "num_envs: 2\nskills_per_batch: 20\neval_every: 200\neval_episodes: 2\nfinal_eval_episodes: 2\n"
+    "checkpoint_every: 200\nenv: {horizon: 50}\n"
 )
 
 
@@ -289,7 +290,8 @@ def test_a_full_disk_while_writing_a_checkpoint_leaves_the_old_one(tmp_path, mon
     save_torch_atomic(path, {"step": 1})
 
     def half_then_full(payload, file):
-        open(file, "wb").write(b"half")
+        with open(file, "wb") as half:
+            half.write(b"half")
         _no_space()
 
     monkeypatch.setattr(torch, "save", half_then_full)
@@ -497,7 +499,7 @@ def two_trainings(tmp_path_factory):
     import multiprocessing.synchronize as synchronize
     import traceback
 
-    from reskill_rl.training.reskill import train_reskill
+    from reskill_rl.recipes.reskill import train as train_reskill
     from reskill_rl.training.reskill_config import ReSkillConfig
 
     config = ReSkillConfig.for_task(
@@ -508,6 +510,7 @@ def two_trainings(tmp_path_factory):
         skills_per_batch=20,
         eval_every=200,
         eval_episodes=2,
+        final_eval_episodes=2,
         checkpoint_every=200,
         env={"horizon": 50},
     )
@@ -542,10 +545,9 @@ def test_the_same_seed_gives_the_same_training_metrics(two_trainings):
         return [[row[i] for i in keep] for row in rows]
 
     assert without_time(a) == without_time(b) and len(without_time(a)) == 4  # the header, 0, 200, 400
-    scalars = sorted(p.relative_to(a) for p in a.glob("logs/*/scalars/**/*.csv"))
-    assert len(scalars) > 10
-    for name in scalars:
-        assert (a / name).read_text() == (b / name).read_text(), name
+    scalars = (a / "scalars.csv").read_text()
+    assert len({line.split(",")[1] for line in scalars.splitlines()[1:]}) > 10  # keys
+    assert scalars == (b / "scalars.csv").read_text()
     weights_a, weights_b = (read_checkpoint(run / "checkpoint.pt")["agent"] for run in (a, b))
     for key in weights_a:
         assert torch.equal(weights_a[key], weights_b[key]), key

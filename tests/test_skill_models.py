@@ -84,7 +84,7 @@ def test_flow_log_det_matches_autograd_jacobian():
     for _ in range(4):
         z = torch.randn(ZD, generator=gen, dtype=torch.float64)
         s = torch.randn(S, generator=gen, dtype=torch.float64)
-        jac = torch.autograd.functional.jacobian(lambda x: flow(x[None], s[None])[0][0], z)
+        jac = torch.autograd.functional.jacobian(lambda x, s=s: flow(x[None], s[None])[0][0], z)
         _, log_det = flow(z[None], s[None])
         assert abs(log_det.item()) > 0.1
         torch.testing.assert_close(log_det[0], torch.linalg.slogdet(jac).logabsdet, atol=1e-8, rtol=1e-8)
@@ -166,7 +166,7 @@ def test_modules_write_the_documented_keys_and_step_matches_window():
     assert set(out.keys()) >= {"loss_reconstruction", "loss_kl", "loss_prior", "kl", "prior_nll"}
     assert out["prior_nll"] != again["prior_nll"]  # eval-mode BatchNorm: only the sample differs
     assert out["kl"] == again["kl"]
-    assert out["posterior_scale"] > 0 and STATES not in renamed.keys() and Z not in renamed.keys()
+    assert out["posterior_scale"] > 0 and STATES not in renamed and Z not in renamed
 
 
 def test_normaliser_fits_stats_and_floors_constant_dims():
@@ -254,7 +254,9 @@ def test_checkpoint_round_trip_is_exact_and_weights_only(tmp_path):
         (loaded.prior(a[:, 0], s[:, 0]), model.prior(a[:, 0], s[:, 0])),
         (loaded.prior.inverse(a[:, 0], s[:, 0]), model.prior.inverse(a[:, 0], s[:, 0])),
     ]:
-        for g, w in zip(got if isinstance(got, tuple) else (got,), want if isinstance(want, tuple) else (want,)):
+        for g, w in zip(
+            got if isinstance(got, tuple) else (got,), want if isinstance(want, tuple) else (want,), strict=True
+        ):
             assert torch.equal(g, w)
     torch.testing.assert_close(loaded.normalizer.loc, model.normalizer.loc, rtol=0, atol=0)
 

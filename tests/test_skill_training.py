@@ -7,6 +7,7 @@ import shutil
 import pytest
 import torch
 
+from reskill_rl.analysis.skill_plots import draw_skill_pictures
 from reskill_rl.data import CollectConfig, collect
 from reskill_rl.modules import load_skill_model
 from reskill_rl.training import SkillTrainingConfig, train_skills
@@ -31,7 +32,9 @@ def datasets(tmp_path_factory):
 
 
 def test_a_run_writes_a_loadable_model_metrics_and_logs(datasets, tmp_path):
-    metrics = train_skills(SkillTrainingConfig(**TINY), datasets / "block", tmp_path / "run", progress=False)
+    metrics = train_skills(
+        SkillTrainingConfig(**TINY), datasets / "block", tmp_path / "run", progress=False, draw=draw_skill_pictures
+    )
     model, extra = load_skill_model(tmp_path / "run" / "skills.pt")
     assert model.state_dim == 22 and extra["steps"] == 60
     assert bool(model.normalizer.fitted)
@@ -46,7 +49,7 @@ def test_a_run_writes_a_loadable_model_metrics_and_logs(datasets, tmp_path):
         best["steps"] == 60
         and best["closed_loop_success"] == metrics["closed_loop_success"] == best["val"]["closed_loop_success"]
     )
-    assert (tmp_path / "run" / "logs").is_dir()
+    assert (tmp_path / "run" / "scalars.csv").is_file()
     assert (tmp_path / "run" / "reconstruction.png").stat().st_size > 10_000
     assert (tmp_path / "run" / "prior_skills.png").stat().st_size > 10_000
     torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=True)
@@ -54,17 +57,17 @@ def test_a_run_writes_a_loadable_model_metrics_and_logs(datasets, tmp_path):
 
 def test_resume_continues_to_the_same_model_as_an_uninterrupted_run(datasets, tmp_path):
     config = SkillTrainingConfig(**TINY)
-    train_skills(config, datasets / "block", tmp_path / "whole", progress=False, plots=False)
+    train_skills(config, datasets / "block", tmp_path / "whole", progress=False)
     # a run killed after its step-40 checkpoint: keep that checkpoint, then resume
     short = SkillTrainingConfig(**{**TINY, "steps": 40})
-    train_skills(short, datasets / "block", tmp_path / "killed", progress=False, plots=False)
+    train_skills(short, datasets / "block", tmp_path / "killed", progress=False)
     (tmp_path / "killed" / "config.json").unlink()
     (tmp_path / "killed" / "skills.pt").unlink()
     shutil.copy(tmp_path / "whole" / "config.json", tmp_path / "killed" / "config.json")
-    train_skills(config, datasets / "block", tmp_path / "killed", resume=True, progress=False, plots=False)
+    train_skills(config, datasets / "block", tmp_path / "killed", resume=True, progress=False)
     whole, _ = load_skill_model(tmp_path / "whole" / "skills.pt")
     resumed, _ = load_skill_model(tmp_path / "killed" / "skills.pt")
-    for (name, a), (_, b) in zip(whole.state_dict().items(), resumed.state_dict().items()):
+    for (name, a), (_, b) in zip(whole.state_dict().items(), resumed.state_dict().items(), strict=True):
         torch.testing.assert_close(a, b, msg=f"{name} differs after resume")
     steps = [int(r.split(",")[0]) for r in (tmp_path / "killed" / "metrics.csv").read_text().splitlines()[1:]]
     assert steps == [30, 40, 60]  # the first run validated at 30 and at its end, 40; resumed, 60
@@ -72,9 +75,9 @@ def test_resume_continues_to_the_same_model_as_an_uninterrupted_run(datasets, tm
 
 def test_runs_are_not_overwritten_and_mismatches_are_refused(datasets, tmp_path):
     config = SkillTrainingConfig(**TINY)
-    train_skills(config, datasets / "block", tmp_path / "run", progress=False, plots=False)
+    train_skills(config, datasets / "block", tmp_path / "run", progress=False)
     with pytest.raises(FileExistsError, match="--resume"):
-        train_skills(config, datasets / "block", tmp_path / "run", progress=False, plots=False)
+        train_skills(config, datasets / "block", tmp_path / "run", progress=False)
     with pytest.raises(ValueError, match="another config.*lr"):
         train_skills(
             SkillTrainingConfig(**{**TINY, "lr": 1e-3}),
@@ -84,7 +87,7 @@ def test_runs_are_not_overwritten_and_mismatches_are_refused(datasets, tmp_path)
             progress=False,
         )
     with pytest.raises(ValueError, match=r"size 22.*size 43"):
-        train_skills(config, datasets / "hook", tmp_path / "run", resume=True, progress=False, plots=False)
+        train_skills(config, datasets / "hook", tmp_path / "run", resume=True, progress=False)
     with pytest.raises(ValueError, match="unknown skill-training settings"):
         SkillTrainingConfig.from_dict({"learning_rate": 1e-3})
 
@@ -119,13 +122,13 @@ def test_train_skills_command(datasets, tmp_path, capsys):
 
 def test_ignored_fields_are_zeroed_and_raw_states_stay_raw(datasets, tmp_path):
     ignored = SkillTrainingConfig(**{**TINY, "rollout_episodes": 0, "ignore_fields": ["object_rot", "object_ang_vel"]})
-    train_skills(ignored, datasets / "hook", tmp_path / "ignored", progress=False, plots=False)
+    train_skills(ignored, datasets / "hook", tmp_path / "ignored", progress=False)
     model, _ = load_skill_model(tmp_path / "ignored" / "skills.pt")
     assert model.normalizer.constant[19:25].all()  # object_rot 19:22, object_ang_vel 22:25
     assert model.normalizer(torch.ones(43) * 1e3)[19:25].abs().max() == 0
     assert not model.normalizer.constant[25:40].all()
     raw = SkillTrainingConfig(**{**TINY, "rollout_episodes": 0, "normalize_states": False})
-    train_skills(raw, datasets / "hook", tmp_path / "raw", progress=False, plots=False)
+    train_skills(raw, datasets / "hook", tmp_path / "raw", progress=False)
     model, _ = load_skill_model(tmp_path / "raw" / "skills.pt")
     states = torch.randn(5, 43)
     assert not bool(model.normalizer.fitted) and torch.equal(model.normalizer(states), states)

@@ -161,7 +161,7 @@ def test_a_ppo_update_runs_on_batches_from_the_transform_path(block_skills):
         before = [p.clone() for p in actor.parameters()]
         out = ppo_update(loss, make_optimizer(actor, critic, cfg), batch, cfg)
         assert all(torch.isfinite(torch.tensor(v)) for v in out.values())
-        assert any((p - b).abs().sum() > 0 for p, b in zip(actor.parameters(), before)), level
+        assert any((p - b).abs().sum() > 0 for p, b in zip(actor.parameters(), before, strict=True)), level
 
 
 def test_skill_env_over_any_gymnasium_env_with_a_state_function(block_skills):

@@ -71,6 +71,7 @@ print(batch)
 # a rough model in seconds. ``rollout_episodes`` runs the prior's skills closed loop in the
 # collection env at the end and records their success (an untrained-looking 0 is expected at
 # this budget).
+from reskill_rl.analysis.skill_plots import draw_skill_pictures
 from reskill_rl.training import SkillTrainingConfig, train_skills
 
 training = SkillTrainingConfig(
@@ -86,7 +87,7 @@ training = SkillTrainingConfig(
     rollout_episodes=4,
     seed=0,
 )
-metrics = train_skills(training, workdir / "data", workdir / "skills", progress=False)
+metrics = train_skills(training, workdir / "data", workdir / "skills", progress=False, draw=draw_skill_pictures)
 print({name: round(value, 4) for name, value in metrics.items()})
 
 # %%
@@ -123,7 +124,7 @@ print("posterior mean z:", z_loc.squeeze().numpy().round(2))
 print(f"decoded vs demonstrated action MSE: {float(((decoded - actions) ** 2).mean()):.4f}")
 
 fig, axes = plt.subplots(1, 4, figsize=(12, 2.8), sharey=True)
-for i, (ax, name) in enumerate(zip(axes, ("dx", "dy", "dz", "gripper"))):
+for i, (ax, name) in enumerate(zip(axes, ("dx", "dy", "dz", "gripper"), strict=True)):
     ax.plot(actions[0, :, i], "k-o", ms=3, label="demonstrated")
     ax.plot(decoded[0, :, i], "--s", color="tab:orange", ms=3, label="decoded")
     ax.plot(prior_actions[..., i].T, color="tab:blue", alpha=0.3, lw=1)
@@ -134,10 +135,11 @@ fig.suptitle("One held-out window: demonstrated, reconstructed, and 5 prior skil
 fig.tight_layout()
 
 # %%
-# ``train_skills`` also drew the two pictures of [`reskill_rl.analysis.skill_plots`][reskill_rl.analysis.skill_plots] into the
-# run folder: held-out windows as gripper paths (demonstrated vs decoded), and prior skills run
-# closed loop in the env from four start states. Good skills head for the block and differ from
-# each other; compare with the shipped model's ([Skill models](../../skills.md)).
+# ``train_skills`` also drew (``draw=``, as ``reskill train-skills`` does) the two pictures of
+# [`reskill_rl.analysis.skill_plots`][reskill_rl.analysis.skill_plots] into the run folder:
+# held-out windows as gripper paths (demonstrated vs decoded), and prior skills run closed loop
+# in the env from four start states. Good skills head for the block and differ from each other;
+# compare with the shipped model's ([Skill models](../../skills.md)).
 for picture in ("reconstruction.png", "prior_skills.png"):
     fig, ax = plt.subplots(figsize=(12, 4))
     ax.imshow(plt.imread(workdir / "skills" / picture))

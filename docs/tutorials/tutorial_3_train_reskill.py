@@ -13,15 +13,16 @@ one TorchRL collector and two PPO losses. This tutorial takes the recipe apart o
 4. the residual gate that fades the residual in;
 5. the whole recipe in one call, and reading its ``metrics.csv`` and scalars.
 
-The loop itself is [`reskill_rl.training.reskill.train_reskill`][reskill_rl.training.reskill.train_reskill]; see
-[The agent](../../agent.md) for what each piece does and why.
+The recipe itself is one file, ``recipes/reskill.py`` (the module ``reskill_rl.recipes.reskill``):
+its building blocks are [`reskill_rl.training.reskill`][reskill_rl.training.reskill], and its loop is
+what the steps below take apart. See [The agent](../../agent.md) for what each piece does and why.
 """
 
 # %%
 # The config
 # ----------
 # [`ReSkillConfig.for_task`][reskill_rl.training.reskill_config.ReSkillConfig.for_task]
-# reads the task's shipped yaml (``reskill_rl/recipes/table_cleanup.yaml``: the paper's settings)
+# reads the task's shipped yaml (``recipes/configs/reskill/table_cleanup.yaml``: the paper's settings)
 # and applies overrides. Here: 4 envs, 40 skills (400 env steps) per batch, short PPO epochs,
 # and a gate centred at 1,500 env steps instead of the paper's 10,000, so that the residual
 # fades in within this tutorial's budget.
@@ -43,6 +44,7 @@ config = ReSkillConfig.for_task(
     skills_per_batch=40,
     eval_every=800,
     eval_episodes=4,
+    final_eval_episodes=4,
     checkpoint_every=2_400,
     gate_center=1_500,
     gate_rate=3e-3,
@@ -51,7 +53,8 @@ config = ReSkillConfig.for_task(
 )
 print(f"task {config.task} ({config.env_id}), skills {config.skills or 'the shipped block model'}")
 print(
-    f"high level: lr {config.hl.lr}, gamma {config.hl.gamma} per env step; residual: init std {torch.exp(torch.tensor(config.ll.init_log_std)):.2f}"
+    f"high level: lr {config.hl.lr}, gamma {config.hl.gamma} per env step; "
+    f"residual: init std {torch.exp(torch.tensor(config.ll.init_log_std)):.2f}"
 )
 
 # %%
@@ -113,7 +116,7 @@ hl_stats = ppo_update(hl_loss, make_optimizer(agent.hl_actor, agent.hl_critic, c
 ll_stats = ppo_update(
     ll_loss, make_optimizer(agent.ll_actor, agent.ll_critic, config.ll), valid_steps(ll_data), config.ll
 )
-moved = sum(float((p.detach() - b).abs().sum()) for p, b in zip(agent.hl_actor.parameters(), before))
+moved = sum(float((p.detach() - b).abs().sum()) for p, b in zip(agent.hl_actor.parameters(), before, strict=True))
 print({k: round(v, 4) for k, v in hl_stats.items() if k in ("loss_objective", "loss_critic", "kl_approx", "epochs")})
 print({k: round(v, 4) for k, v in ll_stats.items() if k in ("loss_objective", "loss_critic", "kl_approx", "epochs")})
 print(f"high-level actor moved by {moved:.4f} (sum of absolute parameter changes)")
@@ -147,11 +150,11 @@ fig.tight_layout()
 # %%
 # The whole recipe
 # ----------------
-# [`reskill_rl.recipes.train`][reskill_rl.recipes.train] runs the loop above (collect, GAE, both PPO updates, gate,
-# weight sync) with evaluations of the deterministic policy on the same seeded episodes,
-# checkpoints and logs; it is what ``reskill train`` calls. ``resume=True`` would continue the
-# run from its checkpoint.
-from reskill_rl.recipes import train
+# The recipe's ``train`` (``recipes/reskill.py``) runs the loop above (collect, GAE, both PPO
+# updates, gate, weight sync) with evaluations of the deterministic policy on the same seeded
+# episodes, checkpoints and logs; it is what ``reskill train`` calls. ``resume=True`` would
+# continue the run from its checkpoint.
+from reskill_rl.recipes.reskill import train
 
 summary = train(config, workdir / "run", progress_bar=False)
 print(summary)
@@ -162,16 +165,18 @@ print(sorted(p.name for p in (workdir / "run").iterdir()))
 # -------------------
 # ``metrics.csv`` has one row per evaluation: ``env_steps``, ``success_rate`` (share of the
 # evaluation episodes that ended on success), ``episode_return`` (steps on the goal),
-# ``residual_weight`` and ``wall_time_s``. Every PPO scalar of both levels is in TorchRL's CSV
-# logger folder, ``logs/<exp>/scalars/{hl,ll,train,eval}/*.csv`` (``--logger wandb`` writes an
-# offline wandb run instead). At this budget the success rate stays where the prior's skills put
-# it; the gate's schedule is what moves.
+# ``residual_weight`` and ``wall_time_s``. Every PPO scalar of both levels is a row of
+# ``scalars.csv``, ``env_steps,key,value`` with keys ``hl/*``, ``ll/*``, ``train/*``, ``eval/*``
+# (``--logger wandb`` writes an offline wandb run instead). At this budget the success rate stays
+# where the prior's skills put it; the gate's schedule is what moves.
+from reskill_rl.training.run_logger import read_scalars
+
 with open(workdir / "run" / "metrics.csv") as f:
     rows = list(csv.DictReader(f))
 for row in rows:
     print({k: round(float(v), 3) for k, v in row.items()})
-scalars = sorted(p.relative_to(workdir / "run" / "logs") for p in (workdir / "run" / "logs").rglob("*.csv"))
-print(len(scalars), "scalar files, e.g.", *scalars[:4])
+scalars = read_scalars(workdir / "run")  # key -> (env steps, values)
+print(len(scalars), "scalars, e.g.", *list(scalars)[:4])
 assert float(rows[-1]["residual_weight"]) > float(rows[0]["residual_weight"])
 
 fig, ax = plt.subplots(figsize=(6, 3))

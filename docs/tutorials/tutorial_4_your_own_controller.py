@@ -21,9 +21,10 @@ Everything runs on a tiny budget; the shipped models used 40,000 episodes and 20
 # A controller
 # ------------
 # A controller is a reactive map from the flat state (numpy ``[S]``, laid out as
-# [`reskill_rl.envs.BLOCK_LAYOUT`][reskill_rl.envs.layout.BLOCK_LAYOUT] says) to an unclipped action ``[dx, dy, dz, gripper]``,
-# one position unit being 5 cm. [`Controller`][reskill_rl.controllers.base.Controller] gives ``part``
-# (a named slice of the state) and ``move_to`` (a proportional step towards a target).
+# [`reskill_rl.envs.BLOCK_LAYOUT`][reskill_rl.envs.layout.BLOCK_LAYOUT] says) to an unclipped action
+# ``[dx, dy, dz, gripper]``, one position unit being 5 cm.
+# [`Controller`][reskill_rl.controllers.base.Controller] gives ``part`` (a named slice of the state)
+# and ``move_to`` (a proportional step towards a target).
 # Controllers keep no memory, so one object serves any number of episodes.
 import tempfile
 from pathlib import Path
@@ -97,10 +98,11 @@ assert rates["clean"] >= 0.8, "the controller should lift the block"
 # %%
 # Collect with it
 # ---------------
-# [`reskill_rl.controllers.CONTROLLERS`][reskill_rl.controllers.CONTROLLERS] is the registry that ``reskill collect`` and
-# [`CollectConfig`][reskill_rl.data.collect.CollectConfig] read controllers from; a controller registered there
-# is collected like the shipped ones, with the same seeding, shards and resume (to use it from
-# the ``reskill`` command, add it to the registry in ``reskill_rl/controllers/__init__.py``).
+# [`reskill_rl.controllers.CONTROLLERS`][reskill_rl.controllers.CONTROLLERS] is the registry that
+# ``reskill collect`` and [`CollectConfig`][reskill_rl.data.collect.CollectConfig] read controllers
+# from; a controller registered there is collected like the shipped ones, with the same seeding,
+# shards and resume (to use it from the ``reskill`` command, add it to the registry in
+# ``reskill_rl/controllers/__init__.py``).
 # ``workers=1`` collects in this process, which is where the registration lives.
 from reskill_rl.data import CollectConfig, collect
 
@@ -142,7 +144,6 @@ train_skills(
     workdir / "data",
     workdir / "skills",
     progress=False,
-    plots=False,
 )
 model, _ = load_skill_model(workdir / "skills" / "skills.pt")
 skill_env = SkillEnv("reskill/FetchBlockSkills-v0", model, num_envs=8, seed=100)
@@ -172,10 +173,9 @@ fig.tight_layout()
 # shipped name): ``reskill train --task pyramid_stack --config overlay.yaml`` with
 # ``skills: path/to/skills.pt`` in the overlay does the same from the command line. A few
 # updates show it runs end to end; the paper's budget is millions of env steps.
-from reskill_rl.recipes import config_for, train
+from reskill_rl.recipes.reskill import Config, train
 
-config = config_for(
-    "reskill",
+config = Config.for_task(
     "pyramid_stack",
     skills=str(workdir / "skills" / "skills.pt"),
     env_steps=1_200,
@@ -183,6 +183,7 @@ config = config_for(
     skills_per_batch=40,
     eval_every=400,
     eval_episodes=4,
+    final_eval_episodes=4,
     checkpoint_every=1_200,
     hl={"epochs": 2, "minibatches": 2},
     ll={"epochs": 2, "minibatches": 2},

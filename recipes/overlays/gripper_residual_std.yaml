@@ -8,6 +8,6 @@
 # the block still held above or on the blue block (reskill evaluate --outcomes); the one seed that
 # learned (block, seed 0) never opens the gripper: it presses the block onto the blue one until a
 # finger is forced open. Slippery Push holds the gripper shut, so there it changes nothing.
-# reskill train --task pyramid_stack --config reskill_rl/recipes/hl_entropy.yaml --config reskill_rl/recipes/gripper_residual_std.yaml
+# reskill train --task pyramid_stack --config recipes/overlays/hl_entropy.yaml --config recipes/overlays/gripper_residual_std.yaml
 ll:
   init_log_std: [-1.6, -1.6, -1.6, -0.5]

@@ -7,6 +7,6 @@
 # docs/agent.md): 3.5% of episodes are rewarded with the residual off, 0.2% with it fully on at
 # its starting std of 0.2. While the gate is below 1% the residual is not trained
 # (MIN_RESIDUAL_WEIGHT_TO_LEARN in reskill_rl/training/reskill.py).
-# reskill train --task pyramid_stack --skills block_ref --config reskill_rl/recipes/late_gate.yaml
+# reskill train --task pyramid_stack --skills block_ref --config recipes/overlays/late_gate.yaml
 gate_center: 270000
 gate_rate: 0.0000667

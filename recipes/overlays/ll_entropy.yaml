@@ -5,6 +5,6 @@
 # fail mostly by still holding the red block at the episode's end (reskill evaluate --outcomes),
 # and opening the gripper against a closed-loop decoder that keeps it shut is the residual's
 # exploration to do. TorchRL's default coefficient, as hl_entropy.yaml.
-# reskill train --task pyramid_stack --config reskill_rl/recipes/hl_entropy.yaml --config reskill_rl/recipes/ll_entropy.yaml
+# reskill train --task pyramid_stack --config recipes/overlays/hl_entropy.yaml --config recipes/overlays/ll_entropy.yaml
 ll:
   entropy_coeff: 0.01

@@ -6,6 +6,6 @@
 # rest of the episode and the hold is a safe plateau. Here reaching the blue block pays 0.5 once,
 # holding costs 0.005 a step and a failed release 0.5 once; the optimal policies are the sparse
 # task's. Evaluation still measures the task's success test.
-# reskill train --task pyramid_stack --config reskill_rl/recipes/hl_entropy.yaml --config reskill_rl/recipes/potential_reward.yaml
+# reskill train --task pyramid_stack --config recipes/overlays/hl_entropy.yaml --config recipes/overlays/potential_reward.yaml
 env:
   reward_style: potential

@@ -6,7 +6,7 @@
 # fully on at std 1e-4, 0.5% at std 0.05 and 0.2% at 0.2 (400 episodes). The residual still
 # learns a mean correction from the high level's rewarded episodes. (Its runs before 2026-12-19
 # had the std pinned at 0.01, not floored: docs/agent.md says why.)
-# reskill train --task pyramid_stack --skills block_ref --config reskill_rl/recipes/quiet_residual.yaml
+# reskill train --task pyramid_stack --skills block_ref --config recipes/overlays/quiet_residual.yaml
 ll:
   init_log_std: -4.6
   std_range: [0.01, 1.0]

@@ -1,5 +1,5 @@
 # The reference implementation's values (docs/reference_differences.md section 6), as an
-# overlay: reskill train --task slippery_push --config reskill_rl/recipes/reference.yaml
+# overlay: reskill train --task slippery_push --config recipes/overlays/reference.yaml
 # Its gate (k 0.001, C 18000) counted per-process steps of 15 processes; here x is global.
 # Pyramid Stack used k 1.25e-4, C 45000 instead.
 gate_center: 18000

@@ -6,6 +6,6 @@
 # same at 20 substeps, docs/agent.md): rewarded episodes of the untrained agent with the block
 # skills 0.000 residual off, 0.000 at residual std 0.2 (0.000, 0.002); with block_ref 0.035 and
 # 0.015 (0.035, 0.002).
-# reskill train --task pyramid_stack --skills block_ref --config reskill_rl/recipes/reference_substeps.yaml
+# reskill train --task pyramid_stack --skills block_ref --config recipes/overlays/reference_substeps.yaml
 env:
   n_substeps: 50

@@ -6,6 +6,6 @@
 # Plateaued runs fail mostly by still holding the red block at the episode's end
 # (reskill evaluate --outcomes): releasing it above the blue block is the residual's exploration.
 # Its seed 1 run of 2026-12-18 had the std pinned at 0.2, not floored (docs/agent.md says why).
-# reskill train --task pyramid_stack --config reskill_rl/recipes/hl_entropy.yaml --config reskill_rl/recipes/residual_std_floor.yaml
+# reskill train --task pyramid_stack --config recipes/overlays/hl_entropy.yaml --config recipes/overlays/residual_std_floor.yaml
 ll:
   std_range: [0.2, 1.0]

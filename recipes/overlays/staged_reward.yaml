@@ -4,6 +4,6 @@
 # (reference_reward.yaml) pays as much for holding the block there, and its run learned to hold
 # it (block+reference_reward seed 0 at 572k: 50 of 50 episodes ended on the blue block, held).
 # Evaluation still measures the task's success test.
-# reskill train --task pyramid_stack --config reskill_rl/recipes/staged_reward.yaml
+# reskill train --task pyramid_stack --config recipes/overlays/staged_reward.yaml
 env:
   reward_style: staged

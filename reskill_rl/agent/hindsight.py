@@ -128,7 +128,7 @@ def hac_transitions(
         hindsight_goals(
             state[b : e + 1], action[b : e + 1], next_state[b : e + 1], next_achieved[b : e + 1], goals, reached_low
         )
-        for b, e in zip(first.tolist(), last.tolist())
+        for b, e in zip(first.tolist(), last.tolist(), strict=True)
     ]
 
     end_achieved = next_achieved[last]  # [K, G]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.modules import ProbabilisticActor
@@ -15,7 +17,7 @@ class ReSkillPolicy(TensorDictModuleBase):
     The residual runs inside :class:`~reskill_rl.agent.skill_env.SkillEnv`, once per inner step.
     Holding it here puts its weights (and the gate's step count) in this module's
     ``state_dict``, so a collector's ``update_policy_weights_()`` carries them to every worker,
-    where the env, registered with the worker's collector, reads ``collector.policy.residual``.
+    where the env, registered with the worker's collector, reads it (:func:`collector_residual`).
     TorchRL 0.14.1's weight-sync schemes for a module inside an env fail on collector workers
     (``weight_sync_schemes={"env.transform[...]": ...}`` raises ``AttributeError`` in
     ``MultiSyncCollector``; ``docs/agent.md``, "Weights in the workers"); this is the workaround that works.
@@ -28,3 +30,11 @@ class ReSkillPolicy(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         return self.high_level(tensordict)
+
+
+def collector_residual(collector: Any) -> ResidualPolicy | None:
+    """The residual policy that ``collector``'s policy carries (a :class:`ReSkillPolicy`'s ``residual``),
+    or ``None`` (no collector, or a policy without one): what a skill env registered with the
+    collector runs, so a worker runs the weights last synced."""
+    residual = getattr(getattr(collector, "policy", None), "residual", None)
+    return residual if isinstance(residual, ResidualPolicy) else None

@@ -6,8 +6,8 @@ Fetch simulator step, and a skill makes ``H`` of them. Here the inner loop is pl
 numpy, batched over the ``num_envs`` gymnasium envs the env holds (one decoder and one residual
 pass per inner step for all of them), and one TensorDict is written per skill. TorchRL sees an
 ordinary batched env: collectors, ``rollout`` and ``check_env_specs`` work unchanged. Between
-simulator steps the decoder and the residual run as numpy passes (:mod:`reskill_rl.agent.numpy_step`
-says why) into numpy buffers preallocated for the skill.
+simulator steps the decoder and the residual run as their numpy kernels (``numpy_kernel()``;
+:mod:`reskill_rl.modules.numpy_kernels` says why numpy) into numpy buffers preallocated for the skill.
 That ``Transform``, for any TorchRL env, is :class:`~reskill_rl.agent.skill_transform.SkillTransform`
 (the general path; it writes the same transitions at about two thirds of this env's rate).
 
@@ -22,8 +22,8 @@ One outer step, per sub-env (appendix A.0.2, B; Eq. 4):
 Outer keys (batch ``[N]``): in ``"g" [Z]``; out ``"state" [S]``, ``"reward" [1]``,
 ``"done"``/``"terminated"``/``"truncated"`` ``[1]``, ``"is_success" [1]`` (at the skill's last
 step), ``"episode_reward" [1]``, ``"skill_len" [1]``, ``"sim_unstable" [1]`` (the episode was
-truncated by a simulator blow-up inside the skill, :data:`reskill_rl.keys.UNSTABLE`) and ``"inner"``, a TensorDict of batch
-``[N, H]`` holding per inner step ``state``, ``next_state`` ``[S]``, ``z [Z]``,
+truncated by a simulator blow-up inside the skill, :data:`reskill_rl.keys.UNSTABLE`) and ``"inner"``,
+a TensorDict of batch ``[N, H]`` holding per inner step ``state``, ``next_state`` ``[S]``, ``z [Z]``,
 ``decoded_action``, ``next_decoded_action``, ``residual``, ``action`` ``[A]``,
 ``residual_log_prob []``, ``residual_weight``, ``reward`` ``[1]`` and ``done``,
 ``terminated``, ``truncated``, ``is_success``, ``valid`` (bool ``[1]``). Rows after an episode
@@ -45,7 +45,7 @@ from torchrl.envs.utils import ExplorationType, exploration_type
 
 from reskill_rl import keys
 from reskill_rl.agent.networks import ResidualPolicy
-from reskill_rl.agent.numpy_step import NumpyDecoder, NumpyResidual
+from reskill_rl.agent.policy import collector_residual
 from reskill_rl.envs.params import HORIZON, resolve
 from reskill_rl.envs.registration import TASKS, env_class, register_envs
 from reskill_rl.modules import SkillModel, check_state_size
@@ -114,7 +114,7 @@ class SkillEnv(EnvBase):
             horizon = HORIZON.validate("horizon", horizon)
         task = env_class(env) if isinstance(env, str) and env in TASKS else None
         if task is not None:
-            horizon = TASKS[env][1] if horizon is None else horizon
+            horizon = TASKS[env].horizon if horizon is None else horizon
             resolve(task.params, overrides, env)
         if horizon is not None:
             overrides["max_episode_steps"] = horizon
@@ -139,7 +139,7 @@ class SkillEnv(EnvBase):
         self.env_id, self.num_envs = name, num_envs
         self.episode_steps = horizon if horizon is not None else getattr(spec, "max_episode_steps", None)
         self.skill_model = skill_model.eval().requires_grad_(False)
-        self._decoder = NumpyDecoder(self.skill_model.decoder)  # the frozen decoder's weights, copied now
+        self._decoder = self.skill_model.decoder.numpy_kernel()  # the frozen decoder's weights, copied now
         self.horizon = int(skill_model.horizon)
         self.state_dim, self.z_dim, self.action_dim = state_dim, skill_model.z_dim, skill_model.action_dim
         self._own_residual = residual
@@ -196,10 +196,8 @@ class SkillEnv(EnvBase):
     @property
     def residual(self) -> ResidualPolicy | None:
         """The collector policy's ``residual`` when registered with one, else the constructor's."""
-        collector = self.collector
-        policy = getattr(collector, "policy", None) if collector is not None else None
-        residual = getattr(policy, "residual", None)
-        return residual if isinstance(residual, ResidualPolicy) else self._own_residual
+        residual = collector_residual(self.collector)
+        return residual if residual is not None else self._own_residual
 
     # -- EnvBase -------------------------------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
@@ -239,13 +237,13 @@ class SkillEnv(EnvBase):
             )
         n, h = self.num_envs, self.horizon
         residual = self.residual
-        act = NumpyResidual(residual) if residual is not None else None
+        kernel = residual.numpy_kernel() if residual is not None else None  # views of its weights now
         deterministic = exploration_type() in _DETERMINISTIC
         weight = residual.gate.weight() if residual is not None else 0.0
 
         z = self.skill_model.prior.inverse(g.float(), self._state) if self.use_prior else g.float()
         z_np = np.ascontiguousarray(z.numpy())
-        # the skill's inner steps, in numpy buffers written in place (numpy_step.py says why numpy):
+        # the skill's inner steps, in numpy buffers written in place (modules/numpy_kernels.py says why numpy):
         # states[:, t] / decoded[:, t] are s_t / a'_t; step t's next state is states[:, t + 1]. A sub-env
         # whose episode ended keeps its last state (and its decoder and residual outputs) to the skill's end.
         states = np.zeros((n, h + 1, self.state_dim), dtype=np.float32)
@@ -265,8 +263,8 @@ class SkillEnv(EnvBase):
         taken = 0  # inner steps taken by the longest-living sub-env
         for t in range(h):
             taken = t + 1
-            if act is not None:
-                actions[:, t], deltas[:, t], log_probs[:, t], noise = act.act(
+            if kernel is not None:
+                actions[:, t], deltas[:, t], log_probs[:, t], noise = kernel.act(
                     states[:, t], z_np, decoded[:, t], weight, deterministic, noise
                 )
             else:

@@ -5,7 +5,8 @@ Appended to a TorchRL env whose observation holds the skill model's state (``sta
 high-level action ``g`` and executes one skill per outer step through its parent env, as
 :class:`~reskill_rl.agent.skill_env.SkillEnv` does over gymnasium envs (module docstring there):
 
-1. ``_inv_call`` (the action path): ``z = prior.inverse(g, s_0)`` (``z = g`` without the prior),
+1. ``_inv_call`` (the action path): ``z = prior^-1(g, s_0)`` (the skill model's
+   ``prior_inverse_module``; ``z = g`` without the prior),
    ``a'_0 = decoder(z, s_0)``, the residual's ``delta_0``; the parent's action becomes
    ``clip(a'_0 + w * delta_0, -1, 1)`` and the wrapped env takes inner step 0;
 2. ``_step``: inner steps ``1 .. H-1`` through ``parent.step`` (every transform before this one
@@ -31,7 +32,8 @@ envs), ``docs/skills_anywhere.md``. Use it for envs that are not gymnasium envs,
 needs TorchRL transforms; use ``SkillEnv`` for gymnasium envs.
 
 Collectors: like ``SkillEnv``, the transform runs the residual of the registered collector's
-policy (``collector.policy.residual``, see :class:`~reskill_rl.agent.policy.ReSkillPolicy`) when
+policy (:func:`~reskill_rl.agent.policy.collector_residual`, a
+:class:`~reskill_rl.agent.policy.ReSkillPolicy`'s) when
 there is one, so ``update_policy_weights_()`` reaches it in every worker of a
 ``MultiSyncCollector``. Inside a ``ParallelEnv`` no collector is registered (TorchRL does not
 pass it to the env workers), and the transform's own residual runs unsynced: put the
@@ -45,13 +47,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import Transform, TransformedEnv
 from torchrl.envs.utils import ExplorationType, exploration_type
 
 from reskill_rl import keys
 from reskill_rl.agent.networks import ResidualPolicy
+from reskill_rl.agent.policy import collector_residual
 from reskill_rl.envs import make_env
 from reskill_rl.modules import SkillModel, check_state_size
 
@@ -111,6 +114,7 @@ class SkillTransform(Transform):
     ) -> None:
         super().__init__()
         self.skill_model = skill_model.eval().requires_grad_(False)
+        self.prior_inverse = skill_model.prior_inverse_module(state_key=state_key)  # (g, state) -> z
         self._own_residual = residual
         self.state_key = state_key
         self.use_prior = bool(use_prior)
@@ -123,9 +127,8 @@ class SkillTransform(Transform):
     def residual(self) -> ResidualPolicy | None:
         """The collector policy's ``residual`` when registered with one, else the constructor's."""
         container = self.container
-        collector = container.collector if container is not None else None
-        residual = getattr(getattr(collector, "policy", None), "residual", None)
-        return residual if isinstance(residual, ResidualPolicy) else self._own_residual
+        residual = collector_residual(container.collector if container is not None else None)
+        return residual if residual is not None else self._own_residual
 
     # -- specs ---------------------------------------------------------------------------------
     def _inner_spec(self, batch: torch.Size, device) -> Composite:
@@ -217,7 +220,11 @@ class SkillTransform(Transform):
         if not torch.isfinite(g).all():
             raise ValueError(f"SkillTransform got a non-finite {keys.HL_ACTION!r} (NaN or inf): the policy diverged")
         residual = self.residual
-        z = self.skill_model.prior.inverse(g.float(), state) if self.use_prior else g.float()
+        if self.use_prior:
+            prior_in = TensorDict({keys.HL_ACTION: g.float()}, batch_size=tensordict.batch_size)
+            z = self.prior_inverse(prior_in.set(self.state_key, state)).get(keys.SKILL_Z)
+        else:
+            z = g.float()
         skill = _Skill(
             z=z,
             residual=residual,

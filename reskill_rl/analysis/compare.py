@@ -1,8 +1,8 @@
 """``reskill compare``: methods side by side, in the layout of the paper's Figure 5.
 
 Run folders (any recipe's, ``reskill train --algo``) are grouped by task and method, read from
-each folder's ``config.json`` (``task``; the method is :func:`reskill_rl.recipes.algo_of`, or a
-label given as ``LABEL=PATH``) and compared on ``metrics.csv``: success rate (share of evaluation
+each folder's ``config.json`` (``task``; the method is the config's ``method``, or a label given
+as ``LABEL=PATH``) and compared on ``metrics.csv``: success rate (share of evaluation
 episodes, in [0, 1]) against env steps, mean and min-max band over seeds, one panel per task, and
 a markdown table of final and best success and of the first env step at which the seeds' mean
 success reaches 0.5 and 0.9.
@@ -10,14 +10,13 @@ success reaches 0.5 and 0.9.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from reskill_rl.analysis.learning_curves import METRICS, SUCCESS, success_over_seeds
-from reskill_rl.analysis.results import TASK_ORDER, _markdown_row, _rate, format_steps, plot_panels
-from reskill_rl.recipes import algo_of, config_from_run
+from reskill_rl.analysis.results import _markdown_row, _rate, format_steps, plot_panels, task_order
 from reskill_rl.training.runs import CONFIG
 
 MARKS = (0.5, 0.9)
@@ -37,8 +36,12 @@ def split_label(path: str | Path) -> tuple[str | None, Path]:
     return label, Path(rest)
 
 
-def collect_runs(paths: Sequence[str | Path]) -> dict[str, dict[str, list[Path]]]:
-    """Task -> method -> run folders (by seed): each path is a run folder (it holds ``config.json``
+def collect_runs(
+    paths: Sequence[str | Path], read_config: Callable[[Path], object]
+) -> dict[str, dict[str, list[Path]]]:
+    """Task -> method -> run folders (by seed), ``read_config(run_dir)`` reading a run's config (its
+    recipe's ``Config``, settings newer than the run at their defaults: the CLI's
+    :func:`~reskill_rl.cli.recipes.config_from_run`): each path is a run folder (it holds ``config.json``
     and ``metrics.csv``) or a folder searched for run folders, optionally as ``LABEL=PATH``: its
     runs are then filed under the method ``LABEL`` instead of their algorithm's name (two variants
     of one algorithm, such as runs made before and after a fix, are otherwise averaged as seeds
@@ -55,13 +58,13 @@ def collect_runs(paths: Sequence[str | Path]) -> dict[str, dict[str, list[Path]]
     for run_dir, label in found.items():
         if not (run_dir / METRICS).is_file():
             continue
-        config = config_from_run(run_dir).to_dict()  # settings newer than the run take their defaults
-        runs.setdefault(config["task"], {}).setdefault(label or algo_of(config), []).append((config, run_dir))
+        config = read_config(run_dir)
+        method = label or config.method
+        runs.setdefault(config.task, {}).setdefault(method, []).append((config.to_dict(), run_dir))
     if not runs:
         raise ValueError(f"no run folder (config.json and metrics.csv) in {', '.join(map(str, paths))}")
     ordered: dict[str, dict[str, list[Path]]] = {}
-    rank = {task: i for i, task in enumerate(TASK_ORDER)}
-    for task in sorted(runs, key=lambda t: (rank.get(t, len(rank)), t)):
+    for task in task_order(runs):
         ordered[task] = {}
         for method, members in sorted(runs[task].items()):
             _check_same_settings(task, method, members)
@@ -134,14 +137,45 @@ def format_compare_table(rows: Sequence[dict]) -> str:
 
 
 def compare(
-    paths: Sequence[str | Path], out_png: str | Path, max_env_steps: int | None = None, metric: str = SUCCESS
+    paths: Sequence[str | Path],
+    out_png: str | Path,
+    read_config: Callable[[Path], object],
+    max_env_steps: int | None = None,
+    metric: str = SUCCESS,
+    reps: int = 2_000,
 ) -> tuple[Path, str]:
     """The figure (one panel per task, written to ``out_png``) and the markdown table of the runs
-    under ``paths`` (also written beside the figure, ``.md``), on the ``metric``'s success, every
+    under ``paths`` (read by ``read_config``, :func:`collect_runs`; the table also written beside
+    the figure, ``.md``), on the ``metric``'s success, every
     run cut at ``max_env_steps`` when given (methods compared at one budget when some trained
     longer); returns both."""
-    runs = collect_runs(paths)
+    runs = collect_runs(paths, read_config)
     figure = plot_panels(runs, out_png, max_env_steps=max_env_steps, metric=metric)
     table = format_compare_table(compare_table(runs, max_env_steps, metric))
+    if max_env_steps is None:  # the final evaluations are at each run's end, not at a cut
+        table += "\n\n" + final_statistics_section(runs, figure, reps)
     figure.with_suffix(".md").write_text(table + "\n")
     return figure, table
+
+
+def final_statistics_section(runs: dict[str, dict[str, list[Path]]], figure: Path, reps: int) -> str:
+    """The markdown of the final evaluations' statistics (:mod:`reskill_rl.analysis.statistics`)
+    and rliable's performance profiles drawn beside ``figure`` (``<name>_profile.png``), on
+    ``reps`` bootstrap resamples; a line
+    saying why when there are none (rliable missing, or no run with a ``final_eval``)."""
+    from reskill_rl.analysis import statistics
+
+    try:
+        rows, scores, left_out = statistics.final_statistics(runs, reps=reps)
+    except ImportError as error:
+        return f"(no final-evaluation statistics: {error})"
+    parts = []
+    if rows:
+        parts.append(statistics.format_statistics(rows))
+        profile = statistics.plot_performance_profiles(
+            scores, figure.with_name(f"{figure.stem}_profile.png"), reps=reps
+        )
+        parts.append(f"performance profiles: {profile}")
+    if left_out:
+        parts.append(f"without a final evaluation (`reskill evaluate RUN --final`): {', '.join(left_out)}")
+    return "\n\n".join(parts) if parts else "(no final evaluations)"

@@ -76,8 +76,8 @@ def controller_report(
         rates = [success_rate(*a) for a in args]
     else:
         with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            rates = list(pool.map(success_rate, *zip(*args)))
-    by_job = dict(zip(jobs, rates))
+            rates = list(pool.map(success_rate, *zip(*args, strict=True)))
+    by_job = dict(zip(jobs, rates, strict=True))
     return [
         ReportRow(c, e, by_job[(c, e, None)], by_job[(c, e, noise)], episodes)
         for c, envs in REPORT_PAIRS.items()

@@ -196,12 +196,15 @@ def interaction_rows(runs: dict[str, Exploration], interaction: str = "any") -> 
 
 def format_table(rows: list[dict], interaction: str = "any") -> str:
     """The rows as a markdown table (also readable as plain text)."""
-    header = f"| strategy | object interaction % ({interaction}, +- s.e.) | contact % | moved % | paper % | steps | episodes |"
+    header = (
+        f"| strategy | object interaction % ({interaction}, +- s.e.) "
+        "| contact % | moved % | paper % | steps | episodes |"
+    )
     lines = [header, "|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(
-            f"| {r['strategy']} | {r['interaction_pct']:.2f} +- {r['stderr_pct']:.2f} | {r['contact_pct']:.2f} | {r['moved_pct']:.2f} | "
-            f"{r['paper_pct']:.3g} | {r['steps']} | {r['episodes']} |"
+            f"| {r['strategy']} | {r['interaction_pct']:.2f} +- {r['stderr_pct']:.2f} | {r['contact_pct']:.2f} "
+            f"| {r['moved_pct']:.2f} | {r['paper_pct']:.3g} | {r['steps']} | {r['episodes']} |"
         )
     return "\n".join(lines)
 
@@ -222,7 +225,7 @@ def plot_trajectories(
         raise ValueError("nothing to plot: no strategies")
     fig, axes = plt.subplots(1, len(runs), figsize=(3.3 * len(runs), 4.6), squeeze=False)
     table = _table_rectangle(env)
-    for ax, (name, run) in zip(axes.ravel(), runs.items()):
+    for ax, (name, run) in zip(axes.ravel(), runs.items(), strict=True):
         if table is not None:
             ax.add_patch(plt.Rectangle(*table, facecolor="0.93", edgecolor="0.6", zorder=0))
         for episode, trace in enumerate(run.grip_paths):
@@ -338,15 +341,16 @@ def run_study(config: StudyConfig, out: str | Path, progress: bool = True) -> li
             else config.interaction
         )
         (out / TABLE_MD).write_text(
-            f"{config.env_id}, {config.steps} env steps per strategy, seed {config.seed}, objects {list(config.objects)}; "
-            f"interaction: {definition}\n\n{format_table(rows, config.interaction)}\n"
+            f"{config.env_id}, {config.steps} env steps per strategy, seed {config.seed}, "
+            f"objects {list(config.objects)}; interaction: {definition}\n\n{format_table(rows, config.interaction)}\n"
         )
         plot_trajectories(
             figure_runs,
             config.figure_rollouts,
             env,
             out / FIGURE,
-            f"{config.env_id}: gripper xy (m), {config.figure_rollouts} untrained-policy episodes from each of {config.figure_starts} start states",
+            f"{config.env_id}: gripper xy (m), {config.figure_rollouts} untrained-policy episodes "
+            f"from each of {config.figure_starts} start states",
             {
                 r["strategy"]: f"{r['strategy']}\n{r['interaction_pct']:.1f}% of {config.steps} steps interact"
                 for r in rows

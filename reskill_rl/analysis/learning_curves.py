@@ -8,7 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
+from reskill_rl.training.run_logger import SCALARS, read_scalars
+
 METRICS = "metrics.csv"
+
+TRAIN_KEY = "train/success_rate"
+"""The logged scalar of the training episodes' success, one value per batch that ended an episode."""
 
 SUCCESS = "success_rate"
 """``metrics.csv``'s success: the deterministic policy's, on the seeded evaluation episodes."""
@@ -49,20 +54,21 @@ def read_metrics(
 
 
 def _train_success_at(run_dir: str | Path, eval_steps: np.ndarray) -> np.ndarray:
-    """:data:`TRAIN_SUCCESS` ``[T]`` at ``eval_steps [T]``, from the CSV logger's
-    ``logs/*/scalars/train/success_rate.csv`` (rows ``env_steps,rate``, one per batch that ended
-    an episode)."""
-    found = sorted(Path(run_dir).glob("logs/*/scalars/train/success_rate.csv"))
-    if len(found) != 1:
+    """:data:`TRAIN_SUCCESS` ``[T]`` at ``eval_steps [T]``, from the run's logged
+    ``train/success_rate`` (:func:`~reskill_rl.training.run_logger.read_scalars`: ``scalars.csv``,
+    or an older folder's ``logs/``; one row per batch that ended an episode, or per window of a
+    stored run, :mod:`~reskill_rl.analysis.results_store`)."""
+    logged = read_scalars(run_dir, [TRAIN_KEY]).get(TRAIN_KEY)
+    if logged is None:
         raise FileNotFoundError(
-            f"{run_dir}: expected one logs/*/scalars/train/success_rate.csv (the CSV logger's "
-            f"training success), found {len(found)}"
+            f"{run_dir}: no {TRAIN_KEY} logged (in {SCALARS} or logs/*/scalars/{TRAIN_KEY}.csv): the "
+            "training success needs the csv logger's scalars"
         )
-    logged = np.loadtxt(found[0], delimiter=",", ndmin=2).reshape(-1, 2)
+    steps, rates = logged
     out = np.full(len(eval_steps), np.nan)
     for i, step in enumerate(eval_steps):
         after = eval_steps[i - 1] if i else -np.inf
-        window = logged[(logged[:, 0] > after) & (logged[:, 0] <= step), 1]
+        window = rates[(steps > after) & (steps <= step)]
         if window.size:
             out[i] = window.mean()
     return out
@@ -86,7 +92,8 @@ def plot_learning_curves(
 ) -> Path:
     """One curve per label: the mean success rate over its run folders (one per seed), the band
     between the lowest and highest seed, and the residual weight ``w`` of the first run (dotted,
-    right axis; runs without one, the baselines', draw none). Runs are compared on the env steps they share. Returns the PNG's path."""
+    right axis; runs without one, the baselines', draw none). Runs are compared on the env steps they
+    share. Returns the PNG's path."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -1,9 +1,9 @@
 """Results of many ReSkill runs: a table per run and one figure with a panel per task.
 
 A results folder holds run folders ``<root>/<task>/<setting>/seed<N>/`` as ``reskill train``
-writes them; only their ``metrics.csv`` (one row per evaluation, the first at env step 0, the
-untrained policy) is read here. Success rates are shares of evaluation episodes in [0, 1];
-step counts are env (inner) steps.
+writes them; their ``metrics.csv`` (one row per evaluation, the first at env step 0, the untrained
+policy) is read here, and one logged scalar (``scalars.csv``, or an older folder's ``logs/``).
+Success rates are shares of evaluation episodes in [0, 1]; step counts are env (inner) steps.
 """
 
 from __future__ import annotations
@@ -15,9 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from reskill_rl.analysis.learning_curves import SUCCESS, SUCCESS_LABELS, read_metrics, success_over_seeds
-
-TASK_ORDER = ("slippery_push", "table_cleanup", "pyramid_stack", "complex_hook")
-"""Panels and table rows come in this order; other tasks follow alphabetically."""
+from reskill_rl.envs.registration import figure5_task_names, task_named, task_names
+from reskill_rl.training.run_logger import read_scalars
 
 EVAL_EVERY = 20_000
 """Env steps between two evaluations: a run within this of a mark counts as having reached it."""
@@ -32,13 +31,14 @@ def find_runs(root: str | Path) -> dict[str, dict[str, list[Path]]]:
     """Run folders under ``root``: task -> setting -> ``seed<N>`` folders, seeds ascending.
 
     A folder counts when its ``metrics.csv`` has at least one evaluation; tasks are in
-    :data:`TASK_ORDER`, settings alphabetical, and tasks or settings without a run are left out.
+    :func:`task_order`, settings alphabetical, and tasks or settings without a run are left out.
     """
     root = Path(root)
     if not root.is_dir():
         raise FileNotFoundError(f"results folder {root} does not exist")
     runs: dict[str, dict[str, list[Path]]] = {}
-    for task_dir in _ordered_tasks(d for d in root.iterdir() if d.is_dir()):
+    task_dirs = {d.name: d for d in root.iterdir() if d.is_dir()}
+    for task_dir in (task_dirs[name] for name in task_order(task_dirs)):
         settings = {s.name: _seed_dirs(s) for s in sorted(task_dir.iterdir()) if s.is_dir()}
         settings = {name: seeds for name, seeds in settings.items() if seeds}
         if settings:
@@ -46,10 +46,11 @@ def find_runs(root: str | Path) -> dict[str, dict[str, list[Path]]]:
     return runs
 
 
-def _ordered_tasks(task_dirs: Iterable[Path]) -> list[Path]:
-    """``task_dirs`` in :data:`TASK_ORDER`, then the unknown ones by name."""
-    rank = {task: i for i, task in enumerate(TASK_ORDER)}
-    return sorted(task_dirs, key=lambda d: (rank.get(d.name, len(rank)), d.name))
+def task_order(tasks: Iterable[str]) -> list[str]:
+    """``tasks`` (names) in the order of panels and table rows: the Figure 5 tasks in registry order
+    (:func:`~reskill_rl.envs.registration.figure5_task_names`), then the others alphabetically."""
+    rank = {task: i for i, task in enumerate(figure5_task_names())}
+    return sorted(tasks, key=lambda task: (rank.get(task, len(rank)), task))
 
 
 def _seed_dirs(setting_dir: Path) -> list[Path]:
@@ -107,14 +108,16 @@ def _run_row(run_dir: Path, target: float, marks: Sequence[int]) -> dict:
 
 def first_rewarded_episode(run_dir: Path) -> int | None:
     """Env steps at the first collection batch whose finished training episodes had a positive
-    mean return, from the CSV logger's ``train/episode_return`` (``step,value`` rows); ``None`` if
-    there was none or the run has no such log."""
-    for path in sorted(Path(run_dir).glob("logs/*/scalars/train/episode_return.csv")):
-        for line in path.read_text().splitlines():
-            step, value = line.split(",")
-            if float(value) > 0:
-                return int(float(step))
-    return None
+    mean return, from the logged ``train/episode_return``
+    (:func:`~reskill_rl.training.run_logger.read_scalars`; in a stored run, whose scalars are
+    window means, the last batch of the first such window); ``None`` if there was none or the run
+    logged no such scalar."""
+    logged = read_scalars(run_dir, ["train/episode_return"]).get("train/episode_return")
+    if logged is None:
+        return None
+    steps, returns = logged
+    rewarded = np.flatnonzero(returns > 0)
+    return int(steps[rewarded[0]]) if rewarded.size else None
 
 
 def _success_at(steps: np.ndarray, success: np.ndarray, mark: int) -> float | None:
@@ -201,7 +204,7 @@ def plot_panels(
     styles = cycler(linestyle=["-", "--", ":"]) * cycler(color=plt.get_cmap("tab10").colors)
     fig, axes = plt.subplots(1, len(runs), figsize=(5 * len(runs), 4), squeeze=False)
     legends = []
-    for ax, (task, settings) in zip(axes[0], runs.items()):
+    for ax, (task, settings) in zip(axes[0], runs.items(), strict=True):
         ax.set_prop_cycle(styles)
         for setting, run_dirs in settings.items():
             _plot_setting(ax, setting, run_dirs, max_env_steps, metric)
@@ -253,17 +256,16 @@ def measure_scripted(tasks: Iterable[str], episodes: int = 20, seed: int = 0) ->
     :data:`~reskill_rl.analysis.controller_report.REPORT_PAIRS` meant for it: push and
     pick_place on the block tasks, hook on complex_hook. Runs the simulator."""
     from reskill_rl.analysis.controller_report import REPORT_PAIRS, success_rate
-    from reskill_rl.training.reskill_config import TASK_IDS
 
     tasks = list(tasks)
-    unknown = [task for task in tasks if task not in TASK_IDS]
+    unknown = [task for task in tasks if task not in task_names()]
     if unknown:
-        raise ValueError(f"unknown tasks {unknown}; tasks: {', '.join(TASK_IDS)}")
+        raise ValueError(f"unknown tasks {unknown}; tasks: {', '.join(task_names())}")
     return {
         task: {
-            controller: success_rate(controller, TASK_IDS[task], episodes, seed, None)
+            controller: success_rate(controller, task_named(task).env_id, episodes, seed, None)
             for controller, envs in REPORT_PAIRS.items()
-            if TASK_IDS[task] in envs[1:]
+            if task_named(task).env_id in envs[1:]
         }
         for task in tasks
     }

@@ -70,7 +70,7 @@ def plot_prior_skills(
     grip, obj = layout.slice("grip_pos"), layout.slice("object_pos")
     generator = torch.Generator().manual_seed(seed)
     fig, axes = plt.subplots(1, starts, figsize=(3.6 * starts, 3.6), squeeze=False)
-    for ax, start in zip(axes[0], range(starts)):
+    for ax, start in zip(axes[0], range(starts), strict=True):
         for k in range(skills):
             obs, _ = env.reset(seed=seed * 1000 + start)
             state = torch.as_tensor(flat_state(obs), dtype=torch.float32)
@@ -91,6 +91,21 @@ def plot_prior_skills(
     fig.tight_layout()
     env.close()
     return _save(fig, path)
+
+
+def draw_skill_pictures(model_path: Path, val: SkillDataset, env_id: str) -> list[Path]:
+    """Both pictures of the trained model at ``model_path`` beside it (``reconstruction.png``,
+    ``prior_skills.png``), for states with a gripper position (they draw its paths); else none.
+    ``reskill train-skills`` passes this to :func:`~reskill_rl.training.skills.train_skills`."""
+    if "grip_pos" not in env_class(env_id).layout.names():
+        return []
+    from reskill_rl.modules import load_skill_model
+
+    trained, _ = load_skill_model(model_path)
+    return [
+        plot_reconstructions(trained, val, model_path.parent / "reconstruction.png"),
+        plot_prior_skills(trained, env_id, model_path.parent / "prior_skills.png"),
+    ]
 
 
 def _save(fig, path: str | Path) -> Path:

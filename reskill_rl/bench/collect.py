@@ -37,7 +37,7 @@ def replay(root: Path) -> tuple[int, float]:
     register_envs()
     env = gym.make(manifest["config"]["env_id"])
     actions = steps["actions"].numpy().astype(np.float64)
-    episodes = list(zip(*(trajectories[k].tolist() for k in ("start", "length", "reset_seed"))))
+    episodes = list(zip(*(trajectories[k].tolist() for k in ("start", "length", "reset_seed")), strict=True))
 
     def run() -> None:
         for first, length, seed in episodes:
@@ -90,7 +90,7 @@ def bench_collect(
     if workers > 1:
         rows["collect"] = _row(env_id, wall[workers], steady[workers], raw, idle[workers], workers, episodes)
         rows["collect"]["speedup_vs_1_worker"] = statistics.median(
-            a / b for a, b in zip(wall[workers].values, wall[1].values)
+            a / b for a, b in zip(wall[workers].values, wall[1].values, strict=True)
         )
     return rows
 

@@ -72,7 +72,7 @@ def bench_env_torchrl(
         raw = RawStepper(TASK)
         steps = CHUNK_STEPS // (n or 1)
 
-        def rollout() -> float:
+        def rollout(env=env, steps=steps) -> float:
             _, seconds = timed(lambda: env.rollout(steps, break_when_any_done=False))
             return seconds
 

@@ -21,7 +21,7 @@ from reskill_rl.bench.envs import bench_env_raw, bench_env_torchrl
 from reskill_rl.bench.skill_env import bench_skill_env
 from reskill_rl.bench.skills_fit import bench_skills_fit
 from reskill_rl.bench.timing import timed
-from reskill_rl.bench.train import bench_train
+from reskill_rl.bench.train import TrainFn, bench_train
 
 STAGES = ("env_raw", "env_torchrl", "skill_env", "collect", "train", "train_async", "skills_fit")
 
@@ -72,24 +72,28 @@ FULL = Plan(
 """About 7-8 minutes on 2 cores (train_async adds 1.5); at most 10."""
 
 
-def stage_functions(plan: Plan, min_rounds: int) -> dict[str, Callable[[float], dict[str, dict]]]:
-    """Stage -> ``fn(budget_s) -> {row name: row}``."""
+def stage_functions(
+    plan: Plan, min_rounds: int, train: TrainFn | None = None
+) -> dict[str, Callable[[float], dict[str, dict]]]:
+    """Stage -> ``fn(budget_s) -> {row name: row}``; ``train`` is the ReSkill recipe's (the train stages)."""
     return {
         "env_raw": lambda budget_s: bench_env_raw(budget_s, min_rounds),
         "env_torchrl": lambda budget_s: bench_env_torchrl(budget_s, min_rounds),
         "skill_env": lambda budget_s: bench_skill_env(budget_s, min_rounds),
         "collect": lambda budget_s: bench_collect(budget_s, min_rounds, episodes=plan.collect_episodes),
-        "train": lambda budget_s: _train_rows(budget_s, plan),
-        "train_async": lambda budget_s: _train_rows(budget_s, plan, collector="async"),
+        "train": lambda budget_s: _train_rows(train, budget_s, plan),
+        "train_async": lambda budget_s: _train_rows(train, budget_s, plan, collector="async"),
         "skills_fit": lambda budget_s: bench_skills_fit(budget_s, min_rounds),
     }
 
 
-def _train_rows(budget_s: float, plan: Plan, collector: str = "sync") -> dict[str, dict]:
-    rows = bench_train(budget_s, env_steps=plan.train_env_steps, collector=collector)
+def _train_rows(train: TrainFn | None, budget_s: float, plan: Plan, collector: str = "sync") -> dict[str, dict]:
+    if train is None:
+        raise ValueError("the train stages need the ReSkill recipe's train: run_bench(train=...)")
+    rows = bench_train(train, budget_s, env_steps=plan.train_env_steps, collector=collector)
     cores = os.cpu_count() or 1
     if plan.train_all_workers and cores > 1:  # worker start-up (seconds) would dominate a quick run
-        rows.update(bench_train(budget_s, env_steps=2 * plan.train_env_steps, workers=cores, collector=collector))
+        rows.update(bench_train(train, budget_s, 2 * plan.train_env_steps, workers=cores, collector=collector))
     return rows
 
 
@@ -99,12 +103,14 @@ def run_bench(
     min_rounds: int = 3,
     stages: Sequence[str] | None = None,
     log: Callable[[str], None] | None = None,
+    train: TrainFn | None = None,
 ) -> dict[str, Any]:
     """Measure ``stages`` (default all; run in :data:`STAGES` order) with the quick or the full :class:`Plan`.
 
     Returns ``{"meta": {...}, "stages": {row name: row}}``; every row has ``steps_per_s``,
     ``baseline_steps_per_s`` and ``ratio`` (see :func:`reskill_rl.bench.timing.result_row`).
-    Progress goes to ``log`` (default: one line per stage on stderr). Torch runs one thread.
+    Progress goes to ``log`` (default: one line per stage on stderr). Torch runs one thread. The
+    train stages run ``train``, the ReSkill recipe's (``reskill bench`` passes it).
 
     Raises:
         ValueError: an unknown stage, ``budget_scale < 0`` or ``min_rounds < 1``.
@@ -117,7 +123,7 @@ def run_bench(
         raise ValueError(f"need budget_scale >= 0 and min_rounds >= 1, got {budget_scale} and {min_rounds}")
     log = log or (lambda line: print(line, file=sys.stderr, flush=True))
     plan = (QUICK if quick else FULL).scaled(budget_scale)
-    functions = stage_functions(plan, min_rounds)
+    functions = stage_functions(plan, min_rounds, train)
     chosen = [stage for stage in STAGES if stage in stages]
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
@@ -134,7 +140,7 @@ def run_bench(
     try:
         for index, stage in enumerate(chosen, 1):
             log(f"[bench {index}/{len(chosen)}] {stage}: measuring (budget {plan.seconds[stage]:.0f} s)")
-            stage_rows, seconds = timed(lambda: functions[stage](plan.seconds[stage]))
+            stage_rows, seconds = timed(lambda stage=stage: functions[stage](plan.seconds[stage]))
             rows.update(stage_rows)
             ratios = ", ".join(f"{name} {row['ratio']:.2f}" for name, row in stage_rows.items())
             log(f"[bench {index}/{len(chosen)}] {stage}: done in {seconds:.0f} s; ratio {ratios}")
@@ -207,7 +213,9 @@ def format_table(result: dict[str, Any]) -> str:
     ]
     widths = [max(len(line[i]) for line in table) for i in range(len(header))]
     for i, line in enumerate(table):
-        cells = [cell.rjust(w) if 0 < j < 4 else cell.ljust(w) for j, (cell, w) in enumerate(zip(line, widths))]
+        cells = [
+            cell.rjust(w) if 0 < j < 4 else cell.ljust(w) for j, (cell, w) in enumerate(zip(line, widths, strict=True))
+        ]
         lines.append("  ".join(cells).rstrip())
         if i == 0:
             lines.append("  ".join("-" * w for w in widths))
@@ -229,7 +237,8 @@ def _notes(row: dict[str, Any]) -> str:
         notes.append(f"same actions: {row['same_actions_steps_per_s']:.0f}/s, ratio {row['ratio_same_actions']:.2f}")
     if "ratio_same_actions_interleaved" in row:
         notes.append(
-            f"interleaved {row['same_actions_interleaved_steps_per_s']:.0f}/s, ratio {row['ratio_same_actions_interleaved']:.2f}"
+            f"interleaved {row['same_actions_interleaved_steps_per_s']:.0f}/s, "
+            f"ratio {row['ratio_same_actions_interleaved']:.2f}"
         )
     if "steady_ratio" in row:
         notes.append(f"steady {row['steady_per_worker_steps_per_s']:.0f}/s per worker, ratio {row['steady_ratio']:.2f}")

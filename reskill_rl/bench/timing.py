@@ -54,7 +54,7 @@ def paired_ratio(subject: Rates, baseline: Rates) -> float:
         raise ValueError(
             f"need equal, non-zero numbers of rounds, got {len(subject.values)} and {len(baseline.values)}"
         )
-    return statistics.median(s / b for s, b in zip(subject.values, baseline.values))
+    return statistics.median(s / b for s, b in zip(subject.values, baseline.values, strict=True))
 
 
 def result_row(subject: Rates, baseline: Rates, what: str, unit: str = "env steps/s", **extra: Any) -> dict[str, Any]:

@@ -11,6 +11,7 @@ collector workers. Stage ``train_async`` does the same with ``collector="async"`
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 from reskill_rl.bench.envs import CHUNK_STEPS, TASK, RawStepper
@@ -19,12 +20,15 @@ from reskill_rl.bench.timing import Rates, result_row, rounds, timed
 RECIPE = "slippery_push"
 
 
-def train_once(env_steps: int, out: Path, workers: int = 1, collector: str = "sync") -> dict:
-    """Train ``RECIPE`` for ``env_steps`` (seed 0) with ``workers`` collector processes (``collector``:
-    ``ReSkillConfig.collector``) into ``out``;
+TrainFn = Callable[..., dict]
+"""The ReSkill recipe's ``train(config, out, *, progress_bar)``, given by the CLI (the package imports no recipe)."""
+
+
+def train_once(train: TrainFn, env_steps: int, out: Path, workers: int = 1, collector: str = "sync") -> dict:
+    """Train ``RECIPE`` with ``train`` for ``env_steps`` (seed 0) with ``workers`` collector processes
+    (``collector``: ``ReSkillConfig.collector``) into ``out``;
     the trainer's summary, plus ``outer_wall_s``, the whole call's seconds (set-up, worker start-up
     and the first evaluation included)."""
-    from reskill_rl.training.reskill import train_reskill
     from reskill_rl.training.reskill_config import ReSkillConfig
 
     config = ReSkillConfig.for_task(
@@ -37,11 +41,13 @@ def train_once(env_steps: int, out: Path, workers: int = 1, collector: str = "sy
         workers=workers,
         collector=collector,
     )
-    summary, seconds = timed(lambda: train_reskill(config, out, progress_bar=False))
+    summary, seconds = timed(lambda: train(config, out, progress_bar=False))
     return {**summary, "outer_wall_s": seconds}
 
 
-def bench_train(budget_s: float, env_steps: int = 4000, workers: int = 1, collector: str = "sync") -> dict[str, dict]:
+def bench_train(
+    train: TrainFn, budget_s: float, env_steps: int = 4000, workers: int = 1, collector: str = "sync"
+) -> dict[str, dict]:
     """Rounds of (raw chunk, training run of ``env_steps`` with ``workers`` collector processes, raw
     chunk) until ``budget_s`` is spent (at least one round). The row is ``train`` for one worker,
     ``train[workers=N]`` otherwise; ``train_async`` and ``train_async[workers=N]`` with
@@ -53,7 +59,7 @@ def bench_train(budget_s: float, env_steps: int = 4000, workers: int = 1, collec
     with tempfile.TemporaryDirectory(prefix="reskill-bench-") as tmp:
         for index in rounds(budget_s, min_rounds=1):
             before = raw()
-            summary = train_once(env_steps, Path(tmp) / f"run{index}", workers, collector)
+            summary = train_once(train, env_steps, Path(tmp) / f"run{index}", workers, collector)
             after = raw()
             subject.add(summary["env_steps"], summary["wall_time_s"])
             baseline.add(2 * CHUNK_STEPS * summary["workers"], before + after)

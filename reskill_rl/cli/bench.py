@@ -37,7 +37,15 @@ def run(args: argparse.Namespace) -> int:
     if args.json and not Path(args.json).resolve().parent.is_dir():
         raise FileNotFoundError(f"no folder for --json {args.json}")
     stages = [name.strip() for name in args.stages.split(",") if name.strip()] if args.stages else None
-    result = run_bench(quick=args.quick, budget_scale=args.budget_scale, min_rounds=args.min_rounds, stages=stages)
+    from reskill_rl.cli.recipes import recipe
+
+    result = run_bench(
+        quick=args.quick,
+        budget_scale=args.budget_scale,
+        min_rounds=args.min_rounds,
+        stages=stages,
+        train=recipe("reskill").train,
+    )
     print(format_table(result))
     text = json.dumps(result, indent=2)
     if args.json:

@@ -31,15 +31,38 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         help="eval: the deterministic policy's on the seeded evaluation episodes (metrics.csv); train: "
         "the exploring policy's on the training episodes since each evaluation, as the paper's curves",
     )
+    compare.add_argument(
+        "--bootstrap-reps",
+        type=int,
+        default=2_000,
+        metavar="N",
+        help="bootstrap resamples of the final-evaluation statistics (rliable; default 2000)",
+    )
+    compare.add_argument(
+        "--recipe",
+        action="append",
+        default=[],
+        metavar="PATH",
+        help="the recipe file of runs made with reskill train --recipe (repeatable)",
+    )
     compare.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from reskill_rl.analysis.compare import compare
     from reskill_rl.analysis.learning_curves import SUCCESS, TRAIN_SUCCESS
+    from reskill_rl.cli.recipes import config_from_run, load_recipe
+
+    for path in args.recipe:
+        load_recipe(path)
 
     figure, table = compare(
-        args.run_dirs, args.out, args.env_steps, {"eval": SUCCESS, "train": TRAIN_SUCCESS}[args.success]
+        args.run_dirs,
+        args.out,
+        config_from_run,
+        args.env_steps,
+        {"eval": SUCCESS, "train": TRAIN_SUCCESS}[args.success],
+        reps=args.bootstrap_reps,
     )
     print(table)
     print(f"\nfigure: {figure}, table: {figure.with_suffix('.md')}")

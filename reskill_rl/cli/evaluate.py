@@ -1,13 +1,14 @@
 """``reskill evaluate``: a trained run's success on seeded episodes (any ``--algo``); for ReSkill runs
-also how they ended and a video."""
+also how they ended and a video. ``--final`` runs a finished run's final evaluation (the one
+training ends with) and writes it into its ``summary.json``, for runs that ended without one."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-RESKILL_ALGOS = ("reskill", "reskill_no_residual", "reskill_no_prior")
-"""The algorithms whose runs ``--outcomes`` and ``--video`` read (their skill env's episodes)."""
+SEED = 2_000_003
+"""``--seed``'s default: apart from training's and the evaluations' seeds."""
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
@@ -15,8 +16,16 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         "evaluate", help="success rate of a trained run (any --algo), and a video of a ReSkill run"
     )
     evaluate.add_argument("run_dir", metavar="RUN", help="a run folder of reskill train")
-    evaluate.add_argument("--episodes", type=int, default=50)
-    evaluate.add_argument("--seed", type=int, default=2_000_003, help="first episode's seed (apart from training's)")
+    evaluate.add_argument("--episodes", type=int, default=None, help="episodes (default 50; 100 with --final)")
+    evaluate.add_argument(
+        "--seed", type=int, default=None, help=f"first episode's seed (apart from training's; default {SEED})"
+    )
+    evaluate.add_argument(
+        "--final",
+        action="store_true",
+        help="the run's final evaluation (deterministic, on its own seeds, as training ends with), "
+        "written into its summary.json as final_eval; the run must be finished (summary.json and checkpoint.pt)",
+    )
     evaluate.add_argument(
         "--sample",
         action="store_true",
@@ -36,18 +45,22 @@ def run(args: argparse.Namespace) -> int:
     import torch
     from torchrl.envs.utils import ExplorationType
 
-    from reskill_rl.recipes import algo_of, config_from_run, recipe
+    from reskill_rl.cli.recipes import config_from_run, recipe
     from reskill_rl.training.runs import CHECKPOINT, CONFIG, read_checkpoint
 
     torch.set_num_threads(1)
+    if args.final:
+        return _final_evaluation(args)
+    args.episodes = 50 if args.episodes is None else args.episodes
+    args.seed = SEED if args.seed is None else args.seed
     torch.manual_seed(args.seed)  # a sampled evaluation draws the same noise for the same --seed
     exploration = ExplorationType.RANDOM if args.sample else ExplorationType.DETERMINISTIC
     policy_words = "sampled" if args.sample else "deterministic"
     # no config.json: the ReSkill path, whose loader names the missing checkpoint and how to make one
     config = config_from_run(args.run_dir) if (Path(args.run_dir) / CONFIG).is_file() else None
-    algo = "reskill" if config is None else algo_of(config.to_dict())
-    if algo in RESKILL_ALGOS:
+    if config is None or config.algo == "reskill":  # the ablations included
         return _evaluate_reskill(args, exploration, policy_words)
+    algo = config.algo
     if args.video or args.outcomes:
         raise ValueError(f"--video and --outcomes read ReSkill runs; {args.run_dir} is a {algo} run")
     payload = read_checkpoint(Path(args.run_dir) / CHECKPOINT, algo)
@@ -88,4 +101,47 @@ def _evaluate_reskill(args: argparse.Namespace, exploration, policy_words: str) 
     if args.video:
         frames, success = record_episode(agent, skill_model, config, args.seed)
         print(f"video of one episode ({'solved' if success else 'not solved'}): {write_gif(frames, args.video)}")
+    return 0
+
+
+def _final_evaluation(args: argparse.Namespace) -> int:
+    """``--final``: :func:`~reskill_rl.training.runs.final_evaluation` of a finished run's checkpoint,
+    written atomically into its ``summary.json`` as ``final_eval`` (the other keys as they were),
+    holding the run folder's lock so that no training writes it meanwhile."""
+    import json
+
+    from reskill_rl.cli.recipes import config_from_run, recipe
+    from reskill_rl.files import write_json_atomic
+    from reskill_rl.folder_lock import FolderLock
+    from reskill_rl.training.runs import CHECKPOINT, FINAL_EVAL, SUMMARY, final_evaluation, read_checkpoint
+
+    if args.seed is not None or args.sample or args.video or args.outcomes:
+        raise ValueError(
+            "--final runs the deterministic policy on its own seeds: drop --seed, --sample, --video, --outcomes"
+        )
+    episodes = 100 if args.episodes is None else args.episodes
+    run_dir = Path(args.run_dir)
+    missing = [name for name in (SUMMARY, CHECKPOINT) if not (run_dir / name).is_file()]
+    if missing:
+        raise FileNotFoundError(
+            f"{run_dir} is not a finished run (no {' or '.join(missing)}): --final evaluates a finished run; "
+            f"finish it with `reskill train --resume {run_dir}`"
+        )
+    with FolderLock(run_dir, "run folder"):
+        config = config_from_run(run_dir)
+        payload = read_checkpoint(run_dir / CHECKPOINT, config.algo)
+        summary = json.loads((run_dir / SUMMARY).read_text())
+        steps = payload["progress"]["env_steps"]
+        if summary.get("env_steps") != steps:
+            raise ValueError(
+                f"{run_dir}'s checkpoint is at {steps} env steps, its summary.json at {summary.get('env_steps')}: "
+                f"the run is unfinished; finish it with `reskill train --resume {run_dir}`"
+            )
+        result = final_evaluation(recipe(config.algo).evaluator, config, payload["agent"], steps, episodes)
+        write_json_atomic(run_dir / SUMMARY, {**summary, FINAL_EVAL: result})
+    print(
+        f"{config.task}, {config.method} at {steps} env steps, final evaluation: success {result['success_rate']:.2f} "
+        f"+- {result['stderr']:.2f}, return {result['episode_return']:.1f} over {episodes} episodes "
+        f"(seeds {result['seed']}..{result['seed'] + episodes - 1}), written to {run_dir / SUMMARY}"
+    )
     return 0

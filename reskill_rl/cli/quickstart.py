@@ -28,7 +28,8 @@ def run(args: argparse.Namespace) -> int:
 
     from reskill_rl.analysis.learning_curves import plot_learning_curves
     from reskill_rl.analysis.video import write_gif
-    from reskill_rl.training.reskill import load_agent, record_episode, train_reskill
+    from reskill_rl.cli.recipes import recipe
+    from reskill_rl.training.reskill import load_agent, record_episode
     from reskill_rl.training.reskill_config import ReSkillConfig
 
     torch.set_num_threads(1)
@@ -42,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     workers = args.workers or fastest_workers(ReSkillConfig.for_task("slippery_push", **settings))
     config = ReSkillConfig.for_task("slippery_push", **settings, workers=workers)
     print(f"ReSkill on Slippery Push from the shipped block skills: {config.env_steps} env steps into {out}")
-    summary = train_reskill(config, out)
+    summary = recipe("reskill").train(config, out)
     curve = plot_learning_curves(
         {"ReSkill": [out]}, os.path.join(out, "learning_curve.png"), title=f"Slippery Push, seed {config.seed}"
     )

@@ -1,4 +1,4 @@
-"""``reskill train``: ReSkill or a baseline recipe (``--algo``) on a downstream task, or ``--resume``."""
+"""``reskill train``: ReSkill, a baseline (``--algo``) or a recipe file (``--recipe``) on a task, or ``--resume``."""
 
 from __future__ import annotations
 
@@ -8,22 +8,30 @@ import sys
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
-    from reskill_rl.recipes import ALGOS
-    from reskill_rl.training.reskill_config import TASK_IDS
+    from reskill_rl.cli.recipes import ALGOS
+    from reskill_rl.envs.registration import task_names
 
     train = commands.add_parser("train", help="train ReSkill (or a baseline, --algo) on a downstream task")
     train.add_argument(
         "--algo",
         choices=list(ALGOS),
-        default="reskill",
-        help="the recipe (reskill_rl/recipes/, listed in recipes/README.md; default reskill)",
+        default=None,
+        help="the recipe (recipes/, listed in recipes/README.md; default reskill)",
     )
-    train.add_argument("--task", choices=sorted(TASK_IDS), help="the downstream task")
+    train.add_argument(
+        "--recipe",
+        metavar="PATH",
+        default=None,
+        help="a recipe file of your own (a module with Config and train, as recipes/*.py) instead of --algo; "
+        "give it again with --resume",
+    )
+    train.add_argument("--task", choices=sorted(task_names()), help="the downstream task")
     train.add_argument("--out", help="run folder (config, checkpoints, metrics.csv, summary.json)")
     train.add_argument(
         "--skills",
         default=None,
-        help="a shipped skill model (block, block_ref, hook) or a skills.pt path (default: the task family's shipped model: block or hook)",
+        help="a shipped skill model (block, block_ref, hook) or a skills.pt path "
+        "(default: the task's, in the task registry: block or hook)",
     )
     train.add_argument(
         "--env-steps", type=int, default=None, help="training budget in env steps (default: the recipe's)"
@@ -51,8 +59,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     train.add_argument(
         "--config",
         action="append",
-        help="yaml overlay of ReSkillConfig fields (repeatable), "
-        "e.g. reskill_rl/recipes/reference.yaml for the reference code's PPO",
+        help="yaml overlay of the recipe's Config fields (repeatable), "
+        "e.g. recipes/overlays/reference.yaml for the reference code's PPO",
     )
     train.add_argument("--no-residual", action="store_true", help='the "ReSkill, no residual" ablation')
     train.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
@@ -93,9 +101,22 @@ def duration_s(text: str) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Train into ``--out`` (or ``--resume``), holding the folder's lock from the start: a second
+    writer is refused before torch and the recipe are even imported (the run folder takes the
+    same lock again, shared within this process)."""
+    import contextlib
+
+    from reskill_rl.folder_lock import FolderLock
+
+    folder = args.resume or args.out
+    with FolderLock(folder, "run folder") if folder else contextlib.nullcontext():
+        return _train(args)
+
+
+def _train(args: argparse.Namespace) -> int:
     import torch
 
-    from reskill_rl import recipes
+    from reskill_rl.cli import recipes
     from reskill_rl.training.stop import TrainingStopped, stop_requests
 
     if args.address is not None:
@@ -107,18 +128,25 @@ def run(args: argparse.Namespace) -> int:
         os.environ["RAY_ADDRESS"] = args.address  # read by reskill_rl.ray_backend.connect
     if args.missing_replay_buffer != "refuse" and not args.resume:
         raise ValueError("--missing-replay-buffer is for --resume DIR: a new run starts with an empty buffer anyway")
+    module = None
+    if args.recipe is not None:
+        if args.algo is not None:
+            raise ValueError("give --algo or --recipe, not both")
+        module = recipes.load_recipe(args.recipe)
+    args.algo = args.algo or "reskill"
     if args.resume:
-        config, out = recipes.config_from_run(args.resume, args.env_steps), args.resume
+        config, out = recipes.config_from_run(args.resume, args.env_steps, module), args.resume
     else:
         if args.task is None or args.out is None:
             raise ValueError("give --task and --out (or --resume DIR)")
-        config, out = config_from_args(args), args.out
+        config, out = config_from_args(args, module), args.out
     torch.set_num_threads(1)  # small MLPs: one thread is faster, and two spin against the env workers
     with stop_requests(args.time_limit):
         try:
             summary = recipes.train(
                 config,
                 out,
+                module=module,
                 resume=bool(args.resume),
                 logger=args.logger,
                 missing_replay_buffer=args.missing_replay_buffer,
@@ -134,9 +162,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def config_from_args(args: argparse.Namespace):
-    """The config of `reskill train --algo ALGO --task TASK` (any recipe, despite the name)."""
-    from reskill_rl import recipes
+def config_from_args(args: argparse.Namespace, module=None):
+    """The config of `reskill train --algo ALGO --task TASK`, or of the recipe ``module`` (``--recipe``)."""
+    from reskill_rl.cli import recipes
 
     overrides = {}
     if getattr(args, "collectors", None) is not None:
@@ -144,8 +172,8 @@ def config_from_args(args: argparse.Namespace):
             raise ValueError("--collectors and --workers both set the number of collectors; give one")
         args.workers = args.collectors
     if getattr(args, "backend", None) == "ray":
-        if recipes.ALGOS[args.algo][0] != "reskill":
-            ray_algos = ", ".join(name for name, (module, _) in recipes.ALGOS.items() if module == "reskill")
+        if module is not None or recipes.ALGOS[args.algo][0] != "reskill":
+            ray_algos = ", ".join(name for name, (file, _) in recipes.ALGOS.items() if file == "reskill")
             raise ValueError(
                 f"--backend ray collects for the ReSkill recipes only ({ray_algos}); {args.algo} "
                 "collects in the training process"
@@ -158,14 +186,16 @@ def config_from_args(args: argparse.Namespace):
     if getattr(args, "no_residual", False):
         overrides["residual"] = False
     overlays = tuple(args.config or ())
-    config = recipes.config_for(args.algo, args.task, overlays=overlays, **overrides)
+    config = recipes.config_for(args.algo, args.task, overlays=overlays, module=module, **overrides)
     from reskill_rl.training.reskill_config import read_yaml
 
     set_elsewhere = "workers" in overrides or any("workers" in read_yaml(path) for path in overlays)
     if hasattr(config, "workers") and not set_elsewhere:
         workers = fastest_workers(config)
         if workers != config.workers:
-            config = recipes.config_for(args.algo, args.task, overlays=overlays, **overrides, workers=workers)
+            config = recipes.config_for(
+                args.algo, args.task, overlays=overlays, module=module, **overrides, workers=workers
+            )
     return config
 
 

@@ -10,13 +10,14 @@ import os
 def add_parser(commands: argparse._SubParsersAction) -> None:
     skills = commands.add_parser(
         "train-skills",
-        help="train the skill VAE and its real NVP prior (or --kind behaviour-prior: the single-step behaviour prior) on a dataset",
+        help="train the skill VAE and its real NVP prior (or --kind behaviour-prior: the single-step "
+        "behaviour prior) on a dataset",
     )
     skills.add_argument("--data", required=True, help="a dataset folder made by reskill collect")
     skills.add_argument("--out", required=True, help="run folder (checkpoints, logs, pictures)")
     skills.add_argument("--steps", type=int, default=None, help="optimiser steps (overrides the config)")
     skills.add_argument(
-        "--config", default=None, help="yaml of SkillTrainingConfig fields, e.g. recipes/skills_block.yaml"
+        "--config", default=None, help="yaml of SkillTrainingConfig fields, e.g. recipes/configs/skills/block.yaml"
     )
     skills.add_argument(
         "--kind",
@@ -38,7 +39,8 @@ def run(args: argparse.Namespace) -> int:
     values = {}
     if args.config:
         try:
-            values = yaml.safe_load(open(args.config)) or {}
+            with open(args.config) as file:
+                values = yaml.safe_load(file) or {}
         except (OSError, yaml.YAMLError) as error:
             raise ValueError(f"cannot read the config {args.config}: {error}") from error
     if args.steps is not None:
@@ -46,13 +48,18 @@ def run(args: argparse.Namespace) -> int:
     if args.kind is not None:
         values["kind"] = args.kind.replace("-", "_")
     config = SkillTrainingConfig.from_dict(values, source=args.config or "defaults")
-    metrics = train_skills(config, args.data, args.out, resume=args.resume, logger=args.logger)
+    from reskill_rl.analysis.skill_plots import draw_skill_pictures
+
+    metrics = train_skills(
+        config, args.data, args.out, resume=args.resume, logger=args.logger, draw=draw_skill_pictures
+    )
     written = f"{args.out}/{MODEL_FILES[config.kind]}"
     if config.kind == "behaviour_prior":
         print(f"wrote {written}: validation NLL {metrics['prior_nll']:.3f} nats per action")
         return 0
     print(
-        f"wrote {written}: validation reconstruction MSE {metrics['loss_reconstruction']:.5f}, prior NLL {metrics['prior_nll']:.3f}"
+        f"wrote {written}: validation reconstruction MSE {metrics['loss_reconstruction']:.5f}, "
+        f"prior NLL {metrics['prior_nll']:.3f}"
     )
     pictures = [
         path for path in (f"{args.out}/reconstruction.png", f"{args.out}/prior_skills.png") if os.path.isfile(path)

@@ -42,6 +42,7 @@ from reskill_rl.data.format import (
 )
 from reskill_rl.envs.registration import TASKS, env_class
 from reskill_rl.files import remove_stale_tmp, write_json_atomic
+from reskill_rl.folder_lock import LOCK_NAME, FolderLock
 
 
 @dataclass(frozen=True)
@@ -172,40 +173,41 @@ def collect(
         import_ray()  # a missing Ray, or a bad address, is named before anything is written
         check_address(address)
     out = Path(out)
-    _prepare(config, out, resume)
-    done = {index: meta for index in range(config.num_shards) if (meta := _read_shard_meta(out, index))}
-    todo = [index for index in range(config.num_shards) if index not in done]
-    bar = tqdm(
-        total=config.episodes,
-        initial=sum(meta["attempted"] for meta in done.values()),
-        desc=f"collect {config.env_id}",
-        unit="ep",
-        disable=not progress,
-    )
-    with bar:
-        if backend == "ray":
-            _collect_on_ray(config, out, todo, done, bar, workers, address)
-        elif workers <= 1:
-            for index in todo:
-                done[index] = collect_shard(config.to_dict(), str(out), index)
-                bar.update(done[index]["attempted"])
-        else:
-            context = get_context("spawn")  # fork would copy torch's thread pools into workers
-            try:
-                with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
-                    futures = [pool.submit(collect_shard, config.to_dict(), str(out), index) for index in todo]
-                    for future in as_completed(futures):
-                        meta = future.result()
-                        done[meta["index"]] = meta
-                        bar.update(meta["attempted"])
-            except BrokenProcessPool as error:
-                raise RuntimeError(
-                    f"a collection worker died ({error}); the {len(done)} shards written are kept: finish the "
-                    "dataset by running the same `reskill collect` command with --resume"
-                ) from error
-    manifest = _manifest(config, [done[index] for index in sorted(done)])
-    write_json_atomic(out / MANIFEST, manifest)
-    return manifest
+    with FolderLock(out, "dataset folder"):  # one writer, from before the manifest to the end
+        _prepare(config, out, resume)
+        done = {index: meta for index in range(config.num_shards) if (meta := _read_shard_meta(out, index))}
+        todo = [index for index in range(config.num_shards) if index not in done]
+        bar = tqdm(
+            total=config.episodes,
+            initial=sum(meta["attempted"] for meta in done.values()),
+            desc=f"collect {config.env_id}",
+            unit="ep",
+            disable=not progress,
+        )
+        with bar:
+            if backend == "ray":
+                _collect_on_ray(config, out, todo, done, bar, workers, address)
+            elif workers <= 1:
+                for index in todo:
+                    done[index] = collect_shard(config.to_dict(), str(out), index)
+                    bar.update(done[index]["attempted"])
+            else:
+                context = get_context("spawn")  # fork would copy torch's thread pools into workers
+                try:
+                    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
+                        futures = [pool.submit(collect_shard, config.to_dict(), str(out), index) for index in todo]
+                        for future in as_completed(futures):
+                            meta = future.result()
+                            done[meta["index"]] = meta
+                            bar.update(meta["attempted"])
+                except BrokenProcessPool as error:
+                    raise RuntimeError(
+                        f"a collection worker died ({error}); the {len(done)} shards written are kept: finish the "
+                        "dataset by running the same `reskill collect` command with --resume"
+                    ) from error
+        manifest = _manifest(config, [done[index] for index in sorted(done)])
+        write_json_atomic(out / MANIFEST, manifest)
+        return manifest
 
 
 def _ray_shard(config_dict: dict, index: int) -> tuple[list, dict]:
@@ -265,7 +267,7 @@ def _prepare(config: CollectConfig, out: Path, resume: bool) -> None:
                 "`reskill collect` command with --resume, or choose another --out"
             )
     elif _only_leftovers(out):
-        if out.is_dir() and any(out.iterdir()):
+        if out.is_dir() and any(entry.name != LOCK_NAME for entry in out.iterdir()):
             print(
                 f"{out} holds no finished shard (its collection stopped before the first one): "
                 "collecting from the start",
@@ -286,14 +288,15 @@ def _prepare(config: CollectConfig, out: Path, resume: bool) -> None:
 
 def _only_leftovers(out: Path) -> bool:
     """Whether ``out`` is missing or holds only what a collection killed before its first shard
-    leaves: a manifest, ``*.tmp`` files and a ``shards/`` folder of half-written ``.tmp_*`` shards."""
+    leaves: a manifest, ``*.tmp`` files and a ``shards/`` folder of half-written ``.tmp_*`` shards
+    (and the lock file, this collection's own)."""
     if not out.exists():
         return True
     for entry in out.iterdir():
         if entry.name == SHARDS and entry.is_dir():
             if any(not shard.name.startswith(".tmp_") for shard in entry.iterdir()):
                 return False
-        elif entry.name != MANIFEST and not entry.name.endswith(".tmp"):
+        elif entry.name not in (MANIFEST, LOCK_NAME) and not entry.name.endswith(".tmp"):
             return False
     return True
 

@@ -39,8 +39,9 @@ def load_steps(root: str | Path, allow_incomplete: bool = False) -> tuple[dict, 
     recorded = manifest["layout"]
     if recorded["state_dim"] != layout.state_dim or recorded["fields"] != layout.names():
         raise ValueError(
-            f"{root / 'manifest.json'}: the dataset's state layout ({recorded['state_dim']}-d, fields {recorded['fields']}) "
-            f"does not match {config['env_id']}'s ({layout.state_dim}-d, fields {layout.names()}); re-collect it"
+            f"{root / 'manifest.json'}: the dataset's state layout "
+            f"({recorded['state_dim']}-d, fields {recorded['fields']}) does not match {config['env_id']}'s "
+            f"({layout.state_dim}-d, fields {layout.names()}); re-collect it"
         )
     if not manifest["complete"] and not allow_incomplete:
         raise ValueError(

@@ -6,10 +6,21 @@ Importing :mod:`reskill_rl` registers these gymnasium ids (see ``reskill envs``)
 - ``reskill/SlipperyPush-v0``, ``reskill/TableCleanup-v0``, ``reskill/PyramidStack-v0``,
   ``reskill/ComplexHook-v0``: the downstream tasks of the paper;
 - ``reskill/FrankaKitchen-v0``: Franka Kitchen's four sub-tasks in order (appendix D, :mod:`reskill_rl.envs.kitchen`).
+
+:data:`~reskill_rl.envs.registration.TASKS` is the one table of them: name, id, env class, horizon, skill family.
 """
 
 from reskill_rl.envs.layout import BLOCK_LAYOUT, HOOK_LAYOUT, KITCHEN_LAYOUT, StateLayout
-from reskill_rl.envs.registration import DOWNSTREAM_TASKS, TASKS, env_class, register_envs
+from reskill_rl.envs.registration import (
+    TASKS,
+    Task,
+    env_class,
+    figure5_task_names,
+    register_envs,
+    register_task,
+    task_named,
+    task_names,
+)
 from reskill_rl.envs.torchrl_env import make_env
 
 __all__ = [
@@ -17,9 +28,13 @@ __all__ = [
     "HOOK_LAYOUT",
     "KITCHEN_LAYOUT",
     "StateLayout",
-    "DOWNSTREAM_TASKS",
     "TASKS",
+    "Task",
     "env_class",
+    "figure5_task_names",
     "register_envs",
+    "register_task",
+    "task_named",
+    "task_names",
     "make_env",
 ]

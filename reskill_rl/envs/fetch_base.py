@@ -185,7 +185,7 @@ class FetchTaskEnv(MujocoFetchEnv):
     def touching(self, geoms: set[int], others: set[int]) -> bool:
         """Whether any geom in ``geoms`` is in contact with any geom in ``others``."""
         contacts = self.data.contact
-        for g1, g2 in zip(contacts.geom1, contacts.geom2):
+        for g1, g2 in zip(contacts.geom1, contacts.geom2, strict=True):
             if (g1 in geoms and g2 in others) or (g2 in geoms and g1 in others):
                 return True
         return False

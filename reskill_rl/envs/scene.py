@@ -2,8 +2,8 @@
 Fetch assets.
 
 Every scene starts from gymnasium-robotics' ``fetch/pick_and_place.xml`` (robot with finger
-actuators, table, one 5 cm block ``object0``; ``push.xml`` has no finger actuators) and is edited here, so no XML is copied into this project. Lengths are metres
-and masses kilograms; MuJoCo box sizes are half-extents.
+actuators, table, one 5 cm block ``object0``; ``push.xml`` has no finger actuators) and is edited
+here, so no XML is copied into this project. Lengths are metres and masses kilograms; MuJoCo box sizes are half-extents.
 """
 
 from __future__ import annotations

@@ -75,7 +75,7 @@ def make_env(
     register_envs()
     task = env_class(env_id)
     horizon = overrides.pop("horizon", None)
-    horizon = TASKS[env_id][1] if horizon is None else HORIZON.validate("horizon", horizon)
+    horizon = TASKS[env_id].horizon if horizon is None else HORIZON.validate("horizon", horizon)
     resolve(task.params, overrides, env_id)  # fail here, with the id in the message, not in a worker
     if num_envs is not None and (not isinstance(num_envs, int) or num_envs < 1 or from_pixels):
         raise ValueError(f"num_envs must be None or an integer >= 1 (and not with from_pixels), got {num_envs!r}")

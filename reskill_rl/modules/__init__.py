@@ -2,12 +2,20 @@
 behaviour prior, state normalisation.
 
 Skill-window keys (batch ``[B]``): :data:`STATES` ``[H, S]`` and :data:`ACTIONS` ``[H, A]`` in;
-:data:`Z_LOC`, :data:`Z_SCALE`, :data:`Z` ``[Z]`` and :data:`DECODED_ACTIONS` ``[H, A]`` out.
+:data:`Z_LOC`, :data:`Z_SCALE`, :data:`Z` ``[Z]`` and :data:`DECODED_ACTIONS` ``[H, A]`` out. The prior's
+modules read ``z`` or ``g`` ``[Z]`` and ``state`` ``[S]`` (:mod:`reskill_rl.keys`). The decoder and the normaliser
+also have numpy forms for per-step loops (``numpy_kernel()``, :mod:`reskill_rl.modules.numpy_kernels`).
 """
 
 from reskill_rl.modules.behaviour_prior import BehaviourPrior, load_behaviour_prior, save_behaviour_prior
-from reskill_rl.modules.flows import ConditionalRealNVP, PriorInverse
-from reskill_rl.modules.normalization import StateNormalizer
+from reskill_rl.modules.flows import (
+    ConditionalRealNVP,
+    PriorForward,
+    PriorInverse,
+    prior_forward_module,
+    prior_inverse_module,
+)
+from reskill_rl.modules.normalization import NumpyNormalizer, StateNormalizer
 from reskill_rl.modules.skill_model import (
     SkillCheckpointError,
     SkillModel,
@@ -22,6 +30,7 @@ from reskill_rl.modules.skill_vae import (
     STATES,
     Z_LOC,
     Z_SCALE,
+    NumpyDecoder,
     SkillDecoder,
     SkillEncoder,
     Z,
@@ -39,6 +48,9 @@ __all__ = [
     "Z_SCALE",
     "BehaviourPrior",
     "ConditionalRealNVP",
+    "NumpyDecoder",
+    "NumpyNormalizer",
+    "PriorForward",
     "PriorInverse",
     "SkillCheckpointError",
     "SkillDecoder",
@@ -50,6 +62,8 @@ __all__ = [
     "encoder_module",
     "load_behaviour_prior",
     "load_skill_model",
+    "prior_forward_module",
+    "prior_inverse_module",
     "save_behaviour_prior",
     "save_skill_model",
 ]

@@ -26,8 +26,10 @@ import math
 from collections.abc import Sequence
 
 import torch
+from tensordict.nn import TensorDictModule
 from torch import Tensor, nn
 
+from reskill_rl import keys
 from reskill_rl.modules.normalization import StateNormalizer
 from reskill_rl.modules.skill_vae import activation_class
 
@@ -53,7 +55,7 @@ class _CouplingNet(nn.Module):
         super().__init__()
         self._act = _activation_fn(activation)
         self.first_weight = nn.Parameter(torch.empty(in_dim, hidden[0]))  # set by the flow
-        self.hidden = nn.ModuleList(nn.Linear(width, size) for width, size in zip(hidden[:-1], hidden[1:]))
+        self.hidden = nn.ModuleList(nn.Linear(width, size) for width, size in zip(hidden[:-1], hidden[1:], strict=True))
         self.out = nn.Linear(hidden[-1], out_dim)
 
     def forward(self, x_in: Tensor, cond_term: Tensor) -> Tensor:
@@ -193,7 +195,10 @@ class ConditionalRealNVP(nn.Module):
 
     def log_prob(self, z: Tensor, states: Tensor) -> Tensor:
         """``log p(z | s) = log N(f(z, s); 0, I) + log|det df/dz|``, shape ``[...]`` (nats)."""
-        g, log_det = self(z, states)
+        return self.log_prob_from(*self(z, states))
+
+    def log_prob_from(self, g: Tensor, log_det: Tensor) -> Tensor:
+        """``log p(z | s)`` ``[...]`` from the forward pass's ``(g [..., Z], log_det [...])``."""
         return -0.5 * (g.pow(2).sum(-1) + self.z_dim * _LOG_2PI) + log_det
 
     def sample(self, states: Tensor, generator: torch.Generator | None = None) -> Tensor:
@@ -203,11 +208,8 @@ class ConditionalRealNVP(nn.Module):
 
 
 class PriorInverse(nn.Module):
-    """``(g, s) -> f^-1(g, s)`` as a plain module, to wrap in a ``TensorDictModule`` (the HL policy).
-
-    Example:
-        >>> TensorDictModule(PriorInverse(flow), in_keys=["hl_noise", "state"], out_keys=["skill"])
-    """
+    """``(g [..., Z], s [..., S]) -> z = f^-1(g, s) [..., Z]``: the flow's inverse as a module
+    (:func:`prior_inverse_module` wraps it in a ``TensorDictModule``)."""
 
     def __init__(self, flow: ConditionalRealNVP) -> None:
         super().__init__()
@@ -215,3 +217,39 @@ class PriorInverse(nn.Module):
 
     def forward(self, g: Tensor, states: Tensor) -> Tensor:
         return self.flow.inverse(g, states)
+
+
+class PriorForward(nn.Module):
+    """``(z [..., Z], s [..., S]) -> (g [..., Z], log|det dg/dz| [...], log p(z | s) [...])``: the
+    flow's forward pass and the latent's log-density, as a module (:func:`prior_forward_module`)."""
+
+    def __init__(self, flow: ConditionalRealNVP) -> None:
+        super().__init__()
+        self.flow = flow
+
+    def forward(self, z: Tensor, states: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        g, log_det = self.flow(z, states)
+        return g, log_det, self.flow.log_prob_from(g, log_det)
+
+
+def prior_inverse_module(
+    flow: ConditionalRealNVP, *, g_key=keys.HL_ACTION, state_key=keys.STATE, z_key=keys.SKILL_Z
+) -> TensorDictModule:
+    """The prior's inverse as a TensorDictModule: reads ``g`` and the raw state ``s``, writes the
+    skill ``z = f^-1(g, s)`` (what a skill env runs for the high-level action ``g``)."""
+    return TensorDictModule(PriorInverse(flow), in_keys=[g_key, state_key], out_keys=[z_key])
+
+
+def prior_forward_module(
+    flow: ConditionalRealNVP,
+    *,
+    z_key=keys.SKILL_Z,
+    state_key=keys.STATE,
+    g_key=keys.HL_ACTION,
+    log_det_key=keys.PRIOR_LOG_DET,
+    log_prob_key=keys.PRIOR_LOG_PROB,
+) -> TensorDictModule:
+    """The prior's forward pass as a TensorDictModule: reads ``z`` and the raw state ``s``, writes
+    ``g = f(z, s)``, ``log|det dg/dz|`` and ``log p(z | s)`` (the density a divergence to the prior
+    needs)."""
+    return TensorDictModule(PriorForward(flow), in_keys=[z_key, state_key], out_keys=[g_key, log_det_key, log_prob_key])

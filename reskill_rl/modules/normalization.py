@@ -8,6 +8,7 @@ it to the raw states they are given. Actions are never normalised: they already 
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
@@ -109,7 +110,7 @@ class StateNormalizer(nn.Module):
         (:data:`DEFAULT_MIN_SCALE`) is marked constant, and its scale set to ``min_scale``.
         ``ignore`` (bool ``[S]``) marks more dimensions constant: ones that vary in the data only
         by jitter the model should not read (the hook data's never-turning block, whose
-        orientation has a std of a few mrad, see ``recipes/skills_hook.yaml``).
+        orientation has a std of a few mrad, see ``recipes/configs/skills/hook.yaml``).
         """
         if states.shape[-1] != self.state_dim:
             raise ValueError(f"fit got states of size {states.shape[-1]}, the normaliser expects {self.state_dim}")
@@ -129,5 +130,27 @@ class StateNormalizer(nn.Module):
         """Normalised states, same shape as ``states`` ``[..., S]``; 0 in the constant dimensions."""
         return (states - self.loc) * self._gain
 
+    def numpy_kernel(self) -> NumpyNormalizer:
+        """:meth:`forward` on float32 numpy arrays, from a copy of the statistics as they are now
+        (:mod:`reskill_rl.modules.numpy_kernels` says why numpy)."""
+        return NumpyNormalizer(self.loc.detach().numpy().copy(), self._gain.detach().numpy().copy())
+
     def extra_repr(self) -> str:
-        return f"state_dim={self.state_dim}, fitted={bool(self.fitted)}, constant={self.constant.nonzero().flatten().tolist()}"
+        constant = self.constant.nonzero().flatten().tolist()
+        return f"state_dim={self.state_dim}, fitted={bool(self.fitted)}, constant={constant}"
+
+
+class NumpyNormalizer:
+    """``states [..., S] -> (states - loc) * gain``: :class:`StateNormalizer` on numpy arrays.
+
+    ``loc`` and ``gain`` (float32 ``[S]``; ``gain`` is ``1 / scale``, 0 in the constant dimensions)
+    are copies taken by :meth:`StateNormalizer.numpy_kernel`.
+    """
+
+    __slots__ = ("loc", "gain")
+
+    def __init__(self, loc: np.ndarray, gain: np.ndarray) -> None:
+        self.loc, self.gain = loc, gain
+
+    def __call__(self, states: np.ndarray) -> np.ndarray:
+        return (states - self.loc) * self.gain

@@ -2,8 +2,8 @@
 
 A checkpoint is ``torch.save({"config": ..., "state_dict": ..., "format_version": 1, **extra})``:
 only plain containers, numbers, strings and tensors, so it loads with ``weights_only=True`` and
-needs no class paths (the reference pickled whole modules; ``docs/reference_differences.md`` section 8, item 13). The normaliser's
-statistics are buffers, hence part of ``state_dict``.
+needs no class paths (the reference pickled whole modules; ``docs/reference_differences.md``
+section 8, item 13). The normaliser's statistics are buffers, hence part of ``state_dict``.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import torch
 from torch import nn
 
 from reskill_rl.files import load_weights_only, save_torch_atomic
-from reskill_rl.modules.flows import ConditionalRealNVP
+from reskill_rl.modules.flows import ConditionalRealNVP, prior_forward_module, prior_inverse_module
 from reskill_rl.modules.normalization import StateNormalizer
 from reskill_rl.modules.skill_vae import SkillDecoder, SkillEncoder, decoder_module, encoder_module
 
@@ -126,6 +126,16 @@ class SkillModel(nn.Module):
     def decoder_module(self, **keys: Any):
         """:func:`~reskill_rl.modules.skill_vae.decoder_module` of this model (keyword key overrides)."""
         return decoder_module(self.decoder, **keys)
+
+    def prior_inverse_module(self, **keys: Any):
+        """:func:`~reskill_rl.modules.flows.prior_inverse_module` of this model's prior: ``(g, state) -> z``
+        (keyword key overrides)."""
+        return prior_inverse_module(self.prior, **keys)
+
+    def prior_forward_module(self, **keys: Any):
+        """:func:`~reskill_rl.modules.flows.prior_forward_module` of this model's prior: ``(z, state) ->
+        (g, prior_log_det, prior_log_prob)`` (keyword key overrides)."""
+        return prior_forward_module(self.prior, **keys)
 
 
 def check_state_size(model: SkillModel, state_dim: int, source: str) -> None:

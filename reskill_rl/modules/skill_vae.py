@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 from tensordict.nn import (
     InteractionType,
@@ -22,7 +23,8 @@ from tensordict.nn import (
 from torch import Tensor, nn
 
 from reskill_rl import keys
-from reskill_rl.modules.normalization import StateNormalizer
+from reskill_rl.modules.normalization import NumpyNormalizer, StateNormalizer
+from reskill_rl.modules.numpy_kernels import Layer, mlp_layers, run_layers
 
 # TensorDict keys, named once in reskill_rl.keys (shapes there).
 STATES, ACTIONS = keys.WINDOW_STATES, keys.WINDOW_ACTIONS
@@ -32,6 +34,7 @@ ACTION_BOUND = 1.0 - 1e-6
 """Decoder output is ``ACTION_BOUND * tanh(x)``: float32 ``tanh`` rounds to exactly 1.0 for
 ``|x| > ~9``; the factor keeps every output strictly inside ``(-1, 1)`` (max 0.999999) and costs
 nothing in reach (actions are clipped to [-1, 1] by the env anyway)."""
+_ACTION_BOUND_F32 = np.float32(ACTION_BOUND)
 
 LOGVAR_RANGE = (-20.0, 8.0)
 """Clamp on the encoder's log-variance head (``scale_mapping="exp"``): std in [4.5e-5, 54.6]."""
@@ -156,6 +159,28 @@ class SkillDecoder(nn.Module):
         lead = states.shape[:-1]
         x = torch.cat([z, self.normalizer(states)], dim=-1).reshape(-1, self.z_dim + self.state_dim)
         return (ACTION_BOUND * torch.tanh(self.net(x))).reshape(*lead, self.action_dim)
+
+    def numpy_kernel(self) -> NumpyDecoder:
+        """The step form on float32 numpy arrays, ``(z [N, Z], states [N, S]) -> [N, A]``, from a copy
+        of the weights taken now, each ``BatchNorm1d`` folded in at its running statistics (the
+        eval-mode decoder; :mod:`reskill_rl.modules.numpy_kernels` says why numpy)."""
+        return NumpyDecoder(self.normalizer.numpy_kernel(), mlp_layers(self.net, fold_batchnorm=True))
+
+
+class NumpyDecoder:
+    """:meth:`SkillDecoder.numpy_kernel`: ``ACTION_BOUND * tanh(MLP(concat(z, norm(states))))`` on numpy.
+
+    ``__call__(z [N, Z], states [N, S]) -> [N, A]`` (float32).
+    """
+
+    __slots__ = ("normalize", "layers")
+
+    def __init__(self, normalize: NumpyNormalizer, layers: list[Layer]) -> None:
+        self.normalize, self.layers = normalize, layers
+
+    def __call__(self, z: np.ndarray, states: np.ndarray) -> np.ndarray:
+        x = np.concatenate([z, self.normalize(states)], axis=-1)
+        return np.tanh(run_layers(self.layers, x)) * _ACTION_BOUND_F32
 
 
 def encoder_module(

@@ -1,19 +1,9 @@
-"""The ReSkill recipe: skill env, two-level policy, one collector, two PPO losses (appendix B).
+"""ReSkill's building blocks: the agent, the skill env, the collector, evaluation and loading.
 
-Read it like TorchRL's ``sota-implementations/ppo``: ``make_*`` functions build the pieces from a
-:class:`~reskill_rl.training.reskill_config.ReSkillConfig`, and :func:`train_reskill` is the loop
-
-    for data in collector:                 # [N, T] skills, each with [H] inner steps
-        high-level GAE + PPO on the skill rows (discount gamma ** skill_len)
-        residual GAE + PPO on the valid inner-step rows (skipped while the gate is below 1%)
-        set the gate's env-step count; collector.update_policy_weights_()
-        evaluate / log / checkpoint when due
-
-It lives in the package so that ``reskill train`` runs from any install.
-
-A run folder holds ``config.json``, ``checkpoint.pt`` (all weights, optimisers, the step count
-and RNG states; loads with ``weights_only=True``), ``metrics.csv`` (one row per evaluation),
-``summary.json`` and TorchRL's logger folder (``logs/`` or an offline wandb run).
+The recipe (``recipes/reskill.py``) composes them and runs the loop; evaluation, video, the
+benchmarks and SPiRL's recipe use them too. Read it like TorchRL's ``sota-implementations/ppo``
+``utils_mujoco.py``: ``make_*`` functions build the pieces from a
+:class:`~reskill_rl.training.reskill_config.ReSkillConfig`.
 """
 
 from __future__ import annotations
@@ -33,7 +23,6 @@ from torchrl.envs.utils import ExplorationType
 from torchrl.modules import ValueOperator
 
 from reskill_rl import keys
-from reskill_rl.agent.batches import high_level_batch, low_level_batch, valid_steps
 from reskill_rl.agent.gate import ResidualGate
 from reskill_rl.agent.networks import (
     RESIDUAL_IN_KEYS,
@@ -48,13 +37,11 @@ from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.envs.registration import env_class
 from reskill_rl.modules import SkillModel, check_state_size, load_skill_model
 from reskill_rl.shipped import resolve_skills
-from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
+from reskill_rl.training.ppo import make_optimizer
 from reskill_rl.training.reskill_config import PPOConfig, ReSkillConfig
 from reskill_rl.training.runs import (
     CHECKPOINT,
-    CONFIG,
-    EVAL_SEED_OFFSET,
-    RunFolder,
+    Evaluator,
     check_task_overrides,
     eval_batch_size,
     evaluate_episodes,
@@ -63,17 +50,17 @@ from reskill_rl.training.runs import (
 )
 
 __all__ = [
-    "CHECKPOINT",
-    "CONFIG",
+    "MIN_RESIDUAL_WEIGHT_TO_LEARN",
     "Agent",
     "check_inputs",
     "evaluate",
+    "evaluator",
     "load_agent",
     "make_collector",
+    "make_optimizers",
     "make_skill_env",
-    "read_checkpoint",
     "record_episode",
-    "train_reskill",
+    "watch_workers",
 ]
 
 
@@ -141,16 +128,28 @@ def make_skill_env(
     )
 
 
-def make_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent, total_skills: int):
-    """One collector over the skill env: in this process (``workers == 1``, ``collector="sync"``),
-    else ``workers`` processes of TorchRL's ``MultiSyncCollector`` (``"sync"``: every batch holds
-    each worker's share, collected after the last update) or ``MultiAsyncCollector`` (``"async"``:
-    each batch is one worker's, which collects its next batch while the trainer updates on it).
+def make_collector(
+    config: ReSkillConfig,
+    skill_model: SkillModel,
+    agent: Agent,
+    total_skills: int,
+    session: contextlib.ExitStack | None = None,
+):
+    """One collector over the skill env, for ``total_skills`` skills: in this process
+    (``workers == 1``, ``collector="sync"``), else ``workers`` processes of TorchRL's
+    ``MultiSyncCollector`` (``"sync"``: every batch holds each worker's share, collected after the
+    last update) or ``MultiAsyncCollector`` (``"async"``: each batch is one worker's, which collects
+    its next batch while the trainer updates on it).
     Workers read the residual from the synced policy (:class:`~reskill_rl.agent.policy.ReSkillPolicy`).
     Not TorchRL's ``track_policy_version``: it wraps the worker's env in a ``TransformedEnv``,
     which the collector then registers with instead of the skill env, so the skill env would
-    silently run without a residual."""
+    silently run without a residual. With the Ray backend, ``session`` holds the Ray connection
+    (``RAY_ADDRESS``, else a local Ray) until it is closed; ``None``: the caller has connected Ray."""
     if config.backend == "ray":
+        if session is not None:
+            from reskill_rl.ray_backend import connect
+
+            session.enter_context(connect())
         return _ray_collector(config, skill_model, agent, total_skills)
     common = dict(
         frames_per_batch=config.skills_per_batch, total_frames=total_skills, auto_register_policy_transforms=False
@@ -230,6 +229,26 @@ def evaluate(
     return evaluate_episodes(env, policy, episodes, seed, math.ceil(env.episode_steps / env.horizon), exploration)
 
 
+def evaluator(config: ReSkillConfig, agent_state: dict[str, Any]) -> Evaluator:
+    """The :data:`~reskill_rl.training.runs.Evaluator` of a checkpoint's agent (``agent_state``, its
+    gate at the saved step count): its episodes in the task's skill env, ``config.num_envs`` at most
+    at once, as training evaluates them (a run's final evaluation, ``reskill evaluate --final``)."""
+    skill_model, _ = load_skill_model(skills_path(config))
+    agent = Agent(skill_model, config)
+    agent.load_state_dict(agent_state)
+
+    def run_evaluation(episodes: int, seed: int, exploration: ExplorationType) -> dict[str, float]:
+        env = make_skill_env(
+            config, skill_model, agent.residual, seed, num_envs=eval_batch_size(episodes, config.num_envs)
+        )
+        try:
+            return evaluate(env, agent.policy, episodes, seed, exploration)
+        finally:
+            env.close()
+
+    return run_evaluation
+
+
 @torch.no_grad()
 def record_episode(agent: Agent, skill_model: SkillModel, config: ReSkillConfig, seed: int, frame_size: int = 320):
     """Frames (uint8 ``[frame_size, frame_size, 3]``) of one deterministic episode seeded ``seed``,
@@ -245,7 +264,9 @@ def record_episode(agent: Agent, skill_model: SkillModel, config: ReSkillConfig,
 
 
 # -- checkpoints ----------------------------------------------------------------------------------
-def _optimizers(agent: Agent, config: ReSkillConfig) -> dict[str, torch.optim.Optimizer]:
+def make_optimizers(agent: Agent, config: ReSkillConfig) -> dict[str, torch.optim.Optimizer]:
+    """Adam for each level's actor and critic (:func:`~reskill_rl.training.ppo.make_optimizer`),
+    keyed as the checkpoint stores them."""
     return {
         "hl": make_optimizer(agent.hl_actor, agent.hl_critic, config.hl),
         "ll": make_optimizer(agent.ll_actor, agent.ll_critic, config.ll),
@@ -270,158 +291,34 @@ def load_agent(run_dir: str | Path) -> tuple[Agent, SkillModel, ReSkillConfig, d
 
 def check_inputs(config: ReSkillConfig) -> SkillModel:
     """The run's skill model, after checking everything a run reads before it writes anything:
-    the task overrides (:func:`~reskill_rl.training.runs.check_task_overrides`) and the skill
-    checkpoint (readable, a skill model of the task's state size). SPiRL's runs check theirs so too.
+    the task overrides (:func:`~reskill_rl.training.runs.check_task_overrides`), the skill
+    checkpoint (readable, a skill model of the task's state size) and, for the Ray backend, that
+    Ray is installed. SPiRL's runs check theirs so too.
 
     Raises:
-        FileNotFoundError, SkillCheckpointError, ValueError, TypeError: naming the bad input.
+        FileNotFoundError, SkillCheckpointError, ValueError, TypeError, ImportError: naming the bad input.
     """
     check_task_overrides(config)
+    if getattr(config, "backend", "local") == "ray":
+        from reskill_rl.ray_backend import import_ray
+
+        import_ray()
     skill_model, _ = load_skill_model(skills_path(config))
     check_state_size(skill_model, env_class(config.env_id).layout.state_dim, f"{config.task} ({config.env_id})")
     return skill_model
 
 
-# -- the loop -------------------------------------------------------------------------------------
-def train_reskill(
-    config: ReSkillConfig, out: str | Path, *, resume: bool = False, logger: str = "csv", progress_bar: bool = True
-) -> dict[str, Any]:
-    """Train ReSkill per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
-
-    ``resume`` continues from ``out/checkpoint.pt``: same weights, optimisers, env-step count,
-    torch RNG state and evaluation history, up to the (possibly larger) ``env_steps``
-    of ``config``. The envs start fresh episodes, seeded from the seed and the step count.
-    A folder without a checkpoint starts from the beginning, ``resume`` or not (see
-    :func:`~reskill_rl.training.runs.prepare_run`). Inputs are checked (:func:`check_inputs`) before anything is written.
-    """
-    torch.manual_seed(config.seed)  # before the skill model is built (it draws initial weights): the draws are main's
-    skill_model = check_inputs(config)
+def watch_workers(collector, config: ReSkillConfig, out: str | Path):
+    """``collector``'s batches, a dead collector worker named with what to do (the run folder
+    keeps its last checkpoint); ``None`` passes through (nothing left to collect)."""
+    if collector is None:
+        return None
     if config.backend == "ray":
-        from reskill_rl.ray_backend import import_ray
-
-        import_ray()  # a missing Ray is named before the run folder is written
-    run = RunFolder(out, config, resume)
-    resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
-    agent = Agent(skill_model, config)
-    optimizers = _optimizers(agent, config)
-    if resume:
-        run.restore(agent, optimizers)
-    progress = run.progress
-    run_config = (
-        ReSkillConfig.from_dict({**config.to_dict(), "seed": run.episode_seed})
-        if run.episode_seed != config.seed
-        else config
-    )
-
-    hl_loss, hl_gae = make_loss(
-        agent.hl_actor,
-        agent.hl_critic,
-        config.hl,
-        keys.HL_ACTION,
-        keys.HL_ACTION_LOG_PROB,
-        ("next", keys.SKILL_LEN) if config.hl_discount == "env_step" else None,
-    )
-    ll_loss, ll_gae = make_loss(agent.ll_actor, agent.ll_critic, config.ll, keys.RESIDUAL, keys.RESIDUAL_LOG_PROB)
-    eval_env = make_skill_env(
-        config,
-        skill_model,
-        agent.residual,
-        config.seed + EVAL_SEED_OFFSET,
-        num_envs=eval_batch_size(config.eval_episodes, config.num_envs),
-    )
-    log = run.open_log(logger, exp_name=f"reskill_{config.task}")
-    horizon = skill_model.horizon
-    remaining_skills = max(0, math.ceil((config.env_steps - progress["env_steps"]) / horizon))
-    remaining_skills = math.ceil(remaining_skills / config.skills_per_batch) * config.skills_per_batch
-
-    def run_evaluation() -> dict[str, float]:
-        agent.residual.gate.set_env_steps(progress["env_steps"])
-        return evaluate(eval_env, agent.policy, config.eval_episodes, config.seed + EVAL_SEED_OFFSET)
-
-    def residual_weight() -> dict[str, float]:
-        return {"residual_weight": agent.residual.gate.weight()}
-
-    if not resume:
-        run.evaluate_if_due(
-            run_evaluation, residual_weight, force=True
-        )  # the untrained policy: the prior's skills, residual nearly off
-    ray_session = contextlib.ExitStack()
-    if config.backend == "ray" and remaining_skills:
-        from reskill_rl.ray_backend import connect
-
-        ray_session.enter_context(connect())  # RAY_ADDRESS (reskill train --address), else a local Ray
-    collector = None
-    try:
-        collector = make_collector(run_config, skill_model, agent, remaining_skills) if remaining_skills else None
-    except BaseException:
-        ray_session.close()
-        eval_env.close()
-        raise
-    watched = collector  # its batches, a dead worker named
-    if config.backend == "local" and collector is not None:
-        watched = local_worker_failures(collector)
-    if config.backend == "ray" and collector is not None:
         from reskill_rl.ray_backend import named_failures
 
-        watched = named_failures(
+        return named_failures(
             collector,
             "a Ray collector worker",
             f"the run folder keeps its last checkpoint: continue with `reskill train --resume {out}`",
         )
-    with run.training(
-        collector,
-        batches=watched,
-        desc=f"reskill {config.task}",
-        progress_bar=progress_bar,
-        closing=(ray_session, eval_env),
-    ) as batches:
-        for data in batches:
-            data = data.reshape(-1, data.shape[-1])  # [workers * num_envs, T]: one row per env
-            steps = int(data.get(("next", keys.SKILL_LEN)).sum())
-            progress["env_steps"] += steps
-            scalars: dict[str, float] = {}
-
-            collected_weight = agent.residual.gate.weight()  # the workers' gate for this batch
-            hl_data = high_level_batch(data)
-            with torch.no_grad():
-                hl_gae(hl_data)
-            scalars.update({f"hl/{k}": v for k, v in ppo_update(hl_loss, optimizers["hl"], hl_data, config.hl).items()})
-            if config.residual and collected_weight >= MIN_RESIDUAL_WEIGHT_TO_LEARN:
-                ll_data = low_level_batch(data)
-                with torch.no_grad():
-                    ll_gae(ll_data)
-                ll_rows = valid_steps(ll_data)
-                scalars.update(
-                    {f"ll/{k}": v for k, v in ppo_update(ll_loss, optimizers["ll"], ll_rows, config.ll).items()}
-                )
-            agent.residual.gate.set_env_steps(progress["env_steps"])
-            collector.update_policy_weights_()
-
-            weight = agent.residual.gate.weight()
-            scalars.update(
-                {
-                    "train/residual_weight": weight,
-                    "train/skill_reward": float(data.get(("next", "reward")).mean()),
-                    "hl/std": float(hl_data.get("scale").mean()),
-                }
-            )
-            run.end_batch(
-                data,
-                scalars,
-                steps,
-                run_evaluation,
-                agent,
-                optimizers,
-                extra_row=residual_weight,
-                postfix={"w": f"{weight:.2f}"},
-            )
-        return run.finish(
-            agent,
-            optimizers,
-            run_evaluation,
-            residual_weight,
-            workers=config.workers,
-            backend=config.backend,
-            seed=config.seed,
-            skills=config.skills,
-        )
+    return local_worker_failures(collector)

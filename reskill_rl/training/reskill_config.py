@@ -1,29 +1,39 @@
 """``ReSkillConfig``: everything a ReSkill training run depends on, and the per-task recipes.
 
 Defaults are the paper's (appendix B): SpinningUp-style PPO at both levels, clip 0.2, policy lr
-3e-4, gamma 0.99, the gate's ``C = 10k`` and ``k = 3e-4``. Each task's recipe is a yaml in
-``reskill_rl/recipes/`` (shipped with the package, so ``reskill train --task`` works from any
-install); ``reskill_rl/recipes/reference.yaml`` holds the reference code's values
+3e-4, gamma 0.99, the gate's ``C = 10k`` and ``k = 3e-4``. Each task's settings are a yaml in
+``recipes/configs/reskill/`` (installed with the package, so ``reskill train --task`` works from
+any install); ``recipes/overlays/reference.yaml`` holds the reference code's values
 (``docs/reference_differences.md`` section 6) as an overlay.
 """
 
 from __future__ import annotations
 
+import importlib.util
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, ClassVar
 
 import yaml
 
-RECIPES_DIR = Path(__file__).resolve().parents[1] / "recipes"
-TASK_IDS = {
-    "slippery_push": "reskill/SlipperyPush-v0",
-    "table_cleanup": "reskill/TableCleanup-v0",
-    "pyramid_stack": "reskill/PyramidStack-v0",
-    "complex_hook": "reskill/ComplexHook-v0",
-    "kitchen": "reskill/FrankaKitchen-v0",
-}
-"""Task name of ``reskill train --task`` -> gymnasium id."""
+from reskill_rl.envs.registration import task_named
+
+
+def _recipes_dir() -> Path:
+    """The folder of the recipes package (``recipes/`` of a checkout, ``reskill_rl/recipes`` of a
+    wheel), found without importing it: the config classes read its yamls (data), while importing a
+    recipe from here would turn the layers upside down."""
+    spec = importlib.util.find_spec("reskill_rl.recipes")
+    if spec is None or not spec.submodule_search_locations:
+        raise ImportError("the recipes package reskill_rl.recipes is not installed; reinstall reskill_rl")
+    return Path(next(iter(spec.submodule_search_locations)))
+
+
+RECIPES_DIR = _recipes_dir()
+CONFIGS_DIR = RECIPES_DIR / "configs"
+"""``<algo>/default.yaml`` (every task) and ``<algo>/<task>.yaml`` (one task), read in that order."""
+OVERLAYS_DIR = RECIPES_DIR / "overlays"
+"""Yaml overlays of experiments (``--config``), each opening with a comment saying what it changes."""
 
 RESIDUAL_INIT_LOG_STD = -1.6
 """The residual starts at std 0.2 (the reference: 0.61, clamped to at least 0.2). Measured on
@@ -74,7 +84,8 @@ class PPOConfig:
             and 0 <= self.gae_lambda <= 1
         ):
             raise ValueError(
-                f"bad PPO config: lr, critic_lr, clip_epsilon > 0; gamma in (0, 1]; gae_lambda in [0, 1]; got {asdict(self)}"
+                "bad PPO config: lr, critic_lr, clip_epsilon > 0; gamma in (0, 1]; gae_lambda in [0, 1]; "
+                f"got {asdict(self)}"
             )
         if self.epochs < 1 or self.minibatches < 1:
             raise ValueError(
@@ -83,15 +94,84 @@ class PPOConfig:
 
 
 @dataclass
-class ReSkillConfig:
-    """A ReSkill run: task, budget, collection, gate, both PPOs, evaluation and checkpoints.
+class RecipeConfig:
+    """Settings every recipe has; a recipe's ``Config`` subclasses it and sets :attr:`ALGO`.
 
     Attributes:
-        task: a key of :data:`TASK_IDS`. env: task overrides (``horizon``, ``friction``, ...).
+        algo: the recipe's name (``ppo``, ``sac``, ...), fixed per class; ``reskill train --resume``
+            reads it from the run's ``config.json`` to pick the recipe.
+        task: a task name of the registry (:func:`~reskill_rl.envs.registration.task_names`). env: task overrides
+            (``horizon``, ``friction``, ...), as for ReSkill.
+        env_steps: training budget in env steps. seed: seeds torch and the envs.
+        num_envs: sub-envs of the training env.
+        eval_every, eval_episodes: evaluate the deterministic policy every so many env steps on
+            the same ``eval_episodes`` seeded episodes (seeds apart from training's).
+        checkpoint_every: env steps between checkpoints (one is always written at the end).
+        final_eval_episodes: episodes of the final evaluation, after the last checkpoint (``final_eval``).
+        REPLAY_BUFFER: whether the recipe is off-policy, its run folder holding a replay buffer
+            (``reskill train --missing-replay-buffer`` is for those).
+    """
+
+    ALGO: ClassVar[str] = ""
+    REPLAY_BUFFER: ClassVar[bool] = False
+    algo: str = ""
+    task: str = "slippery_push"
+    env: dict[str, Any] = field(default_factory=dict)
+    env_steps: int = 1_000_000
+    seed: int = 0
+    num_envs: int = 8
+    eval_every: int = 20_000
+    eval_episodes: int = 20
+    checkpoint_every: int = 50_000
+    final_eval_episodes: int = 100
+
+    def __post_init__(self):
+        if self.algo != self.ALGO:
+            raise ValueError(f"a {type(self).__name__} is the {self.ALGO!r} recipe's config, got algo {self.algo!r}")
+        task_named(self.task)  # ValueError naming the known tasks
+        positive = ("env_steps", "num_envs", "eval_every", "eval_episodes", "checkpoint_every")
+        bad = [name for name in positive if not isinstance(getattr(self, name), int) or getattr(self, name) < 1]
+        if bad:
+            raise ValueError(f"{', '.join(bad)} must be integers >= 1; got {[getattr(self, name) for name in bad]}")
+
+    @property
+    def env_id(self) -> str:
+        return task_named(self.task).env_id
+
+    @property
+    def method(self) -> str:
+        """The name runs are filed and compared under (``reskill compare``): the algorithm's."""
+        return self.algo
+
+    @property
+    def episode_steps(self) -> int:
+        """Env steps per episode: the ``horizon`` override or the task's own."""
+        return int(self.env.get("horizon", task_named(self.task).horizon))
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], source: str = "config"):
+        return _from_dict(cls, {"algo": cls.ALGO, **values}, source)
+
+    @classmethod
+    def for_task(cls, task: str, overlays: tuple[str | Path, ...] = (), **overrides: Any):
+        """The recipe's shipped yamls (:func:`config_files`), then each yaml of ``overlays``, then
+        ``overrides`` (nested sections merge key by key)."""
+        return cls.from_dict(
+            composed(task, config_files(cls.ALGO, task), overlays, overrides), source=f"the {cls.ALGO} recipe"
+        )
+
+
+@dataclass
+class ReSkillConfig(RecipeConfig):
+    """A ReSkill run: :class:`RecipeConfig`'s settings (``env_steps`` in env, inner, steps;
+    ``num_envs`` sub-envs of the skill env, stepped in one process and decoded in one batch) and
+
+    Attributes:
         skills: a shipped skill model's name (``block``, ``block_ref``, ``hook``) or a checkpoint
             path; ``None`` uses the default shipped model of the task's family.
-        env_steps: training budget in env (inner) steps. seed: seeds torch and the envs.
-        num_envs: sub-envs of the skill env (stepped in one process, decoded in one batch).
         workers: collector processes; 1 collects in the training process.
         backend: ``"local"`` (the collectors' processes on this machine) or ``"ray"``: ``workers``
             remote collectors through TorchRL's ``RayCollector``, synchronous, on a local Ray or
@@ -117,17 +197,12 @@ class ReSkillConfig:
             ``steps_to_next_obs``), ``"skill"`` by ``gamma`` (the reference).
         hl, ll: :class:`PPOConfig` of the high-level and the residual policy (the residual starts
             narrower: :data:`RESIDUAL_INIT_LOG_STD`).
-        eval_every, eval_episodes: evaluate the deterministic policy every so many env steps on
-            the same ``eval_episodes`` seeded episodes (seeds apart from training's).
-        checkpoint_every: env steps between checkpoints (one is always written at the end).
     """
 
-    task: str = "slippery_push"
-    env: dict[str, Any] = field(default_factory=dict)
+    ALGO = "reskill"
+    algo: str = "reskill"
     skills: str | None = None
     env_steps: int = 2_000_000
-    seed: int = 0
-    num_envs: int = 8
     workers: int = 1
     backend: str = "local"
     collector: str = "sync"
@@ -140,17 +215,13 @@ class ReSkillConfig:
     hl_discount: str = "env_step"
     hl: PPOConfig = field(default_factory=PPOConfig)
     ll: PPOConfig = field(default_factory=lambda: residual_ppo())
-    eval_every: int = 20_000
-    eval_episodes: int = 20
-    checkpoint_every: int = 50_000
 
     def __post_init__(self):
+        super().__post_init__()
         if isinstance(self.hl, dict):
             self.hl = _from_dict(PPOConfig, self.hl, "hl")
         if isinstance(self.ll, dict):  # a partial section keeps the residual's defaults (its std), not PPOConfig's
             self.ll = _from_dict(PPOConfig, {**asdict(residual_ppo()), **self.ll}, "ll")
-        if self.task not in TASK_IDS:
-            raise ValueError(f"unknown task {self.task!r}; tasks: {', '.join(TASK_IDS)}")
         betas = self.residual_noise_correlation
         if not all(
             isinstance(b, (int, float)) and 0.0 <= b <= 1.0 for b in (betas if isinstance(betas, list) else [betas])
@@ -166,16 +237,11 @@ class ReSkillConfig:
             raise ValueError(f"collector 'async' runs on the local backend only, got backend {self.backend!r}")
         if self.hl_discount not in ("env_step", "skill"):
             raise ValueError(f"hl_discount must be 'env_step' or 'skill', got {self.hl_discount!r}")
-        positive = (
-            "env_steps",
-            "num_envs",
-            "workers",
-            "skills_per_batch",
-            "eval_every",
-            "eval_episodes",
-            "checkpoint_every",
-        )
-        bad = [name for name in positive if not isinstance(getattr(self, name), int) or getattr(self, name) < 1]
+        bad = [
+            name
+            for name in ("workers", "skills_per_batch")
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1
+        ]
         if bad:
             raise ValueError(f"{', '.join(bad)} must be integers >= 1; got {[getattr(self, name) for name in bad]}")
         if self.skills_per_batch % (self.num_envs * self.workers):
@@ -185,26 +251,11 @@ class ReSkillConfig:
             )
 
     @property
-    def env_id(self) -> str:
-        return TASK_IDS[self.task]
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, values: dict[str, Any], source: str = "config") -> ReSkillConfig:
-        return _from_dict(cls, values, source)
-
-    @classmethod
-    def for_task(cls, task: str, overlays: tuple[str | Path, ...] = (), **overrides: Any) -> ReSkillConfig:
-        """The task's shipped recipe, then each yaml of ``overlays``, then ``overrides``.
-
-        Nested sections merge key by key, e.g. ``overrides={"hl": {"lr": 1e-4}}`` changes only
-        the high-level learning rate.
-        """
-        return cls.from_dict(
-            composed(task, RECIPES_DIR / f"{task}.yaml", overlays, overrides), source=f"the {task} recipe"
-        )
+    def method(self) -> str:
+        """``reskill``, or the ablation its switches make: ``reskill_no_residual``, ``reskill_no_prior``."""
+        if not self.residual:
+            return "reskill_no_residual"
+        return "reskill" if self.prior else "reskill_no_prior"
 
 
 def residual_ppo() -> PPOConfig:
@@ -213,77 +264,24 @@ def residual_ppo() -> PPOConfig:
     return PPOConfig(init_log_std=RESIDUAL_INIT_LOG_STD, std_range=[0.05, 1.0])
 
 
-@dataclass
-class RecipeConfig:
-    """Settings every recipe but ReSkill's has (ReSkill's config predates it, and its run folders
-    hold no ``algo``); a recipe's config subclasses it and sets :attr:`ALGO`.
-
-    Attributes:
-        algo: the recipe's name (``ppo``, ``sac``, ...), fixed per class; ``reskill train --resume``
-            reads it from the run's ``config.json`` to pick the recipe.
-        task: a key of :data:`TASK_IDS`. env: task overrides
-            (``horizon``, ``friction``, ...), as for ReSkill.
-        env_steps: training budget in env steps. seed: seeds torch and the envs.
-        num_envs: sub-envs of the training env.
-        eval_every, eval_episodes, checkpoint_every: as :class:`ReSkillConfig`'s.
-    """
-
-    ALGO: ClassVar[str] = ""
-    algo: str = ""
-    task: str = "slippery_push"
-    env: dict[str, Any] = field(default_factory=dict)
-    env_steps: int = 1_000_000
-    seed: int = 0
-    num_envs: int = 8
-    eval_every: int = 20_000
-    eval_episodes: int = 20
-    checkpoint_every: int = 50_000
-
-    def __post_init__(self):
-        if self.algo != self.ALGO:
-            raise ValueError(f"a {type(self).__name__} is the {self.ALGO!r} recipe's config, got algo {self.algo!r}")
-        if self.task not in TASK_IDS:
-            raise ValueError(f"unknown task {self.task!r}; tasks: {', '.join(TASK_IDS)}")
-        positive = ("env_steps", "num_envs", "eval_every", "eval_episodes", "checkpoint_every")
-        bad = [name for name in positive if not isinstance(getattr(self, name), int) or getattr(self, name) < 1]
-        if bad:
-            raise ValueError(f"{', '.join(bad)} must be integers >= 1; got {[getattr(self, name) for name in bad]}")
-
-    @property
-    def env_id(self) -> str:
-        return TASK_IDS[self.task]
-
-    @property
-    def episode_steps(self) -> int:
-        """Env steps per episode: the ``horizon`` override or the task's own."""
-        from reskill_rl.envs.registration import TASKS
-
-        return int(self.env.get("horizon", TASKS[self.env_id][1]))
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, values: dict[str, Any], source: str = "config"):
-        return _from_dict(cls, {"algo": cls.ALGO, **values}, source)
-
-    @classmethod
-    def for_task(cls, task: str, overlays: tuple[str | Path, ...] = (), **overrides: Any):
-        """The recipe's shipped yaml (``reskill_rl/recipes/<algo>.yaml``, the same for every task),
-        then each yaml of ``overlays``, then ``overrides`` (nested sections merge key by key)."""
-        return cls.from_dict(
-            composed(task, RECIPES_DIR / f"{cls.ALGO}.yaml", overlays, overrides), source=f"the {cls.ALGO} recipe"
-        )
+def config_files(algo: str, task: str) -> list[Path]:
+    """``algo``'s shipped settings for ``task``: ``configs/<algo>/default.yaml`` then
+    ``configs/<algo>/<task>.yaml``, those that exist (none: the config's own defaults, as for a
+    recipe file of one's own)."""
+    return [
+        path for path in (CONFIGS_DIR / algo / "default.yaml", CONFIGS_DIR / algo / f"{task}.yaml") if path.is_file()
+    ]
 
 
-def composed(task: str, recipe: Path, overlays: tuple[str | Path, ...], overrides: dict[str, Any]) -> dict[str, Any]:
-    """A config's values for ``task``: the yaml ``recipe``, then each yaml of ``overlays``, then
+def composed(
+    task: str, recipe: list[Path], overlays: tuple[str | Path, ...], overrides: dict[str, Any]
+) -> dict[str, Any]:
+    """A config's values for ``task``: the yamls ``recipe`` in order, then each yaml of ``overlays``, then
     ``overrides``, nested sections merged key by key; ``task`` set last. An unknown task is a
     ``ValueError`` naming the known ones."""
-    if task not in TASK_IDS:
-        raise ValueError(f"unknown task {task!r}; tasks: {', '.join(TASK_IDS)}")
+    task_named(task)
     values: dict[str, Any] = {}
-    for path in (recipe, *overlays):
+    for path in (*recipe, *overlays):
         _merge(values, read_yaml(path))
     _merge(values, overrides)
     values["task"] = task

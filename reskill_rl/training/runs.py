@@ -3,16 +3,18 @@
 A run folder holds ``config.json`` (the resolved config: the run is repeatable from it),
 ``checkpoint.pt`` (all weights, optimisers, the step count and torch's RNG state; loads with
 ``weights_only=True``), ``metrics.csv`` (one row per evaluation: ``env_steps``, ``success_rate``,
-``episode_return``, the recipe's extra columns, ``wall_time_s``), ``summary.json`` and TorchRL's
-logger folder (``logs/`` or an offline wandb run); an off-policy run adds its replay buffers
+``episode_return``, the recipe's extra columns, ``wall_time_s``), ``summary.json`` and the logged
+scalars (``scalars.csv`` or an offline wandb run); an off-policy run adds its replay buffers
 (``replay_buffer/``, TorchRL's ``dumps``; large, so git-ignored). :class:`RunFolder` keeps that
 bookkeeping, so that a recipe's file is only its composition and loop.
 
 Every file is written atomically (:mod:`reskill_rl.files`), so a killed run leaves its last
 checkpoint whole; a folder without a checkpoint starts from the beginning (no dead end), and a
 resume drops what the killed run logged past its checkpoint (docs/reliability.md). A run asked to
-stop (:func:`~reskill_rl.training.stop.stop_requests`: SIGTERM, SIGUSR1 or a time limit) checkpoints after its current batch
-and raises :class:`TrainingStopped`, so nothing is lost.
+stop (:func:`~reskill_rl.training.stop.stop_requests`: SIGTERM, SIGUSR1 or a time limit)
+checkpoints after its current batch and raises :class:`TrainingStopped`, so nothing is lost. One
+process writes a folder: :class:`RunFolder` holds its lock (:mod:`reskill_rl.folder_lock`) from
+before ``config.json`` to the end of :meth:`RunFolder.training`.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from tqdm.auto import tqdm
 from reskill_rl import keys
 from reskill_rl.agent.batches import finished_episodes
 from reskill_rl.files import load_weights_only, remove_stale_tmp, save_torch_atomic, write_json_atomic
+from reskill_rl.folder_lock import FolderLock
 from reskill_rl.training.replay import SavedReplayBuffers
 from reskill_rl.training.run_logger import RunLogger
 from reskill_rl.training.stop import TrainingStopped, stop_reason
@@ -44,6 +47,13 @@ from reskill_rl.training.stop import TrainingStopped, stop_reason
 CHECKPOINT, CONFIG, METRICS, SUMMARY = "checkpoint.pt", "config.json", "metrics.csv", "summary.json"
 EVAL_SEED_OFFSET = 1_000_003
 """Evaluation episodes are seeded ``seed + EVAL_SEED_OFFSET + i``, apart from training's."""
+FINAL_EVAL_SEED_OFFSET = 1_000_000_007
+"""The final evaluation's episodes are seeded ``seed + FINAL_EVAL_SEED_OFFSET + i`` (:func:`final_evaluation`):
+above every training seed (``seed + env_steps`` after a resume, ``+ 1000 * rank`` per collector
+worker, ``+ i`` per sub-env: under 10^8 for any budget this project runs) and the periodic
+evaluations' (``seed + EVAL_SEED_OFFSET + i``), and within int32 for seeds below 10^9."""
+FINAL_EVAL = "final_eval"
+"""The key of ``summary.json`` that holds the final evaluation."""
 
 
 class RunConfig(Protocol):
@@ -129,6 +139,42 @@ Evaluator = Callable[[int, int, ExplorationType], dict[str, float]]
 """A trained run's evaluation, ``(episodes, seed, exploration) -> {"success_rate", "episode_return"}``
 on episodes seeded ``seed + i`` (:func:`evaluate_episodes`), in envs it makes and closes; each
 baseline recipe's ``evaluator(config, agent_state)`` builds one from a checkpoint (``reskill evaluate``)."""
+
+
+EvaluatorFactory = Callable[[Any, dict[str, Any]], Evaluator]
+"""A recipe's ``evaluator(config, agent_state) -> Evaluator``: its trained agent's evaluation, built
+from the agent's ``state_dict`` (a checkpoint's ``"agent"``)."""
+
+
+def final_evaluation(
+    evaluator: EvaluatorFactory, config: RunConfig, agent_state: dict[str, Any], env_steps: int, episodes: int
+) -> dict[str, Any]:
+    """The final evaluation of a trained agent (``agent_state``, at ``env_steps``): its deterministic
+    policy on ``episodes`` episodes seeded ``config.seed + FINAL_EVAL_SEED_OFFSET + i``, apart from
+    training's and the periodic evaluations' seeds; ``summary.json``'s ``final_eval``, ``{episodes,
+    success_rate, stderr, episode_return, seed, env_steps}``, ``stderr = sqrt(p (1 - p) / n)`` the
+    binomial standard error and ``seed`` the first episode's. Torch's RNG (building the agent draws
+    initial weights) is forked, so the caller's stream is untouched, and one torch thread computes
+    it, so a run's own and ``reskill evaluate --final``'s give the same numbers."""
+    if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 1:
+        raise ValueError(f"the final evaluation needs an integer >= 1 of episodes, got {episodes!r}")
+    first = config.seed + FINAL_EVAL_SEED_OFFSET
+    threads = torch.get_num_threads()
+    with torch.random.fork_rng(devices=[]):
+        torch.set_num_threads(1)
+        try:
+            result = evaluator(config, agent_state)(episodes, first, ExplorationType.DETERMINISTIC)
+        finally:
+            torch.set_num_threads(threads)
+    rate = round(result["success_rate"] * episodes) / episodes  # a count over n, not float32's rounding of it
+    return {
+        "episodes": episodes,
+        "success_rate": rate,
+        "stderr": math.sqrt(rate * (1.0 - rate) / episodes),
+        "episode_return": result["episode_return"],
+        "seed": first,
+        "env_steps": int(env_steps),
+    }
 
 
 def eval_batch_size(episodes: int, num_envs: int) -> int:
@@ -285,7 +331,15 @@ class RunFolder:
         self.out, self.config, self.what = Path(out), config, what
         self.replay = SavedReplayBuffers(self.out, replay_buffers or {}, missing_replay_buffer, what)
         check_task_overrides(config)
-        self.resume = prepare_run(self.out, config, resume, what)
+        final_episodes = getattr(config, "final_eval_episodes", 1)
+        if not isinstance(final_episodes, int) or isinstance(final_episodes, bool) or final_episodes < 1:
+            raise ValueError(f"final_eval_episodes must be an integer >= 1, got {final_episodes!r}")
+        self.lock = FolderLock(self.out, "run folder")  # one writer: released at the end of training()
+        try:
+            self.resume = prepare_run(self.out, config, resume, what)
+        except BaseException:
+            self.lock.release()
+            raise
         self.progress: dict[str, Any] = {
             "env_steps": 0,
             "updates": 0,
@@ -305,8 +359,12 @@ class RunFolder:
         """Load the last checkpoint into ``agent`` and ``optimizers``, take its progress and torch RNG
         state, and refill the replay buffers saved with it (``missing_replay_buffer`` says what
         happens without them); returns the checkpoint's payload."""
-        payload = read_checkpoint(self.out / CHECKPOINT, self.what)
-        self.replay.check_restorable(payload["progress"]["env_steps"])
+        try:
+            payload = read_checkpoint(self.out / CHECKPOINT, self.what)
+            self.replay.check_restorable(payload["progress"]["env_steps"])
+        except BaseException:  # refused: the folder is left as it was, for the next command
+            self.lock.release()
+            raise
         agent.load_state_dict(payload["agent"])
         for name, opt in optimizers.items():
             opt.load_state_dict(payload["optimizers"][name])
@@ -363,11 +421,14 @@ class RunFolder:
                 batches if batches is not None else (collector if collector is not None else ())
             )  # not `or`: RayCollector has no len()
         finally:
-            self.bar.close()
-            shut_down(collector)
-            for thing in closing:
-                if not getattr(thing, "is_closed", False):
-                    thing.close()
+            try:
+                self.bar.close()
+                shut_down(collector)
+                for thing in closing:
+                    if not getattr(thing, "is_closed", False):
+                        thing.close()
+            finally:
+                self.lock.release()
 
     def start_clock(self) -> None:
         """Count wall time from now, on top of the time the run had taken before a resume."""
@@ -483,19 +544,27 @@ class RunFolder:
         optimizers: dict[str, torch.optim.Optimizer],
         evaluate: Callable[[], dict[str, float]],
         extra_row: Callable[[], dict[str, float]] | None = None,
+        evaluator: EvaluatorFactory | None = None,
         **summary: Any,
     ) -> dict[str, Any]:
         """Evaluate at the last step unless done there, checkpoint, close the log and write
         ``summary.json``: ``task``, ``env_steps``, ``final_success_rate``, ``best_success_rate``,
         ``wall_time_s``, ``updates``, then ``summary``'s entries (``seed``, ...), ``commit`` and
-        ``unstable_episodes`` (episodes cut by a simulator blow-up, :meth:`batch_scalars`), and
-        ``replay_buffer_restarts`` where a resume started the replay buffers empty (:meth:`restore`)."""
+        ``unstable_episodes`` (episodes cut by a simulator blow-up, :meth:`batch_scalars`),
+        ``replay_buffer_restarts`` where a resume started the replay buffers empty (:meth:`restore`),
+        and ``final_eval``: with the recipe's ``evaluator``, :func:`final_evaluation` of the
+        checkpointed agent on ``config.final_eval_episodes`` episodes, run after the checkpoint
+        and ``metrics.csv`` are written, so it changes neither (nor the run's RNG stream)."""
         progress = self.progress
         if progress["evaluations"][-1]["env_steps"] != progress["env_steps"]:
             self.evaluate_if_due(evaluate, extra_row, force=True)
         progress["wall_time_s"] = time.perf_counter() - self._started
         self.checkpoint(agent, optimizers)
         self.log.close()
+        final = None
+        if evaluator is not None:
+            episodes = getattr(self.config, "final_eval_episodes", 100)
+            final = final_evaluation(evaluator, self.config, agent.state_dict(), progress["env_steps"], episodes)
         rates = [row["success_rate"] for row in progress["evaluations"]]
         result = {
             "task": self.config.task,
@@ -510,5 +579,7 @@ class RunFolder:
         }
         if progress.get("replay_buffer_restarts"):
             result["replay_buffer_restarts"] = progress["replay_buffer_restarts"]
+        if final is not None:
+            result[FINAL_EVAL] = final
         write_json_atomic(self.out / SUMMARY, result)
         return result

@@ -10,7 +10,8 @@ A run folder holds ``config.json`` (the resolved config), ``checkpoint.pt`` (mod
 step and RNG state, for ``resume``), ``skills.pt`` (the final model: state_dict + config +
 normalisation statistics, :func:`reskill_rl.modules.load_skill_model` reads it), ``skills_best.pt``
 (the model at the best closed-loop check, see ``rollout_every``),
-``metrics.csv`` and TorchRL's logger folder, and the pictures of :mod:`reskill_rl.analysis.skill_plots`.
+``metrics.csv`` and TorchRL's logger folder, and what ``draw`` adds (``reskill train-skills``: the
+pictures of :func:`reskill_rl.analysis.skill_plots.draw_skill_pictures`).
 Every file loads with ``weights_only=True``.
 
 ``kind="behaviour_prior"`` runs the same loop on single steps (windows of one) with a
@@ -25,6 +26,7 @@ import copy
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -36,11 +38,11 @@ from reskill_rl.agent.skill_check import prior_success
 from reskill_rl.data.dataset import SkillDataset
 from reskill_rl.envs.registration import env_class
 from reskill_rl.files import load_weights_only, remove_stale_tmp, save_torch_atomic, write_json_atomic
+from reskill_rl.folder_lock import FolderLock
 from reskill_rl.modules import (
     BehaviourPrior,
     SkillModel,
     check_state_size,
-    load_skill_model,
     save_behaviour_prior,
     save_skill_model,
 )
@@ -146,10 +148,11 @@ def train_skills(
     resume: bool = False,
     logger: str = "csv",
     progress: bool = True,
-    plots: bool = True,
+    draw: Callable[[Path, SkillDataset, str], object] | None = None,
 ) -> dict[str, float]:
     """Train a skill model (or, with ``config.kind == "behaviour_prior"``, a behaviour prior) on
-    the dataset at ``data_dir`` into ``out_dir``; returns the final validation metrics.
+    the dataset at ``data_dir`` into ``out_dir``; returns the final validation metrics. ``draw(model
+    path, validation dataset, env id)``, if given, draws the trained skill model beside it.
 
     The dataset is read before anything is written; a run folder without a checkpoint starts
     from the beginning, ``resume`` or not.
@@ -165,91 +168,93 @@ def train_skills(
         data_dir, 1 if single_step else config.horizon, config.val_fraction
     )  # checked first
     ignore = field_mask(train.manifest["config"]["env_id"], config.ignore_fields) if config.ignore_fields else None
-    resume = _prepare_run(out, config, data_dir, resume)
-    torch.manual_seed(config.seed)
-    if single_step:
-        model = BehaviourPrior(train.state_dim, action_dim=train.action_dim, **config.model)
-        loss_fn = BehaviourPriorLoss(model)
-    else:
-        model = SkillModel(train.state_dim, action_dim=train.action_dim, horizon=config.horizon, **config.model)
-        loss_fn = SkillPriorLoss(model, beta=config.beta)
-    if config.normalize_states:
-        model.normalizer.fit(train.states(), ignore=ignore)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
-    sampler = torch.Generator().manual_seed(config.seed)
-    start_step = 0
-    if resume:
-        start_step = _load_checkpoint(
-            out / CHECKPOINT, KINDS[config.kind], model, optimizer, sampler, train.state_dim, data_dir
+    with FolderLock(out, "run folder"):  # one writer, from before config.json to the end
+        resume = _prepare_run(out, config, data_dir, resume)
+        torch.manual_seed(config.seed)
+        if single_step:
+            model = BehaviourPrior(train.state_dim, action_dim=train.action_dim, **config.model)
+            loss_fn = BehaviourPriorLoss(model)
+        else:
+            model = SkillModel(train.state_dim, action_dim=train.action_dim, horizon=config.horizon, **config.model)
+            loss_fn = SkillPriorLoss(model, beta=config.beta)
+        if config.normalize_states:
+            model.normalizer.fit(train.states(), ignore=ignore)
+        optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+        sampler = torch.Generator().manual_seed(config.seed)
+        start_step = 0
+        if resume:
+            start_step = _load_checkpoint(
+                out / CHECKPOINT, KINDS[config.kind], model, optimizer, sampler, train.state_dim, data_dir
+            )
+        val_batch = val.sample(config.val_windows, torch.Generator().manual_seed(config.seed + 1))
+        log = RunLogger(out, logger, exp_name=config.kind, metrics_name=METRICS)
+        log.trim("step", start_step)  # 0 when starting afresh: every row and scalar is logged at a step >= 1
+        bar = tqdm(
+            range(start_step, config.steps),
+            initial=start_step,
+            total=config.steps,
+            desc=f"train {config.kind}",
+            disable=not progress,
         )
-    val_batch = val.sample(config.val_windows, torch.Generator().manual_seed(config.seed + 1))
-    log = RunLogger(out, logger, exp_name=config.kind, metrics_name=METRICS)
-    log.trim("step", start_step)  # 0 when starting afresh: every row and scalar is logged at a step >= 1
-    bar = tqdm(
-        range(start_step, config.steps),
-        initial=start_step,
-        total=config.steps,
-        desc=f"train {config.kind}",
-        disable=not progress,
-    )
-    metrics: dict[str, float] = {}
-    rollouts = config.rollout_episodes > 0 and not single_step
-    best = _best_success(out / BEST_MODEL) if rollouts and resume else -1.0
-    started = time.perf_counter()
-    for step in bar:
-        model.train()
-        losses = loss_fn(train.sample(config.batch_size, sampler))
-        total = sum(value for key, value in losses.items() if key.startswith("loss_"))
-        optimizer.zero_grad()
-        total.backward()
-        optimizer.step()
-        done = step + 1
-        if done % config.log_every == 0:
-            scalars = {f"train/{key}": float(value.detach()) for key, value in losses.items()}
-            scalars["train/windows_per_s"] = (
-                config.log_every * config.batch_size / max(time.perf_counter() - started, 1e-9)
-            )
-            started = time.perf_counter()
-            log.scalars(scalars, done)
-            postfix = (
-                {"rec": f"{scalars['train/loss_reconstruction']:.4f}"} if "train/loss_reconstruction" in scalars else {}
-            )
-            bar.set_postfix(postfix, nll=f"{scalars['train/prior_nll']:.2f}")
-        if done % config.val_every == 0 or done == config.steps:
+        metrics: dict[str, float] = {}
+        rollouts = config.rollout_episodes > 0 and not single_step
+        best = _best_success(out / BEST_MODEL) if rollouts and resume else -1.0
+        started = time.perf_counter()
+        for step in bar:
+            model.train()
+            losses = loss_fn(train.sample(config.batch_size, sampler))
+            total = sum(value for key, value in losses.items() if key.startswith("loss_"))
+            optimizer.zero_grad()
+            total.backward()
+            optimizer.step()
+            done = step + 1
+            if done % config.log_every == 0:
+                scalars = {f"train/{key}": float(value.detach()) for key, value in losses.items()}
+                scalars["train/windows_per_s"] = (
+                    config.log_every * config.batch_size / max(time.perf_counter() - started, 1e-9)
+                )
+                started = time.perf_counter()
+                log.scalars(scalars, done)
+                postfix = (
+                    {"rec": f"{scalars['train/loss_reconstruction']:.4f}"}
+                    if "train/loss_reconstruction" in scalars
+                    else {}
+                )
+                bar.set_postfix(postfix, nll=f"{scalars['train/prior_nll']:.2f}")
+            if done % config.val_every == 0 or done == config.steps:
+                metrics = validate(loss_fn, val_batch)
+                if rollouts:
+                    metrics["closed_loop_success"] = float("nan")
+                    if done % config.rollout_every == 0 or done == config.steps:
+                        success = closed_loop_success(model, train.manifest["config"]["env_id"], config)
+                        metrics["closed_loop_success"] = success
+                        if success > best:
+                            best = success
+                            save_skill_model(
+                                out / BEST_MODEL,
+                                model,
+                                {
+                                    "steps": done,
+                                    "dataset": str(data_dir),
+                                    "val": metrics,
+                                    "closed_loop_success": success,
+                                },
+                            )
+                log.scalars({f"val/{key}": value for key, value in metrics.items()}, done)
+                log.row({"step": done, **metrics})
+            if done % config.checkpoint_every == 0 or done == config.steps:
+                _save_checkpoint(out / CHECKPOINT, model, optimizer, sampler, done)
+        if not metrics:  # resumed from the last checkpoint of a finished run
             metrics = validate(loss_fn, val_batch)
-            if rollouts:
-                metrics["closed_loop_success"] = float("nan")
-                if done % config.rollout_every == 0 or done == config.steps:
-                    success = closed_loop_success(model, train.manifest["config"]["env_id"], config)
-                    metrics["closed_loop_success"] = success
-                    if success > best:
-                        best = success
-                        save_skill_model(
-                            out / BEST_MODEL,
-                            model,
-                            {"steps": done, "dataset": str(data_dir), "val": metrics, "closed_loop_success": success},
-                        )
-            log.scalars({f"val/{key}": value for key, value in metrics.items()}, done)
-            log.row({"step": done, **metrics})
-        if done % config.checkpoint_every == 0 or done == config.steps:
-            _save_checkpoint(out / CHECKPOINT, model, optimizer, sampler, done)
-    if not metrics:  # resumed from the last checkpoint of a finished run
-        metrics = validate(loss_fn, val_batch)
-    log.close()
-    extra = {"steps": config.steps, "dataset": str(data_dir), "val": metrics}
-    if single_step:
-        save_behaviour_prior(out / BEHAVIOUR_MODEL, model, extra)
+        log.close()
+        extra = {"steps": config.steps, "dataset": str(data_dir), "val": metrics}
+        if single_step:
+            save_behaviour_prior(out / BEHAVIOUR_MODEL, model, extra)
+            return metrics
+        save_skill_model(out / MODEL, model, extra)
+        if draw is not None:
+            draw(out / MODEL, val, train.manifest["config"]["env_id"])
         return metrics
-    save_skill_model(out / MODEL, model, extra)
-    if (
-        plots and "grip_pos" in env_class(train.manifest["config"]["env_id"]).layout.names()
-    ):  # the pictures draw gripper paths
-        from reskill_rl.analysis.skill_plots import plot_prior_skills, plot_reconstructions
-
-        trained, _ = load_skill_model(out / MODEL)
-        plot_reconstructions(trained, val, out / "reconstruction.png")
-        plot_prior_skills(trained, train.manifest["config"]["env_id"], out / "prior_skills.png")
-    return metrics
 
 
 def field_mask(env_id: str, names: list[str]) -> torch.Tensor:

@@ -1,6 +1,6 @@
 # Behaviour-prior RL, PARROT (reskill train --algo behaviour_prior --task TASK), the same for every task:
 # PPO acting in the single-step behaviour prior's base space.
-# Keys are BehaviourPriorConfig fields (reskill_rl/recipes/behaviour_prior.py); ppo is a PPOConfig
+# Keys are BehaviourPriorConfig fields (recipes/behaviour_prior.py); ppo is a PPOConfig
 # (reskill_rl/training/reskill_config.py): SpinningUp's PPO, as the paper's ReSkill uses it.
 env_steps: 1000000
 num_envs: 8

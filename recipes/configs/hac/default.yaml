@@ -1,5 +1,5 @@
 # HAC, two levels on the task's goals (reskill train --algo hac --task TASK), the same for every task.
-# Keys are HACConfig fields (reskill_rl/recipes/hac.py); Levy et al.'s settings where they have one.
+# Keys are HACConfig fields (recipes/hac.py); Levy et al.'s settings where they have one.
 env_steps: 300000
 num_envs: 2
 subgoal_horizon: 10                   # H: env steps per subgoal, the -H penalty, Q in [-H, 0] (ReSkill's skill length)

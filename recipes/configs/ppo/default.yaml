@@ -1,5 +1,5 @@
 # Flat PPO on raw actions (reskill train --algo ppo --task TASK), the same for every task.
-# Keys are PPORecipeConfig fields (reskill_rl/recipes/ppo.py); ppo is a PPOConfig
+# Keys are PPORecipeConfig fields (recipes/ppo.py); ppo is a PPOConfig
 # (reskill_rl/training/reskill_config.py): SpinningUp's PPO, as the paper's ReSkill uses it.
 env_steps: 1000000
 num_envs: 8

@@ -1,5 +1,5 @@
 # Flat SAC on raw actions (reskill train --algo sac --task TASK), the same for every task.
-# Keys are SACRecipeConfig fields (reskill_rl/recipes/sac.py): SpinningUp's SAC defaults.
+# Keys are SACRecipeConfig fields (recipes/sac.py): SpinningUp's SAC defaults.
 env_steps: 300000
 num_envs: 1
 frames_per_batch: 50        # SpinningUp's update_every

@@ -1,5 +1,5 @@
 # Skill model for the hook tasks (Complex Hook).
-# reskill train-skills --data data/hook --out runs/skills_hook --config recipes/skills_hook.yaml
+# reskill train-skills --data data/hook --out runs/skills_hook --config recipes/configs/skills/hook.yaml
 # Fields: reskill_rl.training.skills.SkillTrainingConfig (paper values: Adam 1e-4, batch 128).
 steps: 20000
 batch_size: 128

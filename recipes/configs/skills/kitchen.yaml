@@ -1,6 +1,6 @@
 # Skill model for Franka Kitchen (appendix D) from D4RL's teleoperated demonstrations:
 # reskill collect --from-minari D4RL/kitchen/mixed-v2 --out data/kitchen
-# reskill train-skills --data data/kitchen --out runs/skills_kitchen --config recipes/skills_kitchen.yaml
+# reskill train-skills --data data/kitchen --out runs/skills_kitchen --config recipes/configs/skills/kitchen.yaml
 # Fields: reskill_rl.training.skills.SkillTrainingConfig (paper values: Adam 1e-4, batch 128, H = 10).
 # State: FrankaKitchen-v1's 59-d observation (joint positions and velocities of the robot and the
 # objects); action: the 9 joint velocities.

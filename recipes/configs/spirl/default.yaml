@@ -1,5 +1,5 @@
 # SPiRL, closed-loop decoder (reskill train --algo spirl --task TASK), the same for every task.
-# Keys are SPiRLConfig fields (reskill_rl/recipes/spirl.py); SPiRL's SAC settings (clvrai/spirl).
+# Keys are SPiRLConfig fields (recipes/spirl.py); SPiRL's SAC settings (clvrai/spirl).
 env_steps: 1000000
 num_envs: 8
 frames_per_batch: 8        # one skill per env, then 8 updates
