@@ -52,11 +52,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as error:
         if os.environ.get(TRACEBACK_ENV) == "1":
             raise
-        from reskill_rl.modules import SkillCheckpointError
-
-        bad_input = isinstance(
-            error, (ValueError, TypeError, FileExistsError, FileNotFoundError, NotADirectoryError, SkillCheckpointError)
-        )
+        bad_input = isinstance(error, (ValueError, TypeError, FileExistsError, FileNotFoundError, NotADirectoryError))
+        skill_model = sys.modules.get("reskill_rl.modules.skill_model")  # loaded if a skill checkpoint was read:
+        if skill_model is not None:  # not imported here, so a refusal before torch loads stays quick
+            bad_input = bad_input or isinstance(error, skill_model.SkillCheckpointError)
         text = " ".join(str(error).split()) or "(no message)"
         if not bad_input:
             text = f"{type(error).__name__}: {text} ({TRACEBACK_ENV}=1 shows the traceback)"

@@ -9,7 +9,6 @@ from reskill_rl.controllers.base import Controller
 from reskill_rl.controllers.block import PickPlaceController, PushController
 from reskill_rl.controllers.hook import HookController
 from reskill_rl.controllers.noise import PerlinNoise, PerlinNoiseConfig
-from reskill_rl.controllers.policy import ControllerPolicy
 
 CONTROLLERS: dict[str, type[Controller]] = {
     "push": PushController,
@@ -40,3 +39,13 @@ __all__ = [
     "PushController",
     "make_controller",
 ]
+
+
+def __getattr__(name: str):
+    """``ControllerPolicy`` on first use: it brings torch and tensordict, which the controllers
+    themselves (numpy) and the ``reskill`` command's parsing do not need."""
+    if name == "ControllerPolicy":
+        from reskill_rl.controllers.policy import ControllerPolicy
+
+        return ControllerPolicy
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -21,7 +21,6 @@ from reskill_rl.envs.registration import (
     task_named,
     task_names,
 )
-from reskill_rl.envs.torchrl_env import make_env
 
 __all__ = [
     "BLOCK_LAYOUT",
@@ -38,3 +37,14 @@ __all__ = [
     "task_names",
     "make_env",
 ]
+
+
+def __getattr__(name: str):
+    """``make_env`` on first use: it brings torch and TorchRL (about 2 s of the package's import on
+    an idle core), which ``import reskill_rl`` and the ``reskill`` command's parsing need not pay; a
+    second writer on a run folder is refused before they load."""
+    if name == "make_env":
+        from reskill_rl.envs.torchrl_env import make_env
+
+        return make_env
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
