@@ -58,14 +58,14 @@ def test_compare_writes_the_statistics_and_the_performance_profile(tmp_path):
             config = config_for(method, "slippery_push", seed=seed, env_steps=20_000).to_dict()
             (run / "config.json").write_text(json.dumps(config))
             (run / "metrics.csv").write_text(f"env_steps,success_rate,episode_return\n0,0.0,0.0\n20000,{final},1.0\n")
-            summary = {"env_steps": 20_000, "final_eval": {"episodes": 100, "success_rate": final}}
+            summary = {"env_steps": 20_000, "final_eval": {"episodes": 100, "success_rate": final, "env_steps": 20_000}}
             (run / "summary.json").write_text(json.dumps(summary))
     out = tmp_path / "figure5.png"
     assert main(["compare", str(tmp_path / "runs"), "--out", str(out), "--bootstrap-reps", "100"]) == 0
     table = out.with_suffix(".md").read_text()
     assert "P(reskill > method)" in table and "| slippery_push | ppo | 2 | 0.20 (0.10-0.30) | 0.20 | 1.00" in table
     assert (tmp_path / "figure5_profile.png").stat().st_size > 1000
-    assert "| slippery_push | reskill | 2 | 0.95 (0.90-1.00) | 0.95 | - |" in table
+    assert "| slippery_push | reskill | 2 | 0.95 (0.90-1.00) | 0.95 | - | 20k |" in table
 
 
 def test_without_the_reference_method_there_is_no_probability_of_improvement():

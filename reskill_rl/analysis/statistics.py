@@ -50,12 +50,16 @@ def _numpy_seeded(seed: int):
         np.random.set_state(state)
 
 
-def final_success(run_dir: Path) -> float | None:
-    """A run's final success rate (``summary.json``'s ``final_eval``), ``None`` without one."""
+def final_eval(run_dir: Path) -> dict | None:
+    """A run's final evaluation (``summary.json``'s ``final_eval``: ``success_rate``, ``env_steps``,
+    ...), ``None`` without one."""
     path = Path(run_dir) / "summary.json"
-    if not path.is_file():
-        return None
-    final = json.loads(path.read_text()).get("final_eval")
+    return json.loads(path.read_text()).get("final_eval") if path.is_file() else None
+
+
+def final_success(run_dir: Path) -> float | None:
+    """A run's final success rate (:func:`final_eval`), ``None`` without one."""
+    final = final_eval(run_dir)
     return None if final is None else float(final["success_rate"])
 
 
@@ -114,12 +118,19 @@ def final_statistics(runs: Mapping[str, Mapping[str, Sequence[Path]]], reference
         scores[task] = {method: values for method, values in finals.items() if None not in values}
         if scores[task]:
             rows[task] = task_statistics(scores[task], reference, reps)
+            for row in rows[task]:  # the budget each method's runs were evaluated at
+                row["env_steps"] = sorted(
+                    {int(final_eval(run).get("env_steps") or 0) for run in methods[row["method"]]}
+                )
     return rows, {task: s for task, s in scores.items() if s}, left_out
 
 
 def format_statistics(rows_by_task: Mapping[str, list[dict]], reference: str = REFERENCE) -> str:
     """Rows of :func:`task_statistics` per task as a markdown table."""
+    from reskill_rl.analysis.results import format_steps
+
     header = ["task", "method", "runs", "IQM final success (95% CI)", "mean", f"P({reference} > method) (95% CI)"]
+    header.append("evaluated at (env steps)")
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for task, rows in rows_by_task.items():
         for row in rows:
@@ -136,6 +147,7 @@ def format_statistics(rows_by_task: Mapping[str, list[dict]], reference: str = R
                 f"{row['iqm']:.2f} ({low:.2f}-{high:.2f})",
                 f"{row['mean']:.2f}",
                 improvement,
+                ", ".join(format_steps(steps) for steps in row.get("env_steps", [])) or "-",
             ]
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
