@@ -9,6 +9,7 @@ from types import SimpleNamespace
 
 import pytest
 import torch
+from test_baselines import TINY_ALGO as BASELINES_TINY_ALGO
 
 from reskill_rl.cli import main
 from reskill_rl.envs.fetch_base import FetchTaskEnv
@@ -18,28 +19,7 @@ from reskill_rl.training.runs import EVAL_SEED_OFFSET, FINAL_EVAL_SEED_OFFSET, R
 TINY = {"env_steps": 400, "num_envs": 2, "eval_every": 200, "eval_episodes": 2, "checkpoint_every": 200}
 TINY_ALGO = {  # tests/test_baselines.py's tiny settings, and tests/test_agent.py's tiny_config for ReSkill
     "reskill": {"skills_per_batch": 20, "env": {"horizon": 50}, "workers": 1},
-    "ppo": {"frames_per_batch": 200, "normalizer_steps": 40},
-    "behaviour_prior": {"frames_per_batch": 200},
-    "sac": {
-        "num_envs": 1,
-        "frames_per_batch": 20,
-        "init_random_frames": 100,
-        "update_after": 100,
-        "batch_size": 32,
-        "buffer_size": 1000,
-        "hidden": [32, 32],
-        "normalizer_steps": 40,
-    },
-    "spirl": {"frames_per_batch": 4, "update_after": 100, "batch_size": 16, "buffer_size": 1000, "hidden": [32, 32]},
-    "hac": {
-        "frames_per_batch": 20,
-        "update_after": 100,
-        "batch_size": 32,
-        "buffer_size": 1000,
-        "updates_per_batch": 5,
-        "hidden": [32, 32],
-        "normalizer_steps": 40,
-    },
+    **BASELINES_TINY_ALGO,
 }
 FINAL_EPISODES = 3
 
