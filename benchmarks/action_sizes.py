@@ -21,8 +21,9 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from reskill_rl.cli.recipes import config_from_run
 from reskill_rl.recipes import behaviour_prior, ppo
+from reskill_rl.training.checkpoints import read_checkpoint
+from reskill_rl.training.evaluation import eval_batch_size
 from reskill_rl.training.flat import flat_dims, make_flat_env
-from reskill_rl.training.runs import CHECKPOINT, eval_batch_size, read_checkpoint
 
 AGENTS = {"ppo": ppo.PPOAgent, "behaviour_prior": behaviour_prior.BehaviourPriorAgent}
 """The recipes read here, and their agents."""
@@ -37,7 +38,7 @@ def action_sizes(run_dir: str, episodes: int, seed: int, window: int) -> dict[st
     if algo not in AGENTS:
         raise SystemExit(f"{run_dir} is a {algo} run; this reads {', '.join(AGENTS)} runs")
     agent = AGENTS[algo](config, *flat_dims(config))
-    agent.load_state_dict(read_checkpoint(f"{run_dir}/{CHECKPOINT}", algo)["agent"])
+    agent.load_state_dict(read_checkpoint(run_dir, algo)["agent"])
     env = make_flat_env(config, seed, eval_batch_size(episodes, config.num_envs))
     n = env.batch_size.numel()
     out = {}

@@ -2,7 +2,7 @@
 
     nohup nice -n 5 python benchmarks/final_eval.py --parallel 2 >> benchmarks/results/final_eval.log 2>&1 &
 
-A finished run is a folder with ``summary.json`` and ``checkpoint.pt`` (a run in progress has no
+A finished run is a folder with ``summary.json`` and a checkpoint (a run in progress has no
 summary yet and is left alone). Each one gets ``reskill evaluate RUN --final --episodes N`` (100
 deterministic episodes on seeds apart from training's, written into its ``summary.json`` as
 ``final_eval``), in a separate process, ``--parallel`` at a time, one torch thread each. A run
@@ -24,13 +24,14 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from reskill_rl.analysis.results_store import slim_run
+from reskill_rl.training.checkpoints import has_checkpoint
 
 ROOT = Path(__file__).resolve().parent / "results"
 
 
 def finished_runs(root: Path) -> list[Path]:
-    """Run folders under ``root`` that hold both ``summary.json`` and ``checkpoint.pt``, sorted."""
-    return sorted(path.parent for path in root.rglob("summary.json") if (path.parent / "checkpoint.pt").is_file())
+    """Run folders under ``root`` that hold both ``summary.json`` and a checkpoint, sorted."""
+    return sorted(path.parent for path in root.rglob("summary.json") if has_checkpoint(path.parent))
 
 
 def done(run: Path, episodes: int) -> bool:

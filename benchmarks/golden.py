@@ -121,7 +121,9 @@ def scalars(run: Path) -> dict[str, list[tuple[int, np.float32]]]:
 
 def weights_digest(run: Path) -> tuple[str, int]:
     """SHA-256 over the sorted per-tensor SHA-256s of the final checkpoint's agent, and the tensor count."""
-    payload = torch.load(run / "checkpoint.pt", weights_only=True, map_location="cpu")
+    from reskill_rl.training.checkpoints import read_checkpoint  # either checkpoint format, base's or head's
+
+    payload = read_checkpoint(run)
     tensors: list[torch.Tensor] = []
 
     def walk(value) -> None:

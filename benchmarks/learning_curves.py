@@ -44,6 +44,7 @@ from reskill_rl.analysis.results_store import slim_run
 from reskill_rl.cli.recipes import ALGOS, recipe
 from reskill_rl.cli.train import STOPPED, duration_s
 from reskill_rl.envs.registration import task_names
+from reskill_rl.training.checkpoints import has_checkpoint
 from reskill_rl.training.reskill_config import OVERLAYS_DIR
 
 
@@ -80,7 +81,7 @@ def run(
     folder = root / task / setting / f"seed{seed}"
     summary = folder / "summary.json"
     if not summary.is_file() or json.loads(summary.read_text())["env_steps"] < env_steps:
-        if (folder / "checkpoint.pt").is_file():
+        if has_checkpoint(folder):
             command = ["--resume", str(folder)]
             algo = setting.split("+")[0]
             if algo in ALGOS and recipe(algo).Config.REPLAY_BUFFER:

@@ -24,7 +24,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", nargs="*", type=Path, help="run folders (default: every one under --root)")
     parser.add_argument("--root", type=Path, default=Path("benchmarks/results"))
-    parser.add_argument("--keep-checkpoints", action="store_true", help="remove no checkpoint.pt")
+    parser.add_argument("--keep-checkpoints", action="store_true", help="remove no checkpoint")
     args = parser.parse_args()
     runs = args.runs or sorted(d for d in args.root.glob("*/*/seed*") if (d / "metrics.csv").is_file())
     skipped = 0

@@ -29,7 +29,7 @@ scaled for.
 Written by hand (TorchRL has no HAC): the hindsight relabelling and the subgoal-test bookkeeping
 (:mod:`reskill_rl.agent.hindsight`, :class:`~reskill_rl.agent.hac.HACPolicy`) and the clip of the
 target. Differences from the paper: docs/baselines.md. The replay buffers are saved beside the
-checkpoint (``replay_buffer/low``, ``replay_buffer/high``). Settings: ``recipes/configs/hac/default.yaml``.
+checkpoint (components ``replay_buffer.low``, ``replay_buffer.high``). Settings: ``recipes/configs/hac/default.yaml``.
 """
 
 from __future__ import annotations
@@ -52,9 +52,10 @@ from reskill_rl.agent.hac import SubgoalBox, TaskGoalTest, within
 from reskill_rl.agent.hindsight import GoalTest, complete_episodes, hac_transitions
 from reskill_rl.envs.fetch_base import FetchTaskEnv
 from reskill_rl.envs.registration import env_class
+from reskill_rl.training.evaluation import EVAL_SEED_OFFSET, Evaluator, eval_batch_size, evaluate_episodes
 from reskill_rl.training.flat import FlatConfig, flat_dims, flat_evaluator, make_flat_env
 from reskill_rl.training.hac import HACAgent, update_levels
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size, evaluate_episodes
+from reskill_rl.training.runs import RunFolder
 
 LEVELS = ("low", "high")
 """HAC's two levels, the keys of the recipe's losses, optimisers and buffers."""
@@ -185,7 +186,7 @@ def train(
     missing_replay_buffer: str = "refuse",
 ) -> dict[str, Any]:
     """Train HAC per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
-    ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer/{low,high}`` up to the (possibly
+    ``resume`` continues from ``out/checkpoint/``, replay buffers included, up to the (possibly
     larger) ``env_steps``; the episodes unfinished at the checkpoint are dropped (the resumed envs start new
     ones); ``missing_replay_buffer="empty"`` lets it go on without the buffers (:class:`RunFolder`)."""
     if not issubclass(env_class(config.env_id), FetchTaskEnv):  # these checks before the run folder is written

@@ -33,10 +33,11 @@ from torchrl.modules import ValueOperator
 from reskill_rl import keys
 from reskill_rl.agent.networks import GaussianHead, StateMLP, gaussian_actor
 from reskill_rl.modules import StateNormalizer
+from reskill_rl.training.evaluation import EVAL_SEED_OFFSET, Evaluator, eval_batch_size, evaluate_episodes
 from reskill_rl.training.flat import FlatConfig, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
 from reskill_rl.training.reskill_config import PPOConfig, _from_dict
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size, evaluate_episodes
+from reskill_rl.training.runs import RunFolder
 
 ACTION_LOG_PROB = "action_log_prob"
 """Log-probability of the sampled ``action`` under the collecting policy, float32 ``[]``."""
@@ -112,7 +113,7 @@ def train(
     check_inputs: Callable[[PPORecipeConfig], Any] | None = None,
 ) -> dict[str, Any]:
     """Train flat PPO per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
-    ``resume`` continues from ``out/checkpoint.pt`` up to the (possibly larger) ``env_steps`` (a
+    ``resume`` continues from ``out/checkpoint/`` up to the (possibly larger) ``env_steps`` (a
     folder without a checkpoint starts from the beginning). ``make_agent(config, state_dim,
     action_dim)`` builds the agent (another recipe's, with the :class:`PPOAgent` attributes); a
     normaliser that comes unfitted is fitted here. ``check_inputs(config)``, if given, checks what

@@ -33,6 +33,7 @@ import torch
 
 from reskill_rl import keys
 from reskill_rl.agent.batches import high_level_batch, low_level_batch, valid_steps
+from reskill_rl.training.evaluation import EVAL_SEED_OFFSET, eval_batch_size
 from reskill_rl.training.ppo import make_loss, ppo_update
 from reskill_rl.training.reskill import (
     MIN_RESIDUAL_WEIGHT_TO_LEARN,
@@ -46,7 +47,7 @@ from reskill_rl.training.reskill import (
     watch_workers,
 )
 from reskill_rl.training.reskill_config import ReSkillConfig
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, RunFolder, eval_batch_size
+from reskill_rl.training.runs import RunFolder
 
 Config = ReSkillConfig
 

@@ -12,8 +12,8 @@ The composition, in the shape of TorchRL's ``sota-implementations/sac``:
     loss       SACLoss (two Q-nets, learned temperature toward entropy -A), SoftUpdate of the targets
     loop       per batch: extend the buffer, utd_ratio x frames updates; evaluate / log / checkpoint when due
 
-SpinningUp's SAC defaults. The replay buffer is saved beside the checkpoint (``replay_buffer/``,
-TorchRL's ``dumps``), so a resumed run continues with the same data.
+SpinningUp's SAC defaults. The replay buffer is saved with the checkpoint (TorchRL's ``dump``),
+so a resumed run continues with the same data.
 Settings: ``recipes/configs/sac/default.yaml`` (:class:`SACRecipeConfig`).
 """
 
@@ -36,8 +36,9 @@ from torchrl.objectives import SACLoss, SoftUpdate
 from reskill_rl import keys
 from reskill_rl.agent.networks import StateMLP
 from reskill_rl.modules import StateNormalizer
+from reskill_rl.training.evaluation import EVAL_SEED_OFFSET, Evaluator, eval_batch_size, evaluate_episodes
 from reskill_rl.training.flat import FlatConfig, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size, evaluate_episodes
+from reskill_rl.training.runs import RunFolder
 from reskill_rl.training.sac import SACSettings, make_optimizer, sac_update
 
 TRANSITION_KEYS = (
@@ -130,7 +131,7 @@ def train(
     missing_replay_buffer: str = "refuse",
 ) -> dict[str, Any]:
     """Train flat SAC per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
-    ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger)
+    ``resume`` continues from ``out/checkpoint/``, replay buffer included, up to the (possibly larger)
     ``env_steps``; ``missing_replay_buffer="empty"`` lets it go on without the buffer (:class:`RunFolder`)."""
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
     run = RunFolder(

@@ -46,9 +46,10 @@ from reskill_rl.agent.networks import StateMLP
 from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.agent.spirl import PriorRatioTanhNormal
 from reskill_rl.modules import SkillModel
+from reskill_rl.training.evaluation import EVAL_SEED_OFFSET, Evaluator, eval_batch_size
 from reskill_rl.training.reskill import check_inputs, evaluate
 from reskill_rl.training.reskill_config import RecipeConfig
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, Evaluator, RunFolder, eval_batch_size
+from reskill_rl.training.runs import RunFolder
 from reskill_rl.training.sac import SACSettings, make_optimizer, sac_update
 
 TRANSITION_KEYS = (
@@ -73,36 +74,27 @@ class SPiRLConfig(SACSettings, RecipeConfig):
 
     Attributes:
         skills: a shipped skill model or a ``skills.pt`` (``None``: the task family's default).
-        target_divergence: the divergence ``alpha`` steers toward (nats, per latent dimension
-            unless ``divergence_per_dim`` is off).
-        divergence_per_dim: the divergence is the log-ratio divided by Z, as SPiRL's analytic KL
-            is averaged over the latent's dimensions (``kl.mean(-1)``), so that its target (5)
-            means what it does there. ``False``: the total log-ratio, as this recipe had it
-            before 2026-12-20 (``benchmarks/results/slippery_push/spirl_total_kl``: with Z = 4
-            the same target is 4x tighter; alpha rose all run, to 4 at 440k on seed 1).
+        target_divergence: the divergence ``alpha`` steers toward, in nats per latent dimension:
+            the log-ratio is divided by Z, as SPiRL's analytic KL is averaged over the latent's
+            dimensions (``kl.mean(-1)``), so that its target (5) means what it does there.
         max_divergence: each sample's divergence is clamped to ``[-max_divergence,
             max_divergence]`` (SPiRL's ``max_divergence_range``, 100): far from the prior's
             support the flow's log-density has no floor, and one such sample times a large
-            ``alpha`` swamps the Q-targets (seed 0 on Slippery Push without the clamp: Q-loss from
-            1e3 to 3e4 after 700k env steps, alpha from 1 to 17, success to 0). The clamp bounds
-            the value only: its gradient is the unclamped one (:class:`~reskill_rl.agent.spirl.PriorRatioTanhNormal`).
+            ``alpha`` swamps the Q-targets. The clamp bounds the value only: its gradient is the
+            unclamped one (:class:`~reskill_rl.agent.spirl.PriorRatioTanhNormal`).
         latent_range: the high level's ``z`` is ``latent_range * tanh(u)`` (SPiRL's
             ``max_action_range``, 2, for its unit-variance prior; the skill VAE's latent prior is a
-            unit Gaussian too). Unbounded, the policy went where the critic extrapolates: seed 0 on
-            Slippery Push with the per-dimension divergence had it at 64 nats per dimension and
-            the Q-loss at 2e5 by 140k env steps (``benchmarks/results/slippery_push/spirl_unsquashed``).
-        timeout_is_terminal: the Q-target does not bootstrap past an episode's time limit, as
-            SPiRL's sampler forces ``done`` at the timeout (``SACLoss`` reads ``done`` as terminal). ``False``:
-            TorchRL's convention, bootstrapping through truncation, as this recipe had it until
-            2026-12-20 (``benchmarks/results/slippery_push/spirl_timeout_bootstrapped``): with
-            gamma 0.99 per skill the critic then values Slippery Push's 10-skill episodes as 100
-            skills of reward and divergence penalty. Q rose to 700-20000 against returns of at
-            most 100, and on seed 0 alpha and the Q-loss fed each other (alpha 0.2 to 92, Q-loss
-            1e3 to 1e8) while the divergence held its target.
+            unit Gaussian too); unbounded, the policy goes where the critic extrapolates.
+
+    The Q-target does not bootstrap past an episode's time limit, as SPiRL's sampler forces
+    ``done`` at the timeout (``SACLoss`` reads ``done`` as terminal). The runs of the superseded
+    choices (the total divergence, bootstrapping through the timeout, no clamp, no squashing) and
+    what they measured: docs/baselines.md, "SPiRL's versions".
     """
 
     ALGO = "spirl"
     REPLAY_BUFFER = True
+    REMOVED = {"divergence_per_dim": True, "timeout_is_terminal": True}
     algo: str = "spirl"
     skills: str | None = None
     frames_per_batch: int = 8
@@ -110,10 +102,8 @@ class SPiRLConfig(SACSettings, RecipeConfig):
     update_after: int = 5_000
     alpha_init: float = 0.1
     target_divergence: float = 5.0
-    divergence_per_dim: bool = True
     max_divergence: float = 100.0
     latent_range: float = 2.0
-    timeout_is_terminal: bool = True
 
     def __post_init__(self):
         super().__post_init__()
@@ -148,7 +138,6 @@ class SPiRLAgent(nn.Module):
                 "prior": skill_model.prior_forward_module(),
                 "latent_range": config.latent_range,
                 "max_divergence": config.max_divergence,
-                "per_dim": config.divergence_per_dim,
             },
         )
         self.qvalue = ValueOperator(
@@ -166,8 +155,7 @@ class SPiRLAgent(nn.Module):
         )
         self.loss.set_keys(action=keys.HL_ACTION)
         self.loss.make_value_estimator(gamma=config.gamma)
-        if config.timeout_is_terminal:  # SPiRL's sampler forces done at the timeout: TD(0) stops at any episode end
-            self.loss.set_keys(terminated="done")
+        self.loss.set_keys(terminated="done")  # SPiRL's sampler forces done at the timeout: TD(0) stops at any end
         _ = self.loss.target_entropy  # registers its lazily made buffer now, so a checkpoint loads into a fresh loss
 
 
@@ -186,7 +174,7 @@ def train(
     missing_replay_buffer: str = "refuse",
 ) -> dict[str, Any]:
     """Train SPiRL per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
-    ``resume`` continues from ``out/checkpoint.pt`` and ``out/replay_buffer`` up to the (possibly larger)
+    ``resume`` continues from ``out/checkpoint/``, replay buffer included, up to the (possibly larger)
     ``env_steps``; ``missing_replay_buffer="empty"`` lets it go on without the buffer (:class:`RunFolder`)."""
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
     torch.manual_seed(config.seed)  # before the skill model is built: the random stream of a run is as it was

@@ -19,9 +19,9 @@ from reskill_rl.envs import env_class
 from reskill_rl.envs.params import resolve
 from reskill_rl.recipes.reskill import train as train_reskill
 from reskill_rl.shipped import load_shipped_skills
+from reskill_rl.training.checkpoints import read_checkpoint
 from reskill_rl.training.reskill import Agent, check_inputs, make_collector
 from reskill_rl.training.reskill_config import OVERLAYS_DIR, ReSkillConfig
-from reskill_rl.training.runs import read_checkpoint
 
 PUSH = "reskill/SlipperyPush-v0"
 
@@ -283,7 +283,7 @@ def test_async_collection_trains_end_to_end(tmp_path, block_skills):
     assert summary["env_steps"] == 400 and summary["updates"] == 2  # 40 skills, 20 per batch
     torch.manual_seed(config.seed)  # the run's initial weights, drawn as train_reskill draws them
     fresh = Agent(check_inputs(config), config).state_dict()
-    trained = read_checkpoint(tmp_path / "run" / "checkpoint.pt")["agent"]
+    trained = read_checkpoint(tmp_path / "run")["agent"]
     for name in ("hl_actor", "residual"):  # both levels were updated
         changed = [key for key in fresh if key.startswith(name) and not torch.equal(fresh[key], trained[key])]
         assert changed, name
@@ -296,7 +296,7 @@ def test_the_residual_is_not_trained_while_its_gate_is_nearly_closed(tmp_path, b
     train_reskill(config, tmp_path / "run", progress_bar=False)
     torch.manual_seed(config.seed)
     fresh = Agent(check_inputs(config), config).state_dict()
-    trained = read_checkpoint(tmp_path / "run" / "checkpoint.pt")["agent"]
+    trained = read_checkpoint(tmp_path / "run")["agent"]
     changed = {key for key in fresh if not torch.equal(fresh[key], trained[key])}
     assert any(key.startswith("hl_actor") for key in changed)
     assert not [key for key in changed if key.startswith(("residual.head", "ll_critic"))], changed
@@ -306,7 +306,7 @@ def test_training_writes_its_files_and_resume_continues_the_step_count(tmp_path,
     out = tmp_path / "run"
     summary = train_reskill(tiny_config(), out, progress_bar=False)
     assert summary["env_steps"] == 400
-    for name in ("config.json", "checkpoint.pt", "metrics.csv", "summary.json"):
+    for name in ("config.json", "checkpoint/manifest.json", "metrics.csv", "summary.json"):
         assert (out / name).is_file(), name
     header = (out / "metrics.csv").read_text().splitlines()[0].split(",")
     assert {"env_steps", "success_rate", "episode_return", "residual_weight"} <= set(header)
@@ -317,7 +317,7 @@ def test_training_writes_its_files_and_resume_continues_the_step_count(tmp_path,
     metrics.write_text(metrics.read_text() + metrics.read_text().splitlines()[-1].replace("400", "600", 1) + "\n")
     resumed = train_reskill(tiny_config(env_steps=800), out, resume=True, progress_bar=False)
     assert resumed["env_steps"] == 800
-    progress = read_checkpoint(out / "checkpoint.pt")["progress"]
+    progress = read_checkpoint(out)["progress"]
     assert [row["env_steps"] for row in progress["evaluations"]] == [0, 200, 400, 600, 800]
     assert [int(line.split(",")[0]) for line in metrics.read_text().splitlines()[1:]] == [0, 200, 400, 600, 800]
     assert json.loads((out / "summary.json").read_text())["env_steps"] == 800
@@ -326,10 +326,24 @@ def test_training_writes_its_files_and_resume_continues_the_step_count(tmp_path,
 
 
 def test_a_corrupt_checkpoint_is_reported_with_its_path(tmp_path):
-    path = tmp_path / "checkpoint.pt"
-    path.write_bytes(b"not a checkpoint")
-    with pytest.raises(ValueError, match=str(path)):
-        read_checkpoint(path)
+    """Either format: a truncated ``state.pt`` in ``checkpoint/``, a format-1 ``checkpoint.pt`` that
+    is no torch file, and a checkpoint folder without its manifest, each named in one line."""
+    from reskill_rl.training.checkpoints import save_checkpoint
+
+    run = tmp_path / "run"
+    save_checkpoint(run, torch.nn.Linear(2, 1), {}, {}, {"env_steps": 0}, {})
+    state = next((run / "checkpoint").rglob("state.pt"))
+    state.write_bytes(state.read_bytes()[:50])
+    with pytest.raises(ValueError, match=f"cannot read the ReSkill checkpoint {run / 'checkpoint'}"):
+        read_checkpoint(run)
+    (run / "checkpoint" / "manifest.json").unlink()
+    with pytest.raises(ValueError, match="Checkpoint path|manifest"):
+        read_checkpoint(run)
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match=str(old / "checkpoint.pt")):
+        read_checkpoint(old)
 
 
 def _logged(out, name):
@@ -357,9 +371,7 @@ def test_reskill_learns_a_nearby_goal(tmp_path):
     ll_ev, hl_ev = _logged(out, "ll/explained_variance"), _logged(out, "hl/explained_variance")
     assert ll_ev[:2].mean() < 0.2 and ll_ev[-6:].mean() > 0.45, ll_ev
     assert hl_ev[-8:].mean() > hl_ev[:2].mean() + 0.1, hl_ev
-    success = torch.tensor(
-        [row["success_rate"] for row in read_checkpoint(out / "checkpoint.pt")["progress"]["evaluations"]]
-    )
+    success = torch.tensor([row["success_rate"] for row in read_checkpoint(out)["progress"]["evaluations"]])
     assert success[1:].mean() > success[0] + 0.05, success
 
 
@@ -453,7 +465,7 @@ def test_episode_outcomes_agree_with_evaluate_on_the_same_seeded_episodes(block_
 
 @pytest.mark.parametrize("episodes, num_envs, expected", [(20, 8, 7), (20, 4, 4), (2, 8, 2), (16, 8, 8), (1, 8, 1)])
 def test_evaluation_uses_no_more_sub_envs_than_its_rounds_fill(episodes, num_envs, expected):
-    from reskill_rl.training.runs import eval_batch_size
+    from reskill_rl.training.evaluation import eval_batch_size
 
     assert eval_batch_size(episodes, num_envs) == expected
     assert -(-episodes // expected) == -(-episodes // min(episodes, num_envs))  # as few rounds as before

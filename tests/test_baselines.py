@@ -1,6 +1,5 @@
 """The baseline recipes (reskill train --algo): flat PPO and SAC, the ReSkill ablations."""
 
-import io
 import json
 import pickle
 import shutil
@@ -8,6 +7,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from run_files import checkpoint_digest
 from tensordict import TensorDict
 from torchrl.collectors import Collector
 from torchrl.data import Bounded, Composite, LazyTensorStorage, TensorDictReplayBuffer, Unbounded
@@ -19,12 +19,13 @@ from torchrl.objectives import SoftUpdate
 from reskill_rl import keys
 from reskill_rl.cli import main, recipes
 from reskill_rl.recipes import behaviour_prior, ppo, sac, spirl
+from reskill_rl.training import checkpoints
+from reskill_rl.training.checkpoints import read_checkpoint
+from reskill_rl.training.evaluation import EVAL_SEED_OFFSET
 from reskill_rl.training.flat import flat_evaluator
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
-from reskill_rl.training.replay import SAVED_AT, SavedReplayBuffers
 from reskill_rl.training.reskill_config import PPOConfig
 from reskill_rl.training.run_logger import read_scalars
-from reskill_rl.training.runs import EVAL_SEED_OFFSET
 
 TINY = {
     "env": {"horizon": 20},
@@ -106,6 +107,12 @@ def overlay(tmp_path, algo):
     return str(path)
 
 
+def buffer_folder(run):
+    """The (first) replay buffer's folder in ``run``'s checkpoint (HAC has two)."""
+    records = json.loads((run / "checkpoint" / "manifest.json").read_text())["components"]
+    return run / "checkpoint" / min(r["path"] for name, r in records.items() if name.startswith("replay_buffer"))
+
+
 def rows(run):
     return [int(line.split(",")[0]) for line in (run / "metrics.csv").read_text().splitlines()[1:]]
 
@@ -121,7 +128,7 @@ def test_a_baseline_runs_end_to_end_and_resumes(tmp_path, capsys, algo):
     summary = json.loads((run / "summary.json").read_text())
     assert summary["algo"] == algo and summary["env_steps"] == 400 and summary["updates"] > 0
     assert {"task", "final_success_rate", "best_success_rate", "wall_time_s", "seed"} <= set(summary)
-    payload = torch.load(run / "checkpoint.pt", weights_only=True)
+    payload = read_checkpoint(run)
     # the checkpoint's policy, evaluated on seed 0's evaluation episodes, gives the run's last evaluation
     last = (run / "metrics.csv").read_text().splitlines()[-1].split(",")
     capsys.readouterr()
@@ -140,7 +147,7 @@ def test_a_baseline_runs_end_to_end_and_resumes(tmp_path, capsys, algo):
     assert main(argv) == 2 and "already holds" in capsys.readouterr().err
     assert main(["train", "--resume", str(run), "--env-steps", "600"]) == 0  # the algo comes from config.json
     assert rows(run) == [0, 200, 400, 600]
-    resumed = torch.load(run / "checkpoint.pt", weights_only=True)
+    resumed = read_checkpoint(run)
     assert resumed["progress"]["env_steps"] == 600 and resumed["progress"]["updates"] > payload["progress"]["updates"]
     # the weights went on from the checkpoint's: the fitted normaliser is the same, the actor has moved
     state = {k: v for k, v in resumed["agent"].items() if k.startswith("normalizer.")}
@@ -221,12 +228,12 @@ def test_a_baseline_run_has_no_dead_ends(tmp_path, capsys, algo):
     assert "fricton" in capsys.readouterr().err and not (tmp_path / "bad").exists()
     run = tmp_path / "run"
     assert main([*argv, str(run)]) == 0
-    (run / "checkpoint.pt").unlink()  # as if killed before its first checkpoint
-    (run / "checkpoint.pt.tmp").write_bytes(b"half")
+    shutil.rmtree(run / "checkpoint")  # as if killed before its first checkpoint, inside its save
+    (run / ".checkpoint.stage-0123").mkdir()
     capsys.readouterr()
     assert main(["train", "--resume", str(run)]) == 0
     assert "starting from the beginning" in capsys.readouterr().err
-    assert rows(run) == [0, 200, 400] and not list(run.glob("*.tmp"))
+    assert rows(run) == [0, 200, 400] and not list(run.glob("*.tmp")) and not list(run.glob(".checkpoint.*"))
     for key, (steps, _) in read_scalars(run).items():  # each step once
         assert list(steps) == sorted(set(steps)), key
     assert json.loads((run / "summary.json").read_text())["unstable_episodes"] == 0
@@ -244,25 +251,25 @@ def test_an_off_policy_resume_without_its_replay_buffer_is_refused_or_goes_on_em
         )
         == 0
     )
-    assert (run / "replay_buffer").is_dir()
-    shutil.rmtree(run / "replay_buffer")
-    before = (run / "checkpoint.pt").read_bytes()
+    buffer = buffer_folder(run)
+    assert buffer.is_dir()
+    shutil.rmtree(buffer)
+    before = checkpoint_digest(run)
     capsys.readouterr()
     assert main(["train", "--resume", str(run), "--env-steps", "600"]) == 2
     error = capsys.readouterr().err
     assert "replay_buffer" in error and "is missing" in error and "--missing-replay-buffer empty" in error
-    assert (run / "checkpoint.pt").read_bytes() == before and rows(run) == [0, 200, 400]
+    updates_before = read_checkpoint(run)["progress"]["updates"]
+    assert checkpoint_digest(run) == before and rows(run) == [0, 200, 400]
     with pytest.warns(UserWarning, match="resuming at 400 env steps with empty buffers"):
         assert main(["train", "--resume", str(run), "--env-steps", "600", "--missing-replay-buffer", "empty"]) == 0
     summary = json.loads((run / "summary.json").read_text())
     assert (
         summary["env_steps"] == 600 and summary["replay_buffer_restarts"] == [400] and rows(run) == [0, 200, 400, 600]
     )
-    assert (run / "replay_buffer").is_dir()  # saved again with the new checkpoint
+    assert buffer_folder(run).is_dir()  # saved again with the new checkpoint
     if algo == "sac":  # 20-step batches after 400: updates wait for 100 env steps, i.e. start at 500
-        progress = torch.load(run / "checkpoint.pt", weights_only=True)["progress"]
-        updates_before = torch.load(io.BytesIO(before), weights_only=True)["progress"]["updates"]
-        assert progress["updates"] - updates_before == len(range(500, 601, 20))
+        assert read_checkpoint(run)["progress"]["updates"] - updates_before == len(range(500, 601, 20))
 
 
 class TouchWhenUnpickled:
@@ -296,8 +303,7 @@ def test_an_off_policy_resume_refuses_a_replay_buffer_that_would_run_code_or_can
         )
         == 0
     )
-    before = (run / "checkpoint.pt").read_bytes()
-    prefetch = run / "replay_buffer" / "prefetch.pkl"
+    prefetch = buffer_folder(run) / "prefetch.pkl"
     plain = prefetch.read_bytes()
     ran = tmp_path / "ran"
     payload = pickle.dumps(TouchWhenUnpickled(ran))
@@ -305,6 +311,7 @@ def test_an_off_policy_resume_refuses_a_replay_buffer_that_would_run_code_or_can
     assert ran.exists()
     ran.unlink()
     prefetch.write_bytes(payload)
+    before = checkpoint_digest(run)  # as edited: a refused resume changes nothing on disk
     capsys.readouterr()
     assert main(["train", "--resume", str(run), "--env-steps", "600"]) == 2
     error = " ".join(capsys.readouterr().err.split())
@@ -313,52 +320,79 @@ def test_an_off_policy_resume_refuses_a_replay_buffer_that_would_run_code_or_can
         and "pathlib" in error
         and "--missing-replay-buffer empty" in error
     )
-    assert not ran.exists() and (run / "checkpoint.pt").read_bytes() == before and rows(run) == [0, 200, 400]
+    assert not ran.exists() and checkpoint_digest(run) == before and rows(run) == [0, 200, 400]
 
     prefetch.write_bytes(plain)
-    state = run / "replay_buffer" / "storage" / "state.memmap"
+    state = buffer_folder(run) / "storage" / "state.memmap"
     full = state.read_bytes()
     state.write_bytes(full[:100])  # a copy cut short: TorchRL would read zeros for the rest
+    before = checkpoint_digest(run)
     assert main(["train", "--resume", str(run), "--env-steps", "600"]) == 2
     error = " ".join(capsys.readouterr().err.split())
     assert f"{state} is 100 bytes, where" in error and f"makes it {len(full)} bytes" in error and "incomplete" in error
-    assert (run / "checkpoint.pt").read_bytes() == before and rows(run) == [0, 200, 400]
+    assert checkpoint_digest(run) == before and rows(run) == [0, 200, 400]
 
     state.write_bytes(full)  # restored, the run goes on with its buffer
     assert main(["train", "--resume", str(run), "--env-steps", "600"]) == 0 and rows(run) == [0, 200, 400, 600]
     assert "replay_buffer_restarts" not in json.loads((run / "summary.json").read_text())
 
 
-def test_a_replay_buffer_save_is_atomic_with_the_checkpoint_after_it(tmp_path):
-    """Wherever a kill falls in a save, the resume refills the buffer saved with the checkpoint on
-    disk: the new save before the checkpoint of its step is written, the previous one (kept as
-    ``replay_buffer.prev``) where the kill came first; a buffer of another step is refused."""
+def test_a_save_cut_between_torchrls_two_renames_is_recovered(tmp_path):
+    """TorchRL publishes a save by moving ``checkpoint/`` aside and renaming the staged save in; a kill
+    between the two leaves no ``checkpoint/``. The next start renames the staged one in (its
+    manifest written: it is whole) and clears the moved-aside one, so the newer save is resumed;
+    a stage cut short, without its manifest, is only cleared."""
 
     def transitions(n):
         return TensorDict({"x": torch.arange(n, dtype=torch.float32)}, [n])
 
-    def restored(env_steps):  # the length of a fresh buffer refilled for the checkpoint at env_steps
+    def save(out, buffer, steps):
+        progress = {"env_steps": steps}
+        checkpoints.save_checkpoint(out, torch.nn.Linear(1, 1), {}, {}, progress, {"": buffer})
+
+    def restored(out):  # (env steps, buffer length) of a resume into fresh objects
         fresh = TensorDictReplayBuffer(storage=LazyTensorStorage(100))
-        SavedReplayBuffers(tmp_path, {"": fresh}).load({"env_steps": env_steps})
-        return len(fresh)
+        progress = checkpoints.restore_checkpoint(out, torch.nn.Linear(1, 1), {}, {"": fresh}, what="SAC")
+        return progress["env_steps"], len(fresh)
 
     live = TensorDictReplayBuffer(storage=LazyTensorStorage(100))
     live.extend(transitions(10))
-    saved = SavedReplayBuffers(tmp_path, {"": live})
-    saved.save(10)
-    saved.checkpoint_written()
+    save(tmp_path, live, 10)
     live.extend(transitions(5))
-    saved.save(15)  # killed here, before the checkpoint at 15: the one at 10 is on disk
-    assert restored(10) == 10 and restored(15) == 15
-    (tmp_path / "replay_buffer").rename(tmp_path / "replay_buffer.tmp")  # killed between the two renames
-    assert restored(10) == 10
-    (tmp_path / "replay_buffer.tmp").rename(tmp_path / "replay_buffer")
-    saved.checkpoint_written()  # the checkpoint at 15 written: the save at 10 is gone
-    assert not (tmp_path / "replay_buffer.prev").exists() and restored(15) == 15
-    with pytest.raises(FileNotFoundError, match="the one there was saved at 15 env steps, the checkpoint at 10"):
-        restored(10)
-    (tmp_path / "replay_buffer" / SAVED_AT).unlink()  # saved before the tags: taken as it is
-    assert restored(10) == 15
+    staged = tmp_path / "staged"
+    save(staged, live, 15)
+    (tmp_path / "checkpoint").rename(tmp_path / ".checkpoint.backup-1")  # TorchRL's first rename, then a kill
+    (staged / "checkpoint").rename(tmp_path / ".checkpoint.stage-2")
+    (tmp_path / ".checkpoint.stage-3").mkdir()  # a later save cut short: no manifest
+    checkpoints.recover_interrupted_save(tmp_path)
+    assert restored(tmp_path) == (15, 15) and sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint", "staged"]
+    (tmp_path / "checkpoint").rename(tmp_path / ".checkpoint.backup-4")  # killed with only the old one aside
+    checkpoints.recover_interrupted_save(tmp_path)
+    assert restored(tmp_path) == (15, 15)
+
+
+def test_a_run_folder_of_format_1_resumes_and_moves_to_torchrls_checkpoint(tmp_path, capsys):
+    """``tests/data/run_folders_v1``: a SAC and a ReSkill run written by commit 9886ad4 (one
+    ``checkpoint.pt``, the buffer in ``replay_buffer/``), 200 env steps each. Both evaluate and
+    resume to 400 with their weights, optimisers, progress and buffer; the resume's first save
+    replaces the old files with ``checkpoint/``."""
+    old = Path(__file__).parent / "data" / "run_folders_v1"
+    for algo in ("sac", "reskill"):
+        run = tmp_path / algo
+        shutil.copytree(old / algo, run)
+        payload = read_checkpoint(run)
+        assert payload["progress"]["env_steps"] == 200 and payload["config"]["algo"] == algo
+        capsys.readouterr()
+        assert main(["evaluate", str(run), "--episodes", "2"]) == 0
+        assert "at 200 env steps" in capsys.readouterr().out
+        assert main(["train", "--resume", str(run), "--env-steps", "400"]) == 0
+        assert rows(run) == [0, 200, 400]
+        resumed = read_checkpoint(run)
+        assert resumed["progress"]["evaluations"][:2] == payload["progress"]["evaluations"]
+        assert resumed["progress"]["updates"] > payload["progress"]["updates"]
+        assert not (run / "checkpoint.pt").exists() and not (run / "replay_buffer").exists()
+        assert "replay_buffer_restarts" not in json.loads((run / "summary.json").read_text())
+        assert set(resumed["agent"]) == set(payload["agent"])
 
 
 def test_missing_replay_buffer_is_only_for_resuming_an_off_policy_run(tmp_path, capsys):
@@ -554,8 +588,6 @@ def test_spirl_log_prob_is_the_divergence_to_the_skill_prior_per_latent_dimensio
     torch.testing.assert_close(dist.log_prob(z), log_ratio(dist, model, z, state) / model.z_dim)  # SPiRL's kl.mean(-1)
     z_reparam, divergence = dist.rsample_and_log_prob()  # what SACLoss calls
     torch.testing.assert_close(divergence, log_ratio(dist, model, z_reparam, state) / model.z_dim, rtol=1e-4, atol=1e-4)
-    total = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32], divergence_per_dim=False)).actor.get_dist(batch)
-    torch.testing.assert_close(total.log_prob(z), log_ratio(total, model, z, state))
     tight = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32], max_divergence=0.5)).actor.get_dist(batch)
     assert tight.log_prob(z).abs().max() <= 0.5
     wide = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32], latent_range=5.0)).actor.get_dist(batch)
@@ -605,15 +637,24 @@ def test_spirl_stops_its_target_at_the_time_limit_as_spirls_sampler_does():
     assert truncated[-1] and not truncated[:-1].any() and not data.get(("next", "terminated")).any()
     reward = data.get(("next", "reward")).reshape(-1)
 
-    def targets(timeout_is_terminal):  # SACLoss's TD(0), every next skill's soft value at 100 as SACLoss sets it
-        config = spirl.SPiRLConfig(hidden=[32, 32], timeout_is_terminal=timeout_is_terminal)
-        estimator = spirl.SPiRLAgent(model, config).loss.value_estimator
-        rows = data.clone()
-        rows.set(("next", estimator.tensor_keys.value), torch.full_like(rows.get(("next", "reward")), 100.0))
-        return estimator.value_estimate(rows).reshape(-1)
+    # SACLoss's TD(0), every next skill's soft value at 100 as SACLoss sets it
+    estimator = spirl.SPiRLAgent(model, spirl.SPiRLConfig(hidden=[32, 32])).loss.value_estimator
+    rows = data.clone()
+    rows.set(("next", estimator.tensor_keys.value), torch.full_like(rows.get(("next", "reward")), 100.0))
+    targets = estimator.value_estimate(rows).reshape(-1)
+    torch.testing.assert_close(targets, torch.where(truncated, reward, reward + 0.99 * 100.0))
 
-    torch.testing.assert_close(targets(True), torch.where(truncated, reward, reward + 0.99 * 100.0))
-    torch.testing.assert_close(targets(False), reward + 0.99 * 100.0)
+
+def test_a_superseded_setting_of_an_older_run_is_dropped_at_its_kept_value_and_refused_at_another():
+    """SPiRL's ``divergence_per_dim`` and ``timeout_is_terminal`` are gone: an older ``config.json``
+    with the value every run now has loads; one that reproduced the superseded recipe is refused."""
+    config = spirl.SPiRLConfig.from_dict({"divergence_per_dim": True, "timeout_is_terminal": True})
+    assert config == spirl.SPiRLConfig()
+    with pytest.raises(ValueError, match=r"\{'timeout_is_terminal': False\} reproduced a superseded version"):
+        spirl.SPiRLConfig.from_dict({"timeout_is_terminal": False}, source="old/config.json")
+    stored = Path(__file__).resolve().parents[1] / "benchmarks/results/slippery_push/spirl/seed0"
+    if stored.is_dir():  # a committed run that wrote both settings, at the values kept
+        assert recipes.config_from_run(stored).target_divergence == 5.0
 
 
 @pytest.mark.parametrize("offset, direction", [(-3.0, 1.0), (3.0, -1.0)])

@@ -24,7 +24,7 @@ import torch
 from reskill_rl.data import CollectConfig, SkillDataset, collect
 from reskill_rl.modules import load_skill_model
 from reskill_rl.training import SkillTrainingConfig, train_skills
-from reskill_rl.training.reskill import read_checkpoint
+from reskill_rl.training.checkpoints import has_checkpoint, read_checkpoint
 from reskill_rl.training.run_logger import read_scalars
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,7 +81,7 @@ def reskill(argv) -> str:
 
 
 def leftovers(folder: Path) -> list[Path]:
-    return [p for p in folder.rglob("*") if p.name.endswith(".tmp") or p.name.startswith(".tmp_")]
+    return [p for p in folder.rglob("*") if p.name.endswith(".tmp") or p.name.startswith((".tmp_", ".checkpoint."))]
 
 
 # -- collect ---------------------------------------------------------------------------------------
@@ -234,9 +234,9 @@ TINY_RESKILL = (
     "target, when, where, checkpoint",
     [
         ("reskill_rl.recipes.reskill:ppo_update", 5, "before", True),  # between batches 2 and 3 (two updates each)
-        ("reskill_rl.training.runs:save_checkpoint", 1, "after", True),  # right after the step-400 checkpoint
+        ("reskill_rl.training.checkpoints:save_checkpoint", 1, "after", True),  # right after the step-400 checkpoint
         (
-            "reskill_rl.training.runs:save_checkpoint",
+            "reskill_rl.training.checkpoints:save_checkpoint",
             2,
             "before",
             True,
@@ -261,12 +261,12 @@ def test_train_killed_resumes_from_its_last_checkpoint(tmp_path, target, when, w
         out,
     ]
     killed(target, when, where, argv)
-    before = read_checkpoint(out / "checkpoint.pt")["progress"] if checkpoint else None
+    before = read_checkpoint(out)["progress"] if checkpoint else None
     assert before is None or before["env_steps"] == 400
     err = reskill(["train", "--resume", out])
     assert checkpoint or "starting from the beginning" in err
     assert not leftovers(out)
-    progress = read_checkpoint(out / "checkpoint.pt")["progress"]
+    progress = read_checkpoint(out)["progress"]
     assert progress["env_steps"] == 600 and progress["updates"] == 3
     assert [row["env_steps"] for row in progress["evaluations"]] == [0, 200, 400, 600]
     if before is not None:  # continued from the checkpoint: its history is kept as it was
@@ -341,7 +341,7 @@ def test_a_killed_training_worker_ends_the_run_with_a_clear_error(tmp_path):
     with log.open("w") as stderr:
         proc = subprocess.Popen([sys.executable, "-m", "reskill_rl.cli", *map(str, argv)], env=ENV, stderr=stderr)
     try:
-        while not (tmp_path / "run" / "checkpoint.pt").exists() and proc.poll() is None:
+        while not has_checkpoint(tmp_path / "run") and proc.poll() is None:
             time.sleep(0.1)  # the first checkpoint (400 env steps): both workers run
         children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
         workers = [pid for pid in children if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()]

@@ -1,4 +1,4 @@
-"""The final evaluation (``runs.final_evaluation``): its seeds lie apart from training's and the
+"""The final evaluation (``evaluation.final_evaluation``): its seeds lie apart from training's and the
 periodic evaluations', every recipe's summary records it, and ``reskill evaluate --final`` on a
 finished run writes the same numbers without touching its metrics or checkpoint."""
 
@@ -9,12 +9,14 @@ from types import SimpleNamespace
 
 import pytest
 import torch
+from run_files import checkpoint_digest
 from test_baselines import TINY_ALGO as BASELINES_TINY_ALGO
 
 from reskill_rl.cli import main
 from reskill_rl.envs.fetch_base import FetchTaskEnv
-from reskill_rl.training import runs
-from reskill_rl.training.runs import EVAL_SEED_OFFSET, FINAL_EVAL_SEED_OFFSET, RunFolder
+from reskill_rl.training import evaluation, runs
+from reskill_rl.training.evaluation import EVAL_SEED_OFFSET, FINAL_EVAL_SEED_OFFSET
+from reskill_rl.training.runs import RunFolder
 
 TINY = {"env_steps": 400, "num_envs": 2, "eval_every": 200, "eval_episodes": 2, "checkpoint_every": 200}
 TINY_ALGO = {  # tests/test_baselines.py's tiny settings, and tests/test_agent.py's tiny_config for ReSkill
@@ -80,11 +82,11 @@ def test_every_recipe_ends_with_a_final_evaluation_that_evaluate_final_repeats(t
         return reset(env, seed=seed, options=options)
 
     monkeypatch.setattr(FetchTaskEnv, "reset", recording_reset)
-    real = runs.final_evaluation
+    real = evaluation.final_evaluation
     seen = {}
 
     def watched(*args, **kwargs):
-        seen["files"] = digest(run / "metrics.csv"), digest(run / "checkpoint.pt")
+        seen["files"] = digest(run / "metrics.csv"), checkpoint_digest(run)
         rng = torch.get_rng_state()
         phase[0] = "final"
         try:
@@ -109,7 +111,7 @@ def test_every_recipe_ends_with_a_final_evaluation_that_evaluate_final_repeats(t
     window = set(range(first, first + FINAL_EPISODES))
     assert window <= seeds["final"] and not window & seeds["before"]
     assert EVAL_SEED_OFFSET in seeds["before"] and summary["seed"] in seeds["before"]  # both were recorded
-    files = digest(run / "metrics.csv"), digest(run / "checkpoint.pt")
+    files = digest(run / "metrics.csv"), checkpoint_digest(run)
     assert seen["files"] == files and seen["rng_kept"]
 
     # a run that ended before final evaluations: --final adds the same numbers, nothing else changes
@@ -120,16 +122,16 @@ def test_every_recipe_ends_with_a_final_evaluation_that_evaluate_final_repeats(t
     assert main(["evaluate", str(run), "--final", "--episodes", str(FINAL_EPISODES)]) == 0
     assert "final evaluation: success" in capsys.readouterr().out
     assert json.loads((run / "summary.json").read_text()) == {**summary, "final_eval": final}
-    assert (digest(run / "metrics.csv"), digest(run / "checkpoint.pt")) == files
+    assert (digest(run / "metrics.csv"), checkpoint_digest(run)) == files
 
 
 def test_evaluate_final_refuses_a_run_without_summary_or_checkpoint(tmp_path, capsys):
     (tmp_path / "config.json").write_text("{}")
     assert main(["evaluate", str(tmp_path), "--final"]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "not a finished run (no summary.json or checkpoint.pt)" in err
+    assert len(err.splitlines()) == 1 and "not a finished run (no summary.json or checkpoint/)" in err
     (tmp_path / "summary.json").write_text("{}")
     assert main(["evaluate", str(tmp_path), "--final"]) == 2
-    assert "not a finished run (no checkpoint.pt)" in capsys.readouterr().err
+    assert "not a finished run (no checkpoint/)" in capsys.readouterr().err
     assert main(["evaluate", str(tmp_path), "--final", "--seed", "3"]) == 2
     assert "drop --seed" in capsys.readouterr().err

@@ -23,6 +23,7 @@ from test_reliability import BLOCK, TINY_RESKILL, run_cli
 from reskill_rl import folder_lock
 from reskill_rl.files import append_whole
 from reskill_rl.folder_lock import LOCK_NAME, FolderInUse, FolderLock, boot_id, process_start
+from reskill_rl.training.checkpoints import has_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]), OMP_NUM_THREADS="1")
@@ -78,7 +79,7 @@ def test_a_second_train_on_a_live_run_folder_is_refused_and_the_first_finishes_a
     )
     try:
         wait_for_lock(out, first)
-        assert not (out / "checkpoint.pt").exists()
+        assert not has_checkpoint(out)
         began = time.monotonic()
         code, err = run_cli(["train", "--resume", out], capsys)
         took = time.monotonic() - began

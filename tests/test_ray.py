@@ -20,6 +20,7 @@ import torch
 
 from reskill_rl.data import CollectConfig, SkillDataset, collect
 from reskill_rl.data.format import MANIFEST, shard_dir
+from reskill_rl.training.checkpoints import has_checkpoint
 
 BLOCK = "reskill/FetchBlockSkills-v0"
 
@@ -290,7 +291,7 @@ def test_reskill_train_command_on_ray_writes_its_metrics(ray_local, tmp_path, ca
     with open(run / "metrics.csv") as metrics:
         rows = list(csv.DictReader(metrics))
     assert int(rows[0]["env_steps"]) == 0 and int(rows[-1]["env_steps"]) == summary["env_steps"] and len(rows) >= 3
-    assert (run / "checkpoint.pt").is_file()
+    assert has_checkpoint(run)
 
 
 def test_remote_workers_run_the_synced_residual_and_a_dead_one_is_named(ray_local):

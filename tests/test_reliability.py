@@ -31,6 +31,7 @@ from reskill_rl.envs import make_env
 from reskill_rl.files import save_torch_atomic
 from reskill_rl.modules import SkillCheckpointError, load_skill_model
 from reskill_rl.shipped import SKILLS_DIR, load_shipped_skills
+from reskill_rl.training.checkpoints import has_checkpoint, read_checkpoint
 
 BLOCK, HOOK, PUSH = "reskill/FetchBlockSkills-v0", "reskill/FetchHookSkills-v0", "reskill/SlipperyPush-v0"
 TINY_RESKILL = (
@@ -217,7 +218,7 @@ def test_a_damaged_dataset_is_named(files, tmp_path, how, error, words):
             ["collect", "--env", BLOCK, "--controllers", "push", "--episodes", "2", "--workers", "0"],
             "workers must be an integer >= 1",
         ),
-        (["evaluate", "{files}/nowhere"], "no ReSkill checkpoint at"),
+        (["evaluate", "{files}/nowhere"], "no ReSkill checkpoint in"),
     ],
 )
 def test_bad_arguments_end_in_one_line_and_write_nothing(files, tmp_path, capsys, argv, words):
@@ -394,7 +395,9 @@ def test_a_run_folder_without_a_checkpoint_starts_from_the_beginning(files, tmp_
         capsys,
     )
     assert code == 0 and "holds no checkpoint yet" in err and "starting from the beginning" in err, err
-    assert [line.split(",")[0] for line in (out / "metrics.csv").read_text().splitlines()[1:]] == ["0", "200"]
+    header, *lines = (out / "metrics.csv").read_text().splitlines()
+    assert header.split(",")[-2:] == ["residual_weight", "wall_time_s"]  # the stale header went with its rows
+    assert [line.split(",")[0] for line in lines] == ["0", "200"]
     assert not list(out.glob("*.tmp"))
     code, err = run_cli(["train", "--task", "slippery_push", "--config", files / "tiny.yaml", "--out", out], capsys)
     assert code == 2 and f"`reskill train --resume {out}`" in err  # now it holds a run: the refusal names the way on
@@ -428,7 +431,7 @@ def test_a_run_past_its_time_limit_checkpoints_stops_and_resumes_as_if_uninterru
     err = capsys.readouterr().err
     assert code == 3 and "reskill train: slippery_push stopped at 200 of 600 env steps (time limit of 0 s)" in err, err
     assert f"reskill train --resume {out}" in err and not (out / "summary.json").exists()
-    assert torch.load(out / "checkpoint.pt", weights_only=True)["progress"]["env_steps"] == 200 and _rows(out) == [
+    assert read_checkpoint(out)["progress"]["env_steps"] == 200 and _rows(out) == [
         0,
         200,
     ]
@@ -468,14 +471,14 @@ def test_sigterm_stops_a_training_run_at_its_next_batch_with_a_checkpoint(tmp_pa
     )
     try:
         deadline = time.monotonic() + 120
-        while not (out / "checkpoint.pt").exists() and proc.poll() is None and time.monotonic() < deadline:
+        while not has_checkpoint(out) and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.2)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=120)
     finally:
         proc.kill()
     assert proc.returncode == 3 and "(SIGTERM), checkpoint written" in err, err
-    steps = torch.load(out / "checkpoint.pt", weights_only=True)["progress"]["env_steps"]
+    steps = read_checkpoint(out)["progress"]["env_steps"]
     assert 200 <= steps < 1_000_000 and _rows(out)[-1] == steps and not (out / "summary.json").exists()
 
 
@@ -535,7 +538,6 @@ def test_training_creates_no_semaphores_to_leak(two_trainings):
 
 
 def test_the_same_seed_gives_the_same_training_metrics(two_trainings):
-    from reskill_rl.training.reskill import read_checkpoint
 
     a, b, _ = two_trainings
 
@@ -548,6 +550,6 @@ def test_the_same_seed_gives_the_same_training_metrics(two_trainings):
     scalars = (a / "scalars.csv").read_text()
     assert len({line.split(",")[1] for line in scalars.splitlines()[1:]}) > 10  # keys
     assert scalars == (b / "scalars.csv").read_text()
-    weights_a, weights_b = (read_checkpoint(run / "checkpoint.pt")["agent"] for run in (a, b))
+    weights_a, weights_b = (read_checkpoint(run)["agent"] for run in (a, b))
     for key in weights_a:
         assert torch.equal(weights_a[key], weights_b[key]), key

@@ -11,7 +11,7 @@ import pytest
 from reskill_rl.analysis.learning_curves import TRAIN_SUCCESS, read_metrics
 from reskill_rl.analysis.results import first_rewarded_episode
 from reskill_rl.analysis.results_store import (
-    CHECKPOINT,
+    CHECKPOINTS,
     HEADLINE,
     MAX_BYTES,
     STORE_FILES,
@@ -21,10 +21,21 @@ from reskill_rl.analysis.results_store import (
     store_bytes,
     store_files,
 )
+from reskill_rl.training.checkpoints import has_checkpoint
 from reskill_rl.training.run_logger import SCALARS, RunLogger, ScalarsLogger, read_scalars
 
 STORE = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
 RUN = re.compile(r"[^/]+/[^/]+/seed\d+")
+CHECKPOINT = "checkpoint.pt"
+"""The checkpoint of the run folders :func:`old_run` makes (format 1: one file)."""
+
+
+def run_entry(relative: str) -> tuple[str, str] | None:
+    """``(run folder, its entry)`` of a path under the store (``slippery_push/block/seed0/checkpoint/
+    manifest.json`` -> ``("slippery_push/block/seed0", "checkpoint")``), ``None`` outside a run folder."""
+    parts = relative.split("/")
+    folder = "/".join(parts[:3])
+    return (folder, parts[3]) if len(parts) > 3 and RUN.fullmatch(folder) else None
 
 
 @pytest.fixture(scope="module")
@@ -38,11 +49,11 @@ def stored() -> list[Path]:
 def test_the_store_takes_at_most_20_mb_in_the_tree(stored):
     """The checkpoints of runs still awaiting their final evaluation are not counted: they leave
     the store as soon as it is read from them (the folder test below then refuses them)."""
-    awaiting = sum(
-        (path / CHECKPOINT).stat().st_size
-        for path in {p.parent for p in stored}
-        if awaits_final_eval(path) and (path / CHECKPOINT).is_file()
-    )
+    awaiting = 0
+    for path in stored:
+        entry = run_entry(path.relative_to(STORE).as_posix())
+        if entry and entry[1] in CHECKPOINTS and awaits_final_eval(STORE / entry[0]):
+            awaiting += path.stat().st_size
     size = store_bytes(STORE) - awaiting
     assert size <= MAX_BYTES, (
         f"benchmarks/results takes {size / 1e6:.1f} MB (tracked and untracked files, git-ignored ones left "
@@ -51,16 +62,16 @@ def test_the_store_takes_at_most_20_mb_in_the_tree(stored):
 
 
 def test_a_stored_run_folder_holds_its_four_files_and_a_checkpoint_only_where_needed(stored):
-    """Config, metrics, summary and scalars; ``checkpoint.pt`` only for a headline run, an
+    """Config, metrics, summary and scalars; a checkpoint only for a headline run, an
     unfinished one (no ``summary.json``: the next session resumes it) or one awaiting its final
     evaluation; nothing else in the store but ``scripted.json``."""
     runs: dict[Path, set[str]] = {}
     stray = []
     for path in stored:
         relative = path.relative_to(STORE).as_posix()
-        folder, _, name = relative.rpartition("/")
-        if RUN.fullmatch(folder):
-            runs.setdefault(STORE / folder, set()).add(name)
+        entry = run_entry(relative)
+        if entry:
+            runs.setdefault(STORE / entry[0], set()).add(entry[1])
         elif relative != "scripted.json":
             stray.append(relative)
     assert not stray, f"files outside a run folder (or below one): {stray[:10]}"
@@ -77,8 +88,7 @@ def test_a_stored_run_folder_holds_its_four_files_and_a_checkpoint_only_where_ne
         if {"config.json", "metrics.csv", SCALARS} - names
     }
     assert not missing, f"run folders without their files: {missing}"
-    headline = {name: STORE / name / CHECKPOINT for name in HEADLINE}
-    assert all(path.is_file() for path in headline.values()), "a headline run lost its checkpoint"
+    assert all(has_checkpoint(STORE / name) for name in HEADLINE), "a headline run lost its checkpoint"
 
 
 # -- the writer -----------------------------------------------------------------------------------------

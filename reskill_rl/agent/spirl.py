@@ -17,20 +17,17 @@ class PriorRatioTanhNormal(TanhNormal):
     """The high-level policy over ``z [..., Z]``: ``z = latent_range * tanh(u)``, ``u ~ N(loc, scale)``
     (TorchRL's ``TanhNormal``; SPiRL squashes its high-level actions the same way,
     ``max_action_range`` 2 against its unit-variance prior). Its log-probability is replaced by the
-    divergence to the skill prior, ``D = (log pi(z|s) - log p(z|s)) / Z`` ``[...]`` (not divided by
-    Z without ``per_dim``): on a sample of ``pi`` it is the one-sample Monte-Carlo estimate of
-    ``KL(pi || p)`` per latent dimension, as SPiRL's analytic KL is averaged over them, so TorchRL's
-    ``SACLoss`` reading it as a log-probability optimises SPiRL's objective. Sampling, the
-    deterministic action (``latent_range * tanh(loc)``) and the reparameterisation are the
-    ``TanhNormal``'s.
+    divergence to the skill prior, ``D = (log pi(z|s) - log p(z|s)) / Z`` ``[...]``: on a sample of
+    ``pi`` it is the one-sample Monte-Carlo estimate of ``KL(pi || p)`` per latent dimension, as
+    SPiRL's analytic KL is averaged over them, so TorchRL's ``SACLoss`` reading it as a
+    log-probability optimises SPiRL's objective. Sampling, the deterministic action
+    (``latent_range * tanh(loc)``) and the reparameterisation are the ``TanhNormal``'s.
 
     ``D`` is clamped to ``[-max_divergence, max_divergence]``, as SPiRL clamps its divergence, but
-    its gradient is that of the unclamped ``D``. SPiRL's ``torch.clamp`` passes no gradient beyond
-    the bound, which against a flow is a trap: seed 0 on Slippery Push (unsquashed, total KL) had
-    every sample at the clamp from 357k env steps on, so nothing pulled the policy back toward the
-    prior while alpha, its loss reading 100 against a target of 5, rose without bound (8e4 at
-    680k) and the Q-loss with it (1e30). Written by hand (a straight-through clamp) because
-    neither TorchRL nor torch has one.
+    its gradient is that of the unclamped ``D``: SPiRL's ``torch.clamp`` passes no gradient beyond
+    the bound, which against a flow is a trap (nothing pulls a policy at the clamp back toward the
+    prior while alpha rises without bound; measured in docs/baselines.md, "SPiRL with the total
+    KL"). Written by hand (a straight-through clamp) because neither TorchRL nor torch has one.
 
     Args:
         loc, scale: ``[..., Z]``, of ``u``. state: the raw states ``[..., S]`` the prior is
@@ -39,7 +36,6 @@ class PriorRatioTanhNormal(TanhNormal):
             (``prior_log_prob``) from ``z`` and ``state``.
         latent_range: the bound on ``|z|`` (the SPiRL recipe's ``latent_range``).
         max_divergence: the clamp's bound (its ``max_divergence``).
-        per_dim: divide by Z (its ``divergence_per_dim``).
     """
 
     def __init__(
@@ -50,17 +46,14 @@ class PriorRatioTanhNormal(TanhNormal):
         prior: TensorDictModule,
         latent_range: float = 2.0,
         max_divergence: float = 100.0,
-        per_dim: bool = True,
     ) -> None:
         super().__init__(loc, scale, low=-latent_range, high=latent_range)
-        self.state, self.prior, self.max_divergence, self.per_dim = state, prior, max_divergence, per_dim
+        self.state, self.prior, self.max_divergence = state, prior, max_divergence
 
     def divergence(self, z: Tensor, log_pi: Tensor) -> Tensor:
         """``D [...]`` of latents ``z [..., Z]`` whose log-probability under the policy is ``log_pi [...]``."""
         at = TensorDict({keys.SKILL_Z: z, keys.STATE: self.state}, batch_size=[])  # z may lead with sample dims
-        ratio = log_pi - self.prior(at).get(keys.PRIOR_LOG_PROB)
-        if self.per_dim:
-            ratio = ratio / z.shape[-1]
+        ratio = (log_pi - self.prior(at).get(keys.PRIOR_LOG_PROB)) / z.shape[-1]
         clamped = ratio.detach().clamp(-self.max_divergence, self.max_divergence)
         return clamped + (ratio - ratio.detach())  # exactly the clamped value; the ratio's gradient
 

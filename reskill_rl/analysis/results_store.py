@@ -2,9 +2,10 @@
 
 A stored run folder holds :data:`STORE_FILES`: ``config.json``, ``metrics.csv``, ``summary.json``
 and ``scalars.csv``, whose scalars are per-key means over windows of :data:`WINDOW` env steps (a
-run's own ``scalars.csv`` outside the store keeps every batch). ``checkpoint.pt`` stays only where
-it is needed: the :data:`HEADLINE` runs (the README's figure, which a reader may resume or
-evaluate) and unfinished runs (no ``summary.json``), which the next session resumes.
+run's own ``scalars.csv`` outside the store keeps every batch). The checkpoint (``checkpoint/``,
+or a format-1 ``checkpoint.pt`` with its ``replay_buffer/``) stays only where it is needed: the
+:data:`HEADLINE` runs (the README's figure, which a reader may resume or evaluate) and unfinished
+runs (no ``summary.json``), which the next session resumes.
 :func:`slim_run` makes a folder so, from either log format (it is how the store was converted and
 how ``benchmarks/learning_curves.py`` ends a run); :func:`store_bytes` is what the store takes in
 the tree (``tests/test_results_store.py`` holds it to :data:`MAX_BYTES`).
@@ -37,7 +38,8 @@ dividing it, every window holds as many batches, so a mean over whole windows is
 STORE_FILES = ("config.json", "metrics.csv", "summary.json", SCALARS)
 """What every stored run folder holds (``summary.json`` once finished)."""
 
-CHECKPOINT = "checkpoint.pt"
+CHECKPOINTS = ("checkpoint", "checkpoint.pt", "replay_buffer", "replay_buffer.prev")
+"""A run's checkpoint, either format (:mod:`reskill_rl.training.checkpoints`): kept or removed together."""
 
 HEADLINE = tuple(
     f"{run}/seed{seed}"
@@ -48,9 +50,6 @@ HEADLINE = tuple(
 
 MAX_BYTES = 20_000_000
 """The most the store may take in the tree (tracked and untracked files, git-ignored ones not counted)."""
-
-REPLAY_BUFFERS = re.compile(r"replay_buffer(\.prev)?")
-"""An off-policy run's saved replay buffers (git-ignored): kept with its checkpoint, removed with it."""
 
 
 def run_name(run_dir: str | Path) -> str:
@@ -66,14 +65,14 @@ def awaits_final_eval(run_dir: str | Path) -> bool:
 
 
 def allowed(run_dir: str | Path) -> set[str]:
-    """The file names a stored run folder may hold: :data:`STORE_FILES`, and ``checkpoint.pt`` for
+    """The file names a stored run folder may hold: :data:`STORE_FILES`, and the checkpoint for
     a :data:`HEADLINE` run, an unfinished one (no ``summary.json``: a later session resumes it) or
     one awaiting its final evaluation (:func:`awaits_final_eval`), which then drops it."""
     run_dir = Path(run_dir)
     keep_checkpoint = (
         run_name(run_dir) in HEADLINE or not (run_dir / "summary.json").is_file() or awaits_final_eval(run_dir)
     )
-    return set(STORE_FILES) | ({CHECKPOINT} if keep_checkpoint else set())
+    return set(STORE_FILES) | (set(CHECKPOINTS) if keep_checkpoint else set())
 
 
 def bin_scalars(
@@ -136,13 +135,13 @@ def slim_run(run_dir: str | Path, window: int = WINDOW, keep_checkpoint: bool = 
         binned = scalar_lines(bin_scalars(read_scalars(run_dir), window))
         write_text_atomic(run_dir / SCALARS, "env_steps,key,value\n" + binned)
         decimal_metrics(run_dir / "metrics.csv")
-        checkpoint = keep_checkpoint or CHECKPOINT in allowed(run_dir)
+        checkpoint = keep_checkpoint or CHECKPOINTS[0] in allowed(run_dir)
         removed = []
         for path in sorted(run_dir.iterdir()):
             name = path.name
-            if name in STORE_FILES or name == LOCK_NAME or name.endswith(TMP_SUFFIX):
+            if name in STORE_FILES or name == LOCK_NAME or name.endswith(TMP_SUFFIX) or name.startswith(".checkpoint."):
                 continue
-            if checkpoint and (name == CHECKPOINT or REPLAY_BUFFERS.fullmatch(name)):
+            if checkpoint and name in CHECKPOINTS:
                 continue
             if path.is_dir() and not path.is_symlink():
                 shutil.rmtree(path)
@@ -166,7 +165,7 @@ def store_files(root: str | Path) -> list[Path]:
             check=True,
         ).stdout
     except (OSError, subprocess.CalledProcessError):
-        skip = re.compile(rf"(^|/)(replay_buffer[^/]*/|[^/]*\.tmp(/|$)|[^/]*\.log$|{re.escape(LOCK_NAME)}$)")
+        skip = re.compile(rf"(^|/)((\d{{4}}-)?replay_buffer[^/]*/|[^/]*\.tmp(/|$)|[^/]*\.log$|{re.escape(LOCK_NAME)}$)")
         paths = [p for p in root.rglob("*") if p.is_file() and not skip.search(p.relative_to(root).as_posix())]
     else:
         paths = [root / name for name in dict.fromkeys(listed.decode().split("\0")) if name]

@@ -24,7 +24,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         "--final",
         action="store_true",
         help="the run's final evaluation (deterministic, on its own seeds, as training ends with), "
-        "written into its summary.json as final_eval; the run must be finished (summary.json and checkpoint.pt)",
+        "written into its summary.json as final_eval; the run must be finished (summary.json and checkpoint/)",
     )
     evaluate.add_argument(
         "--sample",
@@ -46,7 +46,8 @@ def run(args: argparse.Namespace) -> int:
     from torchrl.envs.utils import ExplorationType
 
     from reskill_rl.cli.recipes import config_from_run, recipe
-    from reskill_rl.training.runs import CHECKPOINT, CONFIG, read_checkpoint
+    from reskill_rl.training.checkpoints import read_checkpoint
+    from reskill_rl.training.runs import CONFIG
 
     torch.set_num_threads(1)
     if args.final:
@@ -63,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     algo = config.algo
     if args.video or args.outcomes:
         raise ValueError(f"--video and --outcomes read ReSkill runs; {args.run_dir} is a {algo} run")
-    payload = read_checkpoint(Path(args.run_dir) / CHECKPOINT, algo)
+    payload = read_checkpoint(args.run_dir, algo)
     result = recipe(algo).evaluator(config, payload["agent"])(args.episodes, args.seed, exploration)
     print(
         f"{config.task}, {algo} at {payload['progress']['env_steps']} env steps, {policy_words} policy: "
@@ -74,8 +75,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _evaluate_reskill(args: argparse.Namespace, exploration, policy_words: str) -> int:
     from reskill_rl.analysis.video import write_gif
+    from reskill_rl.training.evaluation import eval_batch_size
     from reskill_rl.training.reskill import evaluate, load_agent, make_skill_env, record_episode
-    from reskill_rl.training.runs import eval_batch_size
 
     agent, skill_model, config, progress = load_agent(args.run_dir)
     env = make_skill_env(
@@ -113,7 +114,9 @@ def _final_evaluation(args: argparse.Namespace) -> int:
     from reskill_rl.cli.recipes import config_from_run, recipe
     from reskill_rl.files import write_json_atomic
     from reskill_rl.folder_lock import FolderLock
-    from reskill_rl.training.runs import CHECKPOINT, FINAL_EVAL, SUMMARY, final_evaluation, read_checkpoint
+    from reskill_rl.training.checkpoints import CHECKPOINT, has_checkpoint, read_checkpoint
+    from reskill_rl.training.evaluation import FINAL_EVAL, final_evaluation
+    from reskill_rl.training.runs import SUMMARY
 
     if args.seed is not None or args.sample or args.video or args.outcomes:
         raise ValueError(
@@ -121,7 +124,7 @@ def _final_evaluation(args: argparse.Namespace) -> int:
         )
     episodes = 100 if args.episodes is None else args.episodes
     run_dir = Path(args.run_dir)
-    missing = [name for name in (SUMMARY, CHECKPOINT) if not (run_dir / name).is_file()]
+    missing = [SUMMARY] * (not (run_dir / SUMMARY).is_file()) + [f"{CHECKPOINT}/"] * (not has_checkpoint(run_dir))
     if missing:
         raise FileNotFoundError(
             f"{run_dir} is not a finished run (no {' or '.join(missing)}): --final evaluates a finished run; "
@@ -129,7 +132,7 @@ def _final_evaluation(args: argparse.Namespace) -> int:
         )
     with FolderLock(run_dir, "run folder"):
         config = config_from_run(run_dir)
-        payload = read_checkpoint(run_dir / CHECKPOINT, config.algo)
+        payload = read_checkpoint(run_dir, config.algo)
         summary = json.loads((run_dir / SUMMARY).read_text())
         steps = payload["progress"]["env_steps"]
         if summary.get("env_steps") != steps:

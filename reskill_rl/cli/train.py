@@ -158,7 +158,7 @@ def _train(args: argparse.Namespace) -> int:
         f"{config.task}: success {summary['final_success_rate']:.2f} (best {summary['best_success_rate']:.2f}) "
         f"after {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min"
     )
-    print(f"run folder: {out} (metrics.csv, summary.json, checkpoint.pt)")
+    print(f"run folder: {out} (metrics.csv, summary.json, checkpoint/)")
     return 0
 
 

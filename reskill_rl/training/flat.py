@@ -21,8 +21,8 @@ from torchrl.envs.utils import ExplorationType
 from reskill_rl import keys
 from reskill_rl.envs.torchrl_env import make_env
 from reskill_rl.modules import StateNormalizer
+from reskill_rl.training.evaluation import Evaluator, eval_batch_size, evaluate_episodes
 from reskill_rl.training.reskill_config import RecipeConfig
-from reskill_rl.training.runs import Evaluator, eval_batch_size, evaluate_episodes
 
 
 @dataclass
@@ -64,7 +64,7 @@ def flat_dims(config: FlatConfig) -> tuple[int, int]:
 
 
 def flat_evaluator(config: FlatConfig, policy: TensorDictModuleBase) -> Evaluator:
-    """The :data:`~reskill_rl.training.runs.Evaluator` of a flat recipe's trained ``policy``: its
+    """The :data:`~reskill_rl.training.evaluation.Evaluator` of a flat recipe's trained ``policy``: its
     episodes in the task env, ``config.num_envs`` at most at once, as its training evaluated them."""
 
     def evaluate(episodes: int, seed: int, exploration: ExplorationType) -> dict[str, float]:

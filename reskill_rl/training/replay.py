@@ -1,17 +1,10 @@
-"""An off-policy run's replay buffers beside its checkpoint, and a resume without them.
+"""The check of a saved replay buffer before TorchRL reads it back.
 
-The buffers are TorchRL's ``TensorDictReplayBuffer`` s, saved with their own ``dumps`` into
-``out/replay_buffer/<name>`` (name ``""``: ``out/replay_buffer`` itself) before each checkpoint,
-atomically with it (:class:`SavedReplayBuffers`).
-They run to tens or hundreds of MB, so they are git-ignored, and a run continued from another
-checkout has none: its resume is refused (``"refuse"``), or goes on with empty buffers
-(``"empty"``), warned, the env step recorded in ``progress["replay_buffer_restarts"]`` (and the
-summary), with updates held until they refill (:meth:`SavedReplayBuffers.ready`).
-
-Before TorchRL reads a saved buffer back, its folder is checked (:func:`check_saved_buffer`): every
-pickle must hold plain data only, and every memory-mapped tensor file must have its full size
-(TorchRL reads a file cut short without an error, the missing part as zeros). A buffer that fails,
-or that TorchRL cannot read, is refused with its path and the checkpoint untouched.
+An off-policy run's buffers are saved with its checkpoint (:mod:`reskill_rl.training.checkpoints`)
+by TorchRL's ``dump``. Before a resume reads one, its folder is checked (:func:`check_saved_buffer`):
+every pickle must hold plain data only, and every memory-mapped tensor file must have its full size
+(TorchRL reads a file cut short without an error, the missing part as zeros). A buffer that fails
+is refused with its path and the checkpoint untouched.
 """
 
 from __future__ import annotations
@@ -19,29 +12,13 @@ from __future__ import annotations
 import json
 import math
 import pickle
-import shutil
-import warnings
 from pathlib import Path
-from typing import Any
 
 import torch
 
-REPLAY_BUFFER = "replay_buffer"
-MISSING_REPLAY_BUFFER = ("refuse", "empty")
-"""What a resume does when the run's saved replay buffers are missing."""
-SAVED_AT = "saved_at.json"
-"""In a saved buffers' folder: ``{"env_steps": N}``, the step of the checkpoint they go with."""
 PICKLE_SUFFIXES = (".pkl", ".pickle")
 """The suffixes of the pickles in a saved buffer: TorchRL's ``prefetch.pkl``, tensordict's
 ``other.pickle`` and ``pickle.pkl`` (non-tensor fields)."""
-
-
-def _saved_at(tag: Path) -> int | None:
-    """The env step a ``saved_at.json`` gives; ``None`` if it cannot be read."""
-    try:
-        return int(json.loads(tag.read_text())["env_steps"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
 
 
 class _PlainDataUnpickler(pickle.Unpickler):
@@ -108,107 +85,3 @@ def _tensor_file_sizes(meta: Path, way_on: str) -> list[tuple[Path, int]]:
         return sizes
     except (ValueError, TypeError, AttributeError) as error:  # json.JSONDecodeError is a ValueError
         raise ValueError(f"replay buffer file {meta} cannot be read ({error}). {way_on}") from error
-
-
-class SavedReplayBuffers:
-    """``buffers`` (name -> replay buffer, none for an on-policy run) saved in and restored from
-    the run folder ``out``; ``missing`` is one of :data:`MISSING_REPLAY_BUFFER`, ``what`` the
-    algorithm's name in messages.
-
-    A save is atomic with the checkpoint that follows it: the buffers are dumped into
-    ``replay_buffer.tmp/`` with ``saved_at.json`` (the env step), which then replaces
-    ``replay_buffer/``, the one it replaces kept as ``replay_buffer.prev/`` until the checkpoint is
-    written (:meth:`checkpoint_written`). Wherever a kill falls, one of the two folders holds the
-    buffers of the checkpoint on disk, and a resume takes that one (:meth:`saved_folder`).
-    """
-
-    def __init__(self, out: Path, buffers: dict[str, Any], missing: str = "refuse", what: str = "SAC") -> None:
-        if missing not in MISSING_REPLAY_BUFFER:
-            raise ValueError(f"missing_replay_buffer is one of {MISSING_REPLAY_BUFFER}; got {missing!r}")
-        self.buffers, self.missing, self.what = dict(buffers), missing, what
-        self.out = out
-        self.folder = out / REPLAY_BUFFER
-        self._new, self._previous = out / f"{REPLAY_BUFFER}.tmp", out / f"{REPLAY_BUFFER}.prev"
-
-    def saved_folder(self, env_steps: int) -> Path | None:
-        """The folder holding every buffer saved with the checkpoint at ``env_steps``:
-        ``replay_buffer/``, or ``replay_buffer.prev/`` when the run was killed between saving its
-        buffers and writing that checkpoint; each says its env step in ``saved_at.json``, and a
-        ``replay_buffer/`` without one (saved before there were tags) is taken as it is. ``None``
-        when neither holds them."""
-        for folder in (self.folder, self._previous):
-            tag = folder / SAVED_AT
-            matches = _saved_at(tag) == env_steps if tag.is_file() else folder == self.folder
-            if matches and all((folder / name).is_dir() for name in self.buffers):
-                return folder
-        return None
-
-    def check_restorable(self, env_steps: int) -> None:
-        """``FileNotFoundError`` naming the buffers that the checkpoint at ``env_steps`` needs and
-        the way on, when they are not there, unless ``missing`` is ``"empty"``."""
-        if self.buffers and self.saved_folder(env_steps) is None and self.missing == "refuse":
-            raise FileNotFoundError(
-                f"{self.what} run {self.out}: its replay buffer ({self.folder}) is missing{self._mismatch(env_steps)}; "
-                "it is saved beside the checkpoint but not in git. Continue the run where it ran, or resume with empty "
-                f"buffers: `reskill train --resume {self.out} --missing-replay-buffer empty` (recorded in summary.json)"
-            )
-
-    def _mismatch(self, env_steps: int) -> str:
-        tag = self.folder / SAVED_AT
-        if not tag.is_file():
-            return ""
-        return f" (the one there was saved at {_saved_at(tag)} env steps, the checkpoint at {env_steps})"
-
-    def load(self, progress: dict[str, Any]) -> None:
-        """Refill the buffers saved with the checkpoint at ``progress["env_steps"]``; without them
-        (and ``missing="empty"``), start them all empty, warn, and record the env step in
-        ``progress["replay_buffer_restarts"]``. ``ValueError`` naming a buffer folder that fails
-        :func:`check_saved_buffer` or that TorchRL cannot read."""
-        env_steps = progress["env_steps"]
-        self.check_restorable(env_steps)
-        folder = self.saved_folder(env_steps)
-        if folder is None:
-            progress.setdefault("replay_buffer_restarts", []).append(env_steps)
-            warnings.warn(
-                f"{self.what} run {self.out}: no saved replay buffer ({self.folder}{self._mismatch(env_steps)}); "
-                f"resuming at {env_steps} env steps with empty buffers, updates held until they refill",
-                stacklevel=3,
-            )
-            return
-        for name, buffer in self.buffers.items():
-            path = folder / name
-            check_saved_buffer(path)
-            try:
-                buffer.loads(path)
-            except Exception as error:
-                raise ValueError(
-                    f"{self.what} run {self.out}: its replay buffer {path} cannot be read "
-                    f"({type(error).__name__}: {error}). {_WAY_ON.format(folder=path)}"
-                ) from error
-
-    def save(self, env_steps: int) -> None:
-        """Dump the buffers as they are at ``env_steps`` into ``replay_buffer/`` (the previous
-        save kept as ``replay_buffer.prev/``); call :meth:`checkpoint_written` once the checkpoint
-        of the same step is on disk."""
-        if not self.buffers:
-            return
-        shutil.rmtree(self._new, ignore_errors=True)  # a save a kill cut short
-        self._new.mkdir()
-        for name, buffer in self.buffers.items():
-            buffer.dumps(self._new / name)
-        (self._new / SAVED_AT).write_text(json.dumps({"env_steps": env_steps}))
-        shutil.rmtree(self._previous, ignore_errors=True)
-        if self.folder.exists():
-            self.folder.rename(self._previous)
-        self._new.rename(self.folder)
-
-    def checkpoint_written(self) -> None:
-        """Drop the previous save, which no checkpoint on disk needs any more."""
-        shutil.rmtree(self._previous, ignore_errors=True)
-
-    @staticmethod
-    def ready(progress: dict[str, Any], update_after: int) -> bool:
-        """Whether an off-policy update may run: ``update_after`` env steps collected since the
-        buffers started empty (the run's start, or its last resume with empty buffers)."""
-        restarts = progress.get("replay_buffer_restarts", [])
-        return progress["env_steps"] - (restarts[-1] if restarts else 0) >= update_after

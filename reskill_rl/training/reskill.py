@@ -37,17 +37,11 @@ from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.envs.registration import env_class
 from reskill_rl.modules import SkillModel, check_state_size, load_skill_model
 from reskill_rl.shipped import resolve_skills
+from reskill_rl.training.checkpoints import has_checkpoint, read_checkpoint
+from reskill_rl.training.evaluation import Evaluator, eval_batch_size, evaluate_episodes
 from reskill_rl.training.ppo import make_optimizer
 from reskill_rl.training.reskill_config import PPOConfig, ReSkillConfig
-from reskill_rl.training.runs import (
-    CHECKPOINT,
-    Evaluator,
-    check_task_overrides,
-    eval_batch_size,
-    evaluate_episodes,
-    local_worker_failures,
-    read_checkpoint,
-)
+from reskill_rl.training.runs import check_task_overrides, local_worker_failures
 
 __all__ = [
     "MIN_RESIDUAL_WEIGHT_TO_LEARN",
@@ -225,12 +219,12 @@ def evaluate(
     """Deterministic policy (``g`` and the residual at their means, the gate as it is now; or
     sampled, ``exploration=ExplorationType.RANDOM``) on ``episodes`` episodes seeded ``seed + i``:
     success rate (``is_success`` at the episode's last step) and mean episode return
-    (:func:`~reskill_rl.training.runs.evaluate_episodes`)."""
+    (:func:`~reskill_rl.training.evaluation.evaluate_episodes`)."""
     return evaluate_episodes(env, policy, episodes, seed, math.ceil(env.episode_steps / env.horizon), exploration)
 
 
 def evaluator(config: ReSkillConfig, agent_state: dict[str, Any]) -> Evaluator:
-    """The :data:`~reskill_rl.training.runs.Evaluator` of a checkpoint's agent (``agent_state``, its
+    """The :data:`~reskill_rl.training.evaluation.Evaluator` of a checkpoint's agent (``agent_state``, its
     gate at the saved step count): its episodes in the task's skill env, ``config.num_envs`` at most
     at once, as training evaluates them (a run's final evaluation, ``reskill evaluate --final``)."""
     skill_model, _ = load_skill_model(skills_path(config))
@@ -275,13 +269,12 @@ def make_optimizers(agent: Agent, config: ReSkillConfig) -> dict[str, torch.opti
 
 def load_agent(run_dir: str | Path) -> tuple[Agent, SkillModel, ReSkillConfig, dict[str, Any]]:
     """The agent of a run folder's last checkpoint: ``(agent, skill_model, config, progress)``."""
-    path = Path(run_dir) / CHECKPOINT
-    if not path.is_file():
+    if not has_checkpoint(Path(run_dir)):
         raise FileNotFoundError(
-            f"no ReSkill checkpoint at {path}: train one with `reskill train --task TASK --out {run_dir}` "
+            f"no ReSkill checkpoint in {run_dir}: train one with `reskill train --task TASK --out {run_dir}` "
             "(a run writes its first at checkpoint_every env steps)"
         )
-    payload = read_checkpoint(path)
+    payload = read_checkpoint(run_dir)
     config = ReSkillConfig.from_dict(payload["config"], source=str(run_dir))
     skill_model, _ = load_skill_model(skills_path(config))
     agent = Agent(skill_model, config)

@@ -110,10 +110,16 @@ class RecipeConfig:
         final_eval_episodes: episodes of the final evaluation, after the last checkpoint (``final_eval``).
         REPLAY_BUFFER: whether the recipe is off-policy, its run folder holding a replay buffer
             (``reskill train --missing-replay-buffer`` is for those).
+        REMOVED: settings a recipe no longer has, each with the value every run now has. An older
+            run's ``config.json`` holding one at that value loads (the setting is dropped); at
+            another value it reproduced a superseded version, kept as data only, and
+            :meth:`from_dict` refuses it, naming the setting (the run's ``summary.json`` names the
+            commit that trained it).
     """
 
     ALGO: ClassVar[str] = ""
     REPLAY_BUFFER: ClassVar[bool] = False
+    REMOVED: ClassVar[dict[str, Any]] = {}
     algo: str = ""
     task: str = "slippery_push"
     env: dict[str, Any] = field(default_factory=dict)
@@ -153,7 +159,15 @@ class RecipeConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any], source: str = "config"):
-        return _from_dict(cls, {"algo": cls.ALGO, **values}, source)
+        superseded = {k: v for k, v in values.items() if k in cls.REMOVED and v != cls.REMOVED[k]}
+        if superseded:
+            raise ValueError(
+                f"{source}: {superseded} reproduced a superseded version of the {cls.ALGO} recipe, and the "
+                f"setting{'s are' if len(superseded) > 1 else ' is'} gone (every run now has "
+                f"{ {k: cls.REMOVED[k] for k in superseded} }); to rerun it, check out the commit in its summary.json"
+            )
+        kept = {k: v for k, v in values.items() if k not in cls.REMOVED}
+        return _from_dict(cls, {"algo": cls.ALGO, **kept}, source)
 
     @classmethod
     def for_task(cls, task: str, overlays: tuple[str | Path, ...] = (), **overrides: Any):

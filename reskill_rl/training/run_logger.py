@@ -220,7 +220,7 @@ class RunLogger:
         with self.path.open(newline="") as handle:
             reader = csv.DictReader(handle)
             fields, rows = reader.fieldnames, [row for row in reader if float(row[key]) <= last]
-        if fields is None:  # an empty file: the first row writes the header
+        if fields is None or not rows:  # nothing kept: the first row writes the header, with today's columns
             self.path.unlink()
             return
 

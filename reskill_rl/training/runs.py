@@ -1,27 +1,26 @@
 """What every training recipe shares: its run folder, evaluations, checkpoints, resume and summary.
 
 A run folder holds ``config.json`` (the resolved config: the run is repeatable from it),
-``checkpoint.pt`` (all weights, optimisers, the step count and torch's RNG state; loads with
-``weights_only=True``), ``metrics.csv`` (one row per evaluation: ``env_steps``, ``success_rate``,
-``episode_return``, the recipe's extra columns, ``wall_time_s``), ``summary.json`` and the logged
-scalars (``scalars.csv`` or an offline wandb run); an off-policy run adds its replay buffers
-(``replay_buffer/``, TorchRL's ``dumps``; large, so git-ignored). :class:`RunFolder` keeps that
-bookkeeping, so that a recipe's file is only its composition and loop.
+``checkpoint/`` (TorchRL's checkpoint of the weights, optimisers, progress, RNG states and an
+off-policy run's replay buffers, :mod:`~reskill_rl.training.checkpoints`), ``metrics.csv`` (one row
+per evaluation: ``env_steps``, ``success_rate``, ``episode_return``, the recipe's extra columns,
+``wall_time_s``), ``summary.json`` and the logged scalars (``scalars.csv`` or an offline wandb run).
+:class:`RunFolder` keeps that bookkeeping, so that a recipe's file is only its composition and loop.
 
-Every file is written atomically (:mod:`reskill_rl.files`), so a killed run leaves its last
-checkpoint whole; a folder without a checkpoint starts from the beginning (no dead end), and a
-resume drops what the killed run logged past its checkpoint (docs/reliability.md). A run asked to
-stop (:func:`~reskill_rl.training.stop.stop_requests`: SIGTERM, SIGUSR1 or a time limit)
-checkpoints after its current batch and raises :class:`TrainingStopped`, so nothing is lost. One
-process writes a folder: :class:`RunFolder` holds its lock (:mod:`reskill_rl.folder_lock`) from
-before ``config.json`` to the end of :meth:`RunFolder.training`.
+Every file is written atomically (:mod:`reskill_rl.files`, TorchRL's staged save for the
+checkpoint), so a killed run leaves its last checkpoint whole; a folder without a checkpoint
+starts from the beginning (no dead end), and a resume drops what the killed run logged past its
+checkpoint (docs/reliability.md). A run asked to stop
+(:func:`~reskill_rl.training.stop.stop_requests`: SIGTERM, SIGUSR1 or a time limit) checkpoints
+after its current batch and raises :class:`TrainingStopped`, so nothing is lost. One process
+writes a folder: :class:`RunFolder` holds its lock (:mod:`reskill_rl.folder_lock`) from before
+``config.json`` to the end of :meth:`RunFolder.training`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
-import math
 import subprocess
 import sys
 import time
@@ -32,28 +31,18 @@ from typing import Any, Protocol
 
 import torch
 from torch import nn
-from torchrl.envs import EnvBase
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
 from reskill_rl import keys
 from reskill_rl.agent.batches import finished_episodes
-from reskill_rl.files import load_weights_only, remove_stale_tmp, save_torch_atomic, write_json_atomic
+from reskill_rl.files import remove_stale_tmp, write_json_atomic
 from reskill_rl.folder_lock import FolderLock
-from reskill_rl.training.replay import SavedReplayBuffers
+from reskill_rl.training import checkpoints
+from reskill_rl.training.evaluation import FINAL_EVAL, EvaluatorFactory, final_evaluation
 from reskill_rl.training.run_logger import RunLogger
 from reskill_rl.training.stop import TrainingStopped, stop_reason
 
-CHECKPOINT, CONFIG, METRICS, SUMMARY = "checkpoint.pt", "config.json", "metrics.csv", "summary.json"
-EVAL_SEED_OFFSET = 1_000_003
-"""Evaluation episodes are seeded ``seed + EVAL_SEED_OFFSET + i``, apart from training's."""
-FINAL_EVAL_SEED_OFFSET = 1_000_000_007
-"""The final evaluation's episodes are seeded ``seed + FINAL_EVAL_SEED_OFFSET + i`` (:func:`final_evaluation`):
-above every training seed (``seed + env_steps`` after a resume, ``+ 1000 * rank`` per collector
-worker, ``+ i`` per sub-env: under 10^8 for any budget this project runs) and the periodic
-evaluations' (``seed + EVAL_SEED_OFFSET + i``), and within int32 for seeds below 10^9."""
-FINAL_EVAL = "final_eval"
-"""The key of ``summary.json`` that holds the final evaluation."""
+CONFIG, METRICS, SUMMARY = "config.json", "metrics.csv", "summary.json"
 
 
 class RunConfig(Protocol):
@@ -108,84 +97,6 @@ def shut_down(collector) -> None:
         )
 
 
-@torch.no_grad()
-def evaluate_episodes(
-    env: EnvBase,
-    policy: Callable,
-    episodes: int,
-    seed: int,
-    steps: int,
-    exploration: ExplorationType = ExplorationType.DETERMINISTIC,
-) -> dict[str, float]:
-    """The deterministic policy (each distribution's mode; ``exploration=ExplorationType.RANDOM``:
-    the exploring policy, sampling as in training) on ``episodes`` episodes of ``steps``
-    env calls (env steps for a task env, skills for a skill env), ``n = env.batch_size.numel()``
-    at a time, round ``k`` seeded ``seed + k * n`` (episode ``i`` is seeded ``seed + i``): success
-    rate (``is_success`` at each episode's last step) and mean episode return."""
-    successes, returns = [], []
-    n = env.batch_size.numel()
-    for r in range(math.ceil(episodes / n)):
-        env.set_seed(seed + r * n)
-        with set_exploration_type(exploration):
-            rollout = env.rollout(steps, policy, break_when_any_done=False)
-        ended = finished_episodes(rollout)
-        successes.append(ended["success"].float())
-        returns.append(ended["episode_return"])
-    success, ret = torch.cat(successes)[:episodes], torch.cat(returns)[:episodes]
-    return {"success_rate": float(success.mean()), "episode_return": float(ret.mean())}
-
-
-Evaluator = Callable[[int, int, ExplorationType], dict[str, float]]
-"""A trained run's evaluation, ``(episodes, seed, exploration) -> {"success_rate", "episode_return"}``
-on episodes seeded ``seed + i`` (:func:`evaluate_episodes`), in envs it makes and closes; each
-baseline recipe's ``evaluator(config, agent_state)`` builds one from a checkpoint (``reskill evaluate``)."""
-
-
-EvaluatorFactory = Callable[[Any, dict[str, Any]], Evaluator]
-"""A recipe's ``evaluator(config, agent_state) -> Evaluator``: its trained agent's evaluation, built
-from the agent's ``state_dict`` (a checkpoint's ``"agent"``)."""
-
-
-def final_evaluation(
-    evaluator: EvaluatorFactory, config: RunConfig, agent_state: dict[str, Any], env_steps: int, episodes: int
-) -> dict[str, Any]:
-    """The final evaluation of a trained agent (``agent_state``, at ``env_steps``): its deterministic
-    policy on ``episodes`` episodes seeded ``config.seed + FINAL_EVAL_SEED_OFFSET + i``, apart from
-    training's and the periodic evaluations' seeds; ``summary.json``'s ``final_eval``, ``{episodes,
-    success_rate, stderr, episode_return, seed, env_steps}``, ``stderr = sqrt(p (1 - p) / n)`` the
-    binomial standard error and ``seed`` the first episode's. Torch's RNG (building the agent draws
-    initial weights) is forked, so the caller's stream is untouched, and one torch thread computes
-    it, so a run's own and ``reskill evaluate --final``'s give the same numbers."""
-    if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 1:
-        raise ValueError(f"the final evaluation needs an integer >= 1 of episodes, got {episodes!r}")
-    first = config.seed + FINAL_EVAL_SEED_OFFSET
-    threads = torch.get_num_threads()
-    with torch.random.fork_rng(devices=[]):
-        torch.set_num_threads(1)
-        try:
-            result = evaluator(config, agent_state)(episodes, first, ExplorationType.DETERMINISTIC)
-        finally:
-            torch.set_num_threads(threads)
-    rate = round(result["success_rate"] * episodes) / episodes  # a count over n, not float32's rounding of it
-    return {
-        "episodes": episodes,
-        "success_rate": rate,
-        "stderr": math.sqrt(rate * (1.0 - rate) / episodes),
-        "episode_return": result["episode_return"],
-        "seed": first,
-        "env_steps": int(env_steps),
-    }
-
-
-def eval_batch_size(episodes: int, num_envs: int) -> int:
-    """Sub-envs for an evaluation of ``episodes`` episodes with at most ``num_envs`` at once: as
-    many rounds as ``num_envs`` needs, with no more sub-envs than they fill (20 episodes on 8
-    sub-envs: 3 rounds of 7, not of 8, which would simulate 4 episodes only to drop them).
-    Episode ``i`` is seeded ``seed + i`` either way."""
-    rounds = math.ceil(episodes / num_envs)
-    return math.ceil(episodes / rounds)
-
-
 def check_task_overrides(config: RunConfig) -> None:
     """Check the task overrides of ``config`` (its ``env`` entries: known names, valid values, and
     the ``horizon``) before anything is written; ``ValueError``/``TypeError`` naming the bad one."""
@@ -212,12 +123,15 @@ def prepare_run(out: Path, config: RunConfig, resume: bool, what: str = "ReSkill
     ``env_steps`` must agree; settings a newer version added take their defaults) or refused; a
     folder without one (the run was killed before its first checkpoint, or failed at its start)
     lost nothing, so it starts from the beginning, with this config, and says so on stderr. A
-    ``--out`` that is a file is refused. The ``*.tmp`` files a killed run left are removed.
+    ``--out`` that is a file is refused. The ``*.tmp`` files and the checkpoint save a killed run
+    left are cleared (:func:`~reskill_rl.training.checkpoints.recover_interrupted_save`).
     """
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"--out {out} is a file, not a run folder; choose another --out")
     path = out / CONFIG
-    if (out / CHECKPOINT).is_file():
+    if out.is_dir():
+        checkpoints.recover_interrupted_save(out)
+    if checkpoints.has_checkpoint(out):
         if not resume:
             raise FileExistsError(
                 f"{out} already holds a {what} run; continue it with `reskill train --resume {out}`, "
@@ -247,34 +161,6 @@ def prepare_run(out: Path, config: RunConfig, resume: bool, what: str = "ReSkill
     (out / SUMMARY).unlink(missing_ok=True)
     write_json_atomic(path, config.to_dict())
     return False
-
-
-def save_checkpoint(
-    path: Path,
-    agent: nn.Module,
-    optimizers: dict[str, torch.optim.Optimizer],
-    config: RunConfig,
-    progress: dict[str, Any],
-) -> None:
-    """``{config, agent, optimizers, progress, torch RNG}``, written atomically (every random draw of
-    training is torch's; the envs draw from their own seeded gymnasium RNGs)."""
-    payload = {
-        "config": config.to_dict(),
-        "agent": agent.state_dict(),
-        "optimizers": {name: opt.state_dict() for name, opt in optimizers.items()},
-        "progress": progress,
-        "torch_rng_state": torch.get_rng_state(),
-    }
-    save_torch_atomic(path, payload)
-
-
-def read_checkpoint(path: Path, what: str = "ReSkill") -> dict[str, Any]:
-    """A checkpoint of :func:`save_checkpoint`, loaded weights-only; ``FileNotFoundError`` without one,
-    ``ValueError`` naming the file if it is unreadable (truncated, pickled objects) or not a checkpoint."""
-    payload = load_weights_only(path, f"{what} checkpoint")
-    if not isinstance(payload, dict) or not {"config", "agent", "progress"} <= set(payload):
-        raise ValueError(f"{path} is not a {what} checkpoint (no config/agent/progress entries)")
-    return payload
 
 
 def source_commit() -> str | None:
@@ -314,9 +200,9 @@ class RunFolder:
             without a checkpoint starts from the beginning, ``resume`` or not: read
             :attr:`resume` (whether a checkpoint is continued) after construction.
         what: the algorithm's name in messages.
-        replay_buffers, missing_replay_buffer: an off-policy run's buffers by name and what a
-            resume does without them (:class:`~reskill_rl.training.replay.SavedReplayBuffers`):
-            saved before each checkpoint, refilled by :meth:`restore`.
+        replay_buffers, missing_replay_buffer: an off-policy run's buffers by name, saved with
+            each checkpoint and refilled by :meth:`restore`, and what a resume does without them
+            (one of :data:`~reskill_rl.training.checkpoints.MISSING_REPLAY_BUFFER`).
     """
 
     def __init__(
@@ -329,7 +215,11 @@ class RunFolder:
         missing_replay_buffer: str = "refuse",
     ) -> None:
         self.out, self.config, self.what = Path(out), config, what
-        self.replay = SavedReplayBuffers(self.out, replay_buffers or {}, missing_replay_buffer, what)
+        if missing_replay_buffer not in checkpoints.MISSING_REPLAY_BUFFER:
+            raise ValueError(
+                f"missing_replay_buffer is one of {checkpoints.MISSING_REPLAY_BUFFER}; got {missing_replay_buffer!r}"
+            )
+        self.replay_buffers, self.missing_replay_buffer = dict(replay_buffers or {}), missing_replay_buffer
         check_task_overrides(config)
         final_episodes = getattr(config, "final_eval_episodes", 1)
         if not isinstance(final_episodes, int) or isinstance(final_episodes, bool) or final_episodes < 1:
@@ -356,26 +246,24 @@ class RunFolder:
         self._started = time.perf_counter()
 
     def restore(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> dict[str, Any]:
-        """Load the last checkpoint into ``agent`` and ``optimizers``, take its progress and torch RNG
-        state, and refill the replay buffers saved with it (``missing_replay_buffer`` says what
-        happens without them); returns the checkpoint's payload."""
+        """Load the last checkpoint into ``agent``, ``optimizers`` and the replay buffers, set the
+        RNG states and take its progress, which it returns
+        (:func:`~reskill_rl.training.checkpoints.restore_checkpoint`; ``missing_replay_buffer``
+        says what happens without the buffers)."""
         try:
-            payload = read_checkpoint(self.out / CHECKPOINT, self.what)
-            self.replay.check_restorable(payload["progress"]["env_steps"])
+            self.progress = checkpoints.restore_checkpoint(
+                self.out, agent, optimizers, self.replay_buffers, self.missing_replay_buffer, self.what
+            )
         except BaseException:  # refused: the folder is left as it was, for the next command
             self.lock.release()
             raise
-        agent.load_state_dict(payload["agent"])
-        for name, opt in optimizers.items():
-            opt.load_state_dict(payload["optimizers"][name])
-        self.progress = payload["progress"]
-        torch.set_rng_state(payload["torch_rng_state"])
-        self.replay.load(self.progress)
-        return payload
+        return self.progress
 
     def replay_ready(self, update_after: int) -> bool:
-        """Whether an off-policy update may run (:meth:`SavedReplayBuffers.ready`)."""
-        return self.replay.ready(self.progress, update_after)
+        """Whether an off-policy update may run: ``update_after`` env steps collected since the
+        buffers started empty (the run's start, or its last resume without them)."""
+        restarts = self.progress.get("replay_buffer_restarts", [])
+        return self.progress["env_steps"] - (restarts[-1] if restarts else 0) >= update_after
 
     @property
     def episode_seed(self) -> int:
@@ -528,9 +416,9 @@ class RunFolder:
             raise TrainingStopped(self.out, self.progress["env_steps"], self.config.env_steps, reason)
 
     def checkpoint(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> None:
-        self.replay.save(self.progress["env_steps"])
-        save_checkpoint(self.out / CHECKPOINT, agent, optimizers, self.config, self.progress)
-        self.replay.checkpoint_written()
+        checkpoints.save_checkpoint(
+            self.out, agent, optimizers, self.config.to_dict(), self.progress, self.replay_buffers
+        )
         self._checkpointed_at = self.progress["env_steps"]
 
     def checkpoint_if_due(self, agent: nn.Module, optimizers: dict[str, torch.optim.Optimizer]) -> None:

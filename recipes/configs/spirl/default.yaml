@@ -12,10 +12,8 @@ tau: 0.005
 lr: 0.0003
 alpha_init: 0.1
 target_divergence: 5.0     # SPiRL's kitchen and block-stacking configs, per latent dimension
-divergence_per_dim: true   # the KL averaged over z's dimensions, as SPiRL's analytic KL (kl.mean(-1))
 max_divergence: 100.0      # each sample's divergence clamped to +-100 (SPiRL's max_divergence_range), gradient passed
 latent_range: 2.0          # z = 2 tanh(u), as SPiRL's max_action_range for its unit-variance prior
-timeout_is_terminal: true  # no bootstrap past the time limit, as SPiRL's sampler forces done at the timeout
 hidden: [256, 256]
 activation: relu
 eval_every: 20000
