@@ -1,7 +1,6 @@
-# Overlay: asynchronous collection (ReSkillConfig.collector, TorchRL's MultiAsyncCollector). The
-# workers keep collecting while the trainer runs its PPO updates, so a batch is collected by
-# weights up to `workers` updates old; PPO's ratio is taken against the log-probs stored at
-# collection. With 1 worker the collection moves to its own process, next to the updates.
-# Faster where a core is free (benchmarks/README.md), but not the paper's on-policy loop.
+# Overlay: collector: async, TorchRL's MultiAsyncCollector: the workers (one included) keep
+# collecting during the PPO updates, so a batch comes from weights up to `workers` updates old.
+# Faster where a core is free and learning as the sync loop does, but not the paper's on-policy
+# loop (docs/agent.md, "Two batches from one rollout"; benchmarks/README.md).
 # reskill train --task slippery_push --config recipes/overlays/async_collection.yaml
 collector: async

@@ -1,13 +1,7 @@
-# Overlay: the residual starts wider on the gripper: std 0.61 (the reference's, for every
-# dimension) on the gripper command, 0.2 (this project's residual default) on the three position
-# deltas. The Fetch fingers are position actuators driven relative to their own position
-# (ctrl = finger qpos + command, clipped to [0, 0.2] m), so any command below about -0.03 closes
-# them; the closed-loop decoder commands -1 while it carries a block, so opening the gripper takes
-# a residual of about +1: five stds at 0.2, under two at 0.61. On Pyramid Stack the demonstrations
-# release the block only on the goal at table height, and the runs that plateau fail mostly with
-# the block still held above or on the blue block (reskill evaluate --outcomes); the one seed that
-# learned (block, seed 0) never opens the gripper: it presses the block onto the blue one until a
-# finger is forced open. Slippery Push holds the gripper shut, so there it changes nothing.
+# Overlay: ll.init_log_std per action dimension: the residual's gripper std starts at 0.61 (the
+# reference's), its position deltas at 0.2 (the default); Slippery Push's fingers are held shut.
+# Opening the gripper against the decoder's closing command takes a residual of about +1, under
+# two stds at 0.61 (docs/agent.md, "Learning runs": "Why a noisy residual still does not open ...").
 # reskill train --task pyramid_stack --config recipes/overlays/hl_entropy.yaml --config recipes/overlays/gripper_residual_std.yaml
 ll:
   init_log_std: [-1.6, -1.6, -1.6, -0.5]

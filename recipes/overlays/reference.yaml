@@ -1,7 +1,8 @@
-# The reference implementation's values (docs/reference_differences.md section 6), as an
-# overlay: reskill train --task slippery_push --config recipes/overlays/reference.yaml
-# Its gate (k 0.001, C 18000) counted per-process steps of 15 processes; here x is global.
-# Pyramid Stack used k 1.25e-4, C 45000 instead.
+# Overlay: the reference code's PPO values at both levels, its gate and its per-skill high-level
+# discount, to train as the reference does (docs/reference_differences.md, section 6). Its gate
+# (k 0.001, C 18000) counted each of its 15 processes' own steps; here x is the global count
+# (late_gate.yaml converts it), and its Pyramid Stack gate (k 1.25e-4, C 45000) is not used.
+# reskill train --task slippery_push --config recipes/overlays/reference.yaml
 gate_center: 18000
 gate_rate: 0.001
 hl_discount: skill          # gamma 0.99 per skill
