@@ -5,10 +5,14 @@ from __future__ import annotations
 import csv
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from reskill_rl.training.run_logger import SCALARS, read_scalars
+
+if TYPE_CHECKING:
+    from reskill_rl.analysis.seed_bands import SeedBand
 
 METRICS = "metrics.csv"
 
@@ -23,6 +27,9 @@ TRAIN_SUCCESS = "train_success_rate"
 reference code logs only training episodes): at each evaluation's env step, the mean of the
 ``train/success_rate`` the run logged per batch since the evaluation before (:func:`read_metrics`
 with ``train_success=True``); NaN where no batch ended an episode (the evaluation at 0 steps)."""
+
+NO_BAND = "no committed seeds of this task and setting to compare to"
+"""The legend line of a run drawn against the committed seeds (``expect_band``) that have none of its setting."""
 
 SUCCESS_LABELS = {SUCCESS: "success rate (deterministic policy)", TRAIN_SUCCESS: "success rate (training episodes)"}
 
@@ -88,21 +95,31 @@ def success_over_seeds(
 
 
 def plot_learning_curves(
-    runs: Mapping[str, Sequence[str | Path]], out: str | Path, title: str = "", target: float | None = None
+    runs: Mapping[str, Sequence[str | Path]],
+    out: str | Path,
+    title: str = "",
+    target: float | None = None,
+    band: SeedBand | None = None,
+    expect_band: bool = False,
 ) -> Path:
     """One curve per label: the mean success rate over its run folders (one per seed), the band
     between the lowest and highest seed, and the residual weight ``w`` of the first run (dotted,
     right axis; runs without one, the baselines', draw none). Runs are compared on the env steps they
-    share. Returns the PNG's path."""
+    share. Behind them, the committed seeds' ``band`` (:class:`~reskill_rl.analysis.seed_bands.SeedBand`,
+    grey, up to the runs' last evaluation) when given; without one, ``expect_band`` adds a legend
+    line saying there is nothing to compare to. Returns the PNG's path."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     fig, ax = plt.subplots(figsize=(7, 4.2))
     weight_ax = ax.twinx()
+    last_step = 0.0
     for label, dirs in runs.items():
         steps, success, metrics = success_over_seeds(dirs)
+        last_step = max(last_step, float(steps[-1]))
         (line,) = ax.plot(steps, success.mean(0), label=f"{label} ({len(dirs)} seed{'s' if len(dirs) > 1 else ''})")
         if len(dirs) > 1:
             ax.fill_between(steps, success.min(0), success.max(0), color=line.get_color(), alpha=0.2)
@@ -116,7 +133,14 @@ def plot_learning_curves(
     weight_ax.set_ylabel("residual weight w (dotted)")
     weight_ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper left")
+    handles, labels = ax.get_legend_handles_labels()
+    if band is not None:
+        handles.insert(0, _draw_band(ax, band, last_step))
+        labels.insert(0, band.label)
+    elif expect_band:
+        handles.append(Line2D([], [], linestyle="none"))
+        labels.append(NO_BAND)
+    ax.legend(handles, labels, loc="upper left")
     ax.set_title(title)
     fig.tight_layout()
     out = Path(out)
@@ -124,3 +148,14 @@ def plot_learning_curves(
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
+
+
+def _draw_band(ax, band: SeedBand, last_step: float) -> tuple:
+    """``band`` on ``ax`` up to ``last_step`` env steps, under the runs' curves: the min-max range
+    (grey fill) and the mean (dashed); returns both, one legend entry."""
+    keep = band.env_steps <= last_step
+    fill = ax.fill_between(
+        band.env_steps[keep], band.low[keep], band.high[keep], color="0.6", alpha=0.3, lw=0, zorder=0.5
+    )
+    (mean,) = ax.plot(band.env_steps[keep], band.mean[keep], color="0.35", ls="--", lw=1, zorder=0.6)
+    return fill, mean

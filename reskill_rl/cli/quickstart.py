@@ -1,5 +1,6 @@
 """``reskill quickstart``: the main job, ReSkill on Slippery Push from the shipped skills, with its
-learning curve and a video of the final policy."""
+learning curve (over the committed seeds' band, :mod:`~reskill_rl.analysis.seed_bands`) and a video
+of the final policy."""
 
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
 
     import torch
 
-    from reskill_rl.analysis.learning_curves import plot_learning_curves
+    from reskill_rl.analysis.seed_bands import plot_against_seeds
     from reskill_rl.analysis.video import write_gif
     from reskill_rl.cli.recipes import recipe
     from reskill_rl.training.reskill import load_agent, record_episode
@@ -44,8 +45,13 @@ def run(args: argparse.Namespace) -> int:
     config = ReSkillConfig.for_task("slippery_push", **settings, workers=workers)
     print(f"ReSkill on Slippery Push from the shipped block skills: {config.env_steps} env steps into {out}")
     summary = recipe("reskill").train(config, out)
-    curve = plot_learning_curves(
-        {"ReSkill": [out]}, os.path.join(out, "learning_curve.png"), title=f"Slippery Push, seed {config.seed}"
+    curve = plot_against_seeds(
+        out,
+        os.path.join(out, "learning_curve.png"),
+        config.to_dict(),
+        config.method,
+        "ReSkill",
+        title=f"Slippery Push, seed {config.seed}",
     )
     agent, skill_model, config, _ = load_agent(out)
     frames, success = record_episode(agent, skill_model, config, seed=args.seed + 7)

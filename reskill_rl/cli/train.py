@@ -159,6 +159,18 @@ def _train(args: argparse.Namespace) -> int:
         f"after {summary['env_steps']} env steps in {summary['wall_time_s'] / 60:.1f} min"
     )
     print(f"run folder: {out} (metrics.csv, summary.json, checkpoint/)")
+    if os.path.isfile(os.path.join(out, "metrics.csv")):  # a recipe file of one's own may write none
+        from reskill_rl.analysis.seed_bands import plot_against_seeds
+
+        curve = plot_against_seeds(
+            out,
+            os.path.join(out, "learning_curve.png"),
+            config.to_dict(),
+            config.method,
+            config.method,
+            title=f"{config.task}, seed {config.seed}",
+        )
+        print(f"learning curve, over the committed seeds of its setting: {curve}")
     return 0
 
 
