@@ -93,6 +93,7 @@ nav:
       - Reliability: reliability.md
       - Benchmarks: benchmarks.md
       - Scaling with Ray: scaling.md
+      - Deploying a policy: deploy.md
       - Design: design.md
       - What the reference does differently: reference_differences.md
   - API reference:
@@ -107,4 +108,5 @@ nav:
       - Recipes: api/recipes.md
       - Analysis: api/analysis.md
       - Bench: api/bench.md
+      - Deploy: api/deploy.md
       - Package: api/package.md

@@ -17,12 +17,13 @@ from reskill_rl.cli import (
     envs,
     evaluate,
     explore,
+    export,
     quickstart,
     train,
     train_skills,
 )
 
-COMMANDS = (envs, collect, controllers, train_skills, train, evaluate, compare, quickstart, explore, bench)
+COMMANDS = (envs, collect, controllers, train_skills, train, evaluate, export, compare, quickstart, explore, bench)
 """The subcommands' modules, in the order ``reskill --help`` lists them."""
 
 TRACEBACK_ENV = "RESKILL_TRACEBACK"

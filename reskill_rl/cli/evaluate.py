@@ -1,6 +1,7 @@
 """``reskill evaluate``: a trained run's success on seeded episodes (any ``--algo``); for ReSkill runs
 also how they ended and a video. ``--final`` runs a finished run's final evaluation (the one
-training ends with) and writes it into its ``summary.json``, for runs that ended without one."""
+training ends with) and writes it into its ``summary.json``, for runs that ended without one.
+``--policy`` evaluates a program of ``reskill export`` instead of a run folder, on the same seeds."""
 
 from __future__ import annotations
 
@@ -15,7 +16,19 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     evaluate = commands.add_parser(
         "evaluate", help="success rate of a trained run (any --algo), and a video of a ReSkill run"
     )
-    evaluate.add_argument("run_dir", metavar="RUN", help="a run folder of reskill train")
+    evaluate.add_argument("run_dir", metavar="RUN", nargs="?", help="a run folder of reskill train")
+    evaluate.add_argument(
+        "--policy",
+        default=None,
+        help="instead of RUN, a program of reskill export, run through reskill_rl.deploy on the episodes "
+        "RUN's evaluation runs with the same --seed and --episodes",
+    )
+    evaluate.add_argument(
+        "--task",
+        default=None,
+        help="with --policy: the task to run it on (default its own, with its run's env settings; another task "
+        "of the same state size runs with that task's defaults)",
+    )
     evaluate.add_argument("--episodes", type=int, default=None, help="episodes (default 50; 100 with --final)")
     evaluate.add_argument(
         "--seed", type=int, default=None, help=f"first episode's seed (apart from training's; default {SEED})"
@@ -42,6 +55,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    _check_source(args)
+    if args.policy is not None:
+        return _evaluate_program(args)
     import torch
     from torchrl.envs.utils import ExplorationType
 
@@ -105,8 +121,49 @@ def _evaluate_reskill(args: argparse.Namespace, exploration, policy_words: str) 
     return 0
 
 
+def _check_source(args: argparse.Namespace) -> None:
+    """``ValueError`` unless exactly one of RUN and ``--policy`` names what to evaluate, and
+    ``--task`` comes with ``--policy``."""
+    if (args.run_dir is None) == (args.policy is None):
+        raise ValueError("name one thing to evaluate: a run folder RUN or an exported program --policy FILE")
+    if args.task is not None and args.policy is None:
+        raise ValueError("--task goes with --policy: a run folder's task is its own")
+
+
+def _evaluate_program(args: argparse.Namespace) -> int:
+    """``--policy``: the exported program on a task's gymnasium env (its run's env settings when the
+    task is its own), through :func:`reskill_rl.deploy.evaluate`: episode ``i`` seeded ``--seed + i``
+    as in a run folder's evaluation, so a deterministic program's success is the run's. ``--sample``
+    (a ``--stochastic`` program) draws its noise from a generator seeded ``--seed``."""
+    import torch
+
+    from reskill_rl.deploy import evaluate, load_policy
+    from reskill_rl.training.export import task_env
+
+    if args.final or args.video or args.outcomes:
+        raise ValueError("--final, --video and --outcomes read run folders: drop them with --policy")
+    torch.set_num_threads(1)
+    episodes = 50 if args.episodes is None else args.episodes
+    seed = SEED if args.seed is None else args.seed
+    policy = load_policy(args.policy)
+    task = policy.task if args.task is None else args.task
+    env = task_env(task, policy.metadata["env"] if task == policy.task else {})
+    generator = torch.Generator().manual_seed(seed)
+    try:
+        result = evaluate(policy, env, episodes, seed, sample=args.sample, generator=generator)
+    finally:
+        env.close()
+    words = "sampled" if args.sample else "deterministic"
+    print(
+        f"{task}, the exported {policy.metadata['method']} policy of {policy.task} at {policy.metadata['env_steps']} "
+        f"env steps ({args.policy}), {words} policy: success {result['success_rate']:.2f}, return "
+        f"{result['episode_return']:.1f} over {episodes} episodes"
+    )
+    return 0
+
+
 def _final_evaluation(args: argparse.Namespace) -> int:
-    """``--final``: :func:`~reskill_rl.training.runs.final_evaluation` of a finished run's checkpoint,
+    """``--final``: :func:`~reskill_rl.training.evaluation.final_evaluation` of a finished run's checkpoint,
     written atomically into its ``summary.json`` as ``final_eval`` (the other keys as they were),
     holding the run folder's lock so that no training writes it meanwhile."""
     import json
