@@ -6,6 +6,7 @@ import json
 import math
 
 from reskill_rl.bench import STAGES
+from reskill_rl.bench.runner import add_ceiling_ratios
 from reskill_rl.cli import main
 
 
@@ -22,9 +23,30 @@ def test_quick_bench_produces_every_stage_and_valid_json(tmp_path, capsys):
     assert {"ratio_same_actions", "ratio_same_actions_interleaved", "num_envs"} <= set(rows["skill_env"])
     assert rows["skill_env"]["replay_exact"]  # both same-actions baselines really replayed the same trajectories
     assert result["meta"]["date"] and result["meta"]["cpus"] >= 1
-    assert "skill_env" in capsys.readouterr().out  # the table
+    ceiling = rows["skill_env"]["ratio"] / rows["skill_env"]["ratio_same_actions_interleaved"]
+    assert rows["train"]["ceiling"] == ceiling and rows["train"]["ratio_vs_ceiling"] == rows["train"]["ratio"] / ceiling
+    table = capsys.readouterr().out
+    assert "skill_env" in table and "of the zero-cost ceiling" in table
 
 
 def test_bench_refuses_an_unknown_stage(capsys):
     assert main(["bench", "--stages", "env_raw,warp_drive"]) == 2
     assert "warp_drive" in capsys.readouterr().err
+
+
+def test_a_train_row_is_read_against_the_zero_cost_ceiling_of_the_same_run():
+    """The skill env at 0.70 of raw and 0.93 of its in-turn replay: a free skill env would reach
+    0.70 / 0.93 of raw, and a 1-worker run at 0.57 of raw is 0.76 of that (issue 41's figures);
+    without a ``skill_env`` row nothing is added."""
+    rows = {
+        "skill_env": {"ratio": 0.70, "ratio_same_actions_interleaved": 0.93},
+        "train": {"ratio": 0.57},
+        "train[workers=2]": {"ratio": 0.50},
+        "collect": {"ratio": 0.9},
+    }
+    add_ceiling_ratios(rows)
+    assert math.isclose(rows["train"]["ceiling"], 0.70 / 0.93)
+    assert round(rows["train"]["ratio_vs_ceiling"], 2) == 0.76
+    assert round(rows["train[workers=2]"]["ratio_vs_ceiling"], 2) == 0.66
+    assert "ceiling" not in rows["collect"]
+    assert add_ceiling_ratios({"train": {"ratio": 0.5}}) == {"train": {"ratio": 0.5}}

@@ -147,7 +147,23 @@ def run_bench(
     finally:
         torch.set_num_threads(threads)
     meta.update(seconds=round(time.perf_counter() - started, 1), loadavg_end=os.getloadavg())
-    return {"meta": meta, "stages": rows}
+    return {"meta": meta, "stages": add_ceiling_ratios(rows)}
+
+
+def add_ceiling_ratios(rows: dict[str, dict]) -> dict[str, dict]:
+    """Give each ``train`` row its ratio against the zero-cost ceiling, when the same run measured
+    ``skill_env``: ``ceiling = skill_env ratio / its ratio_same_actions_interleaved``, the fraction
+    of random-action raw steps a skill env that cost nothing would reach (the skills' contacts
+    slow the simulator, and 8 simulations stepped in turn share the caches), and
+    ``ratio_vs_ceiling = ratio / ceiling``, per worker as ``ratio`` is. Returns ``rows``."""
+    skill_env = rows.get("skill_env", {})
+    if not skill_env.get("ratio_same_actions_interleaved"):
+        return rows
+    ceiling = skill_env["ratio"] / skill_env["ratio_same_actions_interleaved"]
+    for name, row in rows.items():
+        if name.split("[")[0] in ("train", "train_async"):
+            row.update(ceiling=ceiling, ratio_vs_ceiling=row["ratio"] / ceiling)
+    return rows
 
 
 def describe_machine() -> dict[str, Any]:
@@ -245,6 +261,8 @@ def _notes(row: dict[str, Any]) -> str:
         notes.append(f"{row['not_collecting_s']:.1f} s not collecting")
     if "speedup_vs_1_worker" in row:
         notes.append(f"{row['speedup_vs_1_worker']:.2f}x 1 worker")
+    if "ratio_vs_ceiling" in row:
+        notes.append(f"{row['ratio_vs_ceiling']:.2f} of the zero-cost ceiling ({row['ceiling']:.2f} of raw)")
     if "updates" in row:
         notes.append(f"{row['env_steps']} steps, {row['updates']} PPO updates in {row['wall_time_s']:.1f} s")
     if "epoch_minutes" in row:
