@@ -36,6 +36,7 @@ from torchrl.objectives import SACLoss, SoftUpdate
 from reskill_rl import keys
 from reskill_rl.agent.networks import StateMLP
 from reskill_rl.modules import StateNormalizer
+from reskill_rl.training.device import learner_device
 from reskill_rl.training.evaluation import EVAL_SEED_OFFSET, Evaluator, eval_batch_size, evaluate_episodes
 from reskill_rl.training.flat import FlatConfig, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
 from reskill_rl.training.runs import RunFolder
@@ -64,6 +65,7 @@ class SACRecipeConfig(SACSettings, FlatConfig):
 
     ALGO = "sac"
     REPLAY_BUFFER = True
+    LEARNER_DEVICE = True
     algo: str = "sac"
     num_envs: int = 1
     init_random_frames: int = 10_000
@@ -129,19 +131,24 @@ def train(
     logger: str = "csv",
     progress_bar: bool = True,
     missing_replay_buffer: str = "refuse",
+    device: str = "cpu",
 ) -> dict[str, Any]:
     """Train flat SAC per ``config`` into the run folder ``out``; returns the summary (also ``summary.json``).
     ``resume`` continues from ``out/checkpoint/``, replay buffer included, up to the (possibly larger)
-    ``env_steps``; ``missing_replay_buffer="empty"`` lets it go on without the buffer (:class:`RunFolder`)."""
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(config.buffer_size), batch_size=config.batch_size)
+    ``env_steps``; ``missing_replay_buffer="empty"`` lets it go on without the buffer (:class:`RunFolder`).
+    ``device`` holds the agent, the loss, the buffer and the envs' tensors (their simulators on the CPU)."""
+    device = learner_device(device)
+    buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(config.buffer_size, device=device), batch_size=config.batch_size
+    )
     run = RunFolder(
         out, config, resume, what="SAC", replay_buffers={"": buffer}, missing_replay_buffer=missing_replay_buffer
     )
     resume = run.resume  # False for a folder without a checkpoint: it starts from the beginning
     torch.manual_seed(config.seed)
-    env = make_flat_env(config, run.episode_seed, config.num_envs)
+    env = make_flat_env(config, run.episode_seed, config.num_envs, device)
     state_dim, action_dim = env.observation_spec[keys.STATE].shape[-1], env.action_spec.shape[-1]
-    agent = SACAgent(state_dim, action_dim, config)
+    agent = SACAgent(state_dim, action_dim, config).to(device)
     if not resume:
         fit_normalizer(agent.normalizer, env, config.normalizer_steps)
     loss = agent.make_loss(config)
@@ -151,7 +158,7 @@ def train(
     target = SoftUpdate(loss, tau=config.tau)
     progress = run.progress
     eval_seed = config.seed + EVAL_SEED_OFFSET
-    eval_env = make_flat_env(config, eval_seed, eval_batch_size(config.eval_episodes, config.num_envs))
+    eval_env = make_flat_env(config, eval_seed, eval_batch_size(config.eval_episodes, config.num_envs), device)
     run.open_log(logger, exp_name=f"sac_{config.task}")
     remaining = (
         math.ceil(max(0, config.env_steps - progress["env_steps"]) / config.frames_per_batch) * config.frames_per_batch
@@ -189,7 +196,10 @@ def train(
                 )
                 collector.update_policy_weights_()
             run.end_batch(data, scalars, data.numel(), run_evaluation, agent, optimizers, updated)
-        return run.finish(agent, optimizers, run_evaluation, evaluator=evaluator, seed=config.seed, algo=config.algo)
+        on = {"device": str(device)} if device.type != "cpu" else {}
+        return run.finish(
+            agent, optimizers, run_evaluation, evaluator=evaluator, seed=config.seed, algo=config.algo, **on
+        )
 
 
 def evaluator(config: SACRecipeConfig, agent_state: dict[str, Any]) -> Evaluator:

@@ -124,13 +124,21 @@ def train(
     logger: str = "csv",
     progress_bar: bool = True,
     missing_replay_buffer: str = "refuse",
+    device: str = "cpu",
 ) -> dict[str, Any]:
     """Train ``config`` with its recipe (``module``, else the built-in of ``config.algo``) into the
     run folder ``out``; returns its summary. ``missing_replay_buffer`` (``"refuse"`` or ``"empty"``,
-    :class:`~reskill_rl.training.runs.RunFolder`) is for off-policy recipes (``Config.REPLAY_BUFFER``)."""
+    :class:`~reskill_rl.training.runs.RunFolder`) is for off-policy recipes (``Config.REPLAY_BUFFER``),
+    ``device`` other than the CPU for those whose learner takes one (``Config.LEARNER_DEVICE``)."""
     if missing_replay_buffer != "refuse" and not config.REPLAY_BUFFER:
         off_policy = ", ".join(name for name in ALGOS if recipe(name).Config.REPLAY_BUFFER)
         raise ValueError(f"{config.algo} keeps no replay buffer: missing_replay_buffer is for {off_policy}")
+    if device != "cpu" and not config.LEARNER_DEVICE:
+        accelerated = ", ".join(name for name in ALGOS if recipe(name).Config.LEARNER_DEVICE)
+        raise ValueError(
+            f"--device is for {accelerated} and train-skills so far; {config.algo}'s learner runs on the CPU"
+        )
     options = {"missing_replay_buffer": missing_replay_buffer} if config.REPLAY_BUFFER else {}
+    options.update({"device": device} if config.LEARNER_DEVICE else {})
     module = module or recipe(config.algo)
     return module.train(config, out, resume=resume, logger=logger, progress_bar=progress_bar, **options)

@@ -73,6 +73,12 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     )
     train.add_argument("--logger", choices=("csv", "wandb"), default="csv", help="wandb runs offline")
     train.add_argument(
+        "--device",
+        default="cpu",
+        help="where the learner runs (sac): cpu (default), cuda, cuda:N or mps; the simulators stay on the "
+        "CPU, and a checkpoint resumes on any device",
+    )
+    train.add_argument(
         "--time-limit",
         metavar="DURATION",
         type=duration_s,
@@ -150,6 +156,7 @@ def _train(args: argparse.Namespace) -> int:
                 resume=bool(args.resume),
                 logger=args.logger,
                 missing_replay_buffer=args.missing_replay_buffer,
+                device=args.device,
             )
         except TrainingStopped as stopped:
             print(f"reskill train: {config.task} {stopped}", file=sys.stderr)

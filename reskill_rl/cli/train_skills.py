@@ -28,6 +28,12 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     )
     skills.add_argument("--resume", action="store_true", help="continue a run from its last checkpoint")
     skills.add_argument("--logger", choices=("csv", "wandb"), default="csv", help="wandb runs offline")
+    skills.add_argument(
+        "--device",
+        default="cpu",
+        help="where the model trains: cpu (default), cuda, cuda:N or mps; the data, the closed-loop "
+        "rollouts and the saved files stay on the CPU",
+    )
     skills.set_defaults(run=run)
 
 
@@ -51,7 +57,13 @@ def run(args: argparse.Namespace) -> int:
     from reskill_rl.analysis.skill_plots import draw_skill_pictures
 
     metrics = train_skills(
-        config, args.data, args.out, resume=args.resume, logger=args.logger, draw=draw_skill_pictures
+        config,
+        args.data,
+        args.out,
+        resume=args.resume,
+        logger=args.logger,
+        draw=draw_skill_pictures,
+        device=args.device,
     )
     written = f"{args.out}/{MODEL_FILES[config.kind]}"
     if config.kind == "behaviour_prior":

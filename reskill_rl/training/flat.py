@@ -41,10 +41,12 @@ class FlatConfig(RecipeConfig):
             raise ValueError(f"normalizer_steps must be an integer >= 2, got {self.normalizer_steps!r}")
 
 
-def make_flat_env(config: FlatConfig, seed: int, num_envs: int) -> EnvBase:
+def make_flat_env(config: FlatConfig, seed: int, num_envs: int, device: torch.device | None = None) -> EnvBase:
     """``num_envs`` task envs batched in one TorchRL env (batch ``[num_envs]``), sub-env ``i``
-    seeded ``seed + i``."""
-    return make_env(config.env_id, seed=seed, num_envs=num_envs, **config.env)
+    seeded ``seed + i``; its tensors on ``device`` (a learner's, the simulator staying on the CPU;
+    ``None`` or the CPU: left where numpy makes them, :func:`~reskill_rl.envs.make_env`)."""
+    on = None if device is None or torch.device(device).type == "cpu" else device
+    return make_env(config.env_id, seed=seed, num_envs=num_envs, device=on, **config.env)
 
 
 @torch.no_grad()

@@ -110,6 +110,8 @@ class RecipeConfig:
         final_eval_episodes: episodes of the final evaluation, after the last checkpoint (``final_eval``).
         REPLAY_BUFFER: whether the recipe is off-policy, its run folder holding a replay buffer
             (``reskill train --missing-replay-buffer`` is for those).
+        LEARNER_DEVICE: whether the recipe's ``train`` takes a ``device`` for its learner
+            (``reskill train --device``, :mod:`reskill_rl.training.device`).
         REMOVED: settings a recipe no longer has, each with the value every run now has. An older
             run's ``config.json`` holding one at that value loads (the setting is dropped); at
             another value it reproduced a superseded version, kept as data only, and
@@ -119,6 +121,7 @@ class RecipeConfig:
 
     ALGO: ClassVar[str] = ""
     REPLAY_BUFFER: ClassVar[bool] = False
+    LEARNER_DEVICE: ClassVar[bool] = False
     REMOVED: ClassVar[dict[str, Any]] = {}
     algo: str = ""
     task: str = "slippery_push"

@@ -48,6 +48,7 @@ from reskill_rl.modules import (
 )
 from reskill_rl.objectives.behaviour_prior_loss import BehaviourPriorLoss
 from reskill_rl.objectives.skill_loss import DEFAULT_BETA, SkillPriorLoss
+from reskill_rl.training.device import forked_rng, learner_device
 from reskill_rl.training.run_logger import RunLogger
 
 CHECKPOINT, MODEL, CONFIG, METRICS = "checkpoint.pt", "skills.pt", "config.json", "metrics.csv"
@@ -149,10 +150,13 @@ def train_skills(
     logger: str = "csv",
     progress: bool = True,
     draw: Callable[[Path, SkillDataset, str], object] | None = None,
+    device: str = "cpu",
 ) -> dict[str, float]:
     """Train a skill model (or, with ``config.kind == "behaviour_prior"``, a behaviour prior) on
     the dataset at ``data_dir`` into ``out_dir``; returns the final validation metrics. ``draw(model
     path, validation dataset, env id)``, if given, draws the trained skill model beside it.
+    ``device`` (:func:`~reskill_rl.training.device.learner_device`) holds the model, its optimiser
+    and the batches; the dataset, the closed-loop rollouts and the saved files stay on the CPU.
 
     The dataset is read before anything is written; a run folder without a checkpoint starts
     from the beginning, ``resume`` or not.
@@ -163,6 +167,7 @@ def train_skills(
             the dataset's (the message names both sizes).
     """
     out = Path(out_dir)
+    device = learner_device(device)
     single_step = config.kind == "behaviour_prior"
     train, val = SkillDataset.splits(
         data_dir, 1 if single_step else config.horizon, config.val_fraction
@@ -179,6 +184,7 @@ def train_skills(
             loss_fn = SkillPriorLoss(model, beta=config.beta)
         if config.normalize_states:
             model.normalizer.fit(train.states(), ignore=ignore)
+        loss_fn.to(device)  # the model is a sub-module of its loss
         optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
         sampler = torch.Generator().manual_seed(config.seed)
         start_step = 0
@@ -186,7 +192,7 @@ def train_skills(
             start_step = _load_checkpoint(
                 out / CHECKPOINT, KINDS[config.kind], model, optimizer, sampler, train.state_dim, data_dir
             )
-        val_batch = val.sample(config.val_windows, torch.Generator().manual_seed(config.seed + 1))
+        val_batch = val.sample(config.val_windows, torch.Generator().manual_seed(config.seed + 1)).to(device)
         log = RunLogger(out, logger, exp_name=config.kind, metrics_name=METRICS)
         log.trim("step", start_step)  # 0 when starting afresh: every row and scalar is logged at a step >= 1
         bar = tqdm(
@@ -202,7 +208,7 @@ def train_skills(
         started = time.perf_counter()
         for step in bar:
             model.train()
-            losses = loss_fn(train.sample(config.batch_size, sampler))
+            losses = loss_fn(train.sample(config.batch_size, sampler).to(device))
             total = sum(value for key, value in losses.items() if key.startswith("loss_"))
             optimizer.zero_grad()
             total.backward()
@@ -232,7 +238,7 @@ def train_skills(
                             best = success
                             save_skill_model(
                                 out / BEST_MODEL,
-                                model,
+                                _on_cpu(model),
                                 {
                                     "steps": done,
                                     "dataset": str(data_dir),
@@ -249,9 +255,9 @@ def train_skills(
         log.close()
         extra = {"steps": config.steps, "dataset": str(data_dir), "val": metrics}
         if single_step:
-            save_behaviour_prior(out / BEHAVIOUR_MODEL, model, extra)
+            save_behaviour_prior(out / BEHAVIOUR_MODEL, _on_cpu(model), extra)
             return metrics
-        save_skill_model(out / MODEL, model, extra)
+        save_skill_model(out / MODEL, _on_cpu(model), extra)
         if draw is not None:
             draw(out / MODEL, val, train.manifest["config"]["env_id"])
         return metrics
@@ -279,7 +285,7 @@ def closed_loop_success(model: SkillModel, env_id: str, config: SkillTrainingCon
     """Success rate of a frozen copy of ``model``'s prior-mode skills on ``env_id``, closed loop
     (``config.rollout_episodes`` episodes seeded from ``config.seed``); ``model`` and the
     training run's random stream are untouched (TorchRL's rollout draws from it)."""
-    frozen = copy.deepcopy(model)
+    frozen = copy.deepcopy(model).cpu()
     with torch.random.fork_rng(devices=[]):
         return prior_success(frozen, env_id, episodes=config.rollout_episodes, seed=config.seed)["success_rate"]
 
@@ -294,11 +300,16 @@ def validate(loss_fn: SkillPriorLoss | BehaviourPriorLoss, batch, seed: int = 0)
     """
     was_training = loss_fn.training
     loss_fn.eval()  # the model is a sub-module of its loss
-    with torch.random.fork_rng(devices=[]):
+    with forked_rng(next(loss_fn.parameters()).device):
         torch.manual_seed(seed)
         losses = loss_fn(batch)
     loss_fn.train(was_training)
     return {key: float(value) for key, value in losses.items()}
+
+
+def _on_cpu(model: torch.nn.Module) -> torch.nn.Module:
+    """``model`` itself on the CPU, else a copy there: the files a run writes load anywhere."""
+    return model if next(model.parameters()).device.type == "cpu" else copy.deepcopy(model).cpu()
 
 
 def _prepare_run(out: Path, config: SkillTrainingConfig, data_dir, resume: bool) -> bool:
