@@ -22,6 +22,8 @@ def test_quick_bench_produces_every_stage_and_valid_json(tmp_path, capsys):
             assert isinstance(row[field], float) and math.isfinite(row[field]) and row[field] > 0, (name, field)
     assert {"ratio_same_actions", "ratio_same_actions_interleaved", "num_envs"} <= set(rows["skill_env"])
     assert rows["skill_env"]["replay_exact"]  # both same-actions baselines really replayed the same trajectories
+    assert rows["offpolicy[sac]"]["unit"] == "updates/s" and rows["offpolicy[sac]"]["batch_size"] == 256
+    assert math.isclose(rows["offpolicy[sac]"]["time_ratio"], 1 / rows["offpolicy[sac]"]["ratio"])
     assert result["meta"]["date"] and result["meta"]["cpus"] >= 1
     ceiling = rows["skill_env"]["ratio"] / rows["skill_env"]["ratio_same_actions_interleaved"]
     assert rows["train"]["ceiling"] == ceiling and rows["train"]["ratio_vs_ceiling"] == rows["train"]["ratio"] / ceiling
@@ -50,3 +52,25 @@ def test_a_train_row_is_read_against_the_zero_cost_ceiling_of_the_same_run():
     assert round(rows["train[workers=2]"]["ratio_vs_ceiling"], 2) == 0.66
     assert "ceiling" not in rows["collect"]
     assert add_ceiling_ratios({"train": {"ratio": 0.5}}) == {"train": {"ratio": 0.5}}
+
+
+def test_the_plain_sac_baseline_learns_its_q_targets():
+    """The baseline is a working SAC update, not an idle loop: on terminal transitions (target =
+    reward) its Q-networks' error falls."""
+    import torch
+
+    from reskill_rl.bench.offpolicy import PlainSAC, random_transitions
+
+    data = random_transitions(512)
+    data["next", "terminated"] = torch.ones(512, 1, dtype=torch.bool)
+    plain = PlainSAC(data, batch_size=256)
+    x = torch.cat([plain.columns[0], plain.columns[1]], -1)
+
+    def q_error():
+        with torch.no_grad():
+            return float(((plain.q[0](x) - plain.columns[3]) ** 2).mean())
+
+    before = q_error()
+    for _ in range(200):
+        plain.update()
+    assert q_error() < 0.8 * before

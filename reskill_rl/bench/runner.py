@@ -18,12 +18,13 @@ import torch
 
 from reskill_rl.bench.collect import bench_collect
 from reskill_rl.bench.envs import bench_env_raw, bench_env_torchrl
+from reskill_rl.bench.offpolicy import SACFactory, bench_offpolicy
 from reskill_rl.bench.skill_env import bench_skill_env
 from reskill_rl.bench.skills_fit import bench_skills_fit
 from reskill_rl.bench.timing import timed
 from reskill_rl.bench.train import TrainFn, bench_train
 
-STAGES = ("env_raw", "env_torchrl", "skill_env", "collect", "train", "train_async", "skills_fit")
+STAGES = ("env_raw", "env_torchrl", "skill_env", "collect", "train", "train_async", "skills_fit", "offpolicy")
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,16 @@ class Plan:
 
 
 QUICK = Plan(
-    {"env_raw": 2, "env_torchrl": 2, "skill_env": 6, "collect": 3, "train": 0, "train_async": 0, "skills_fit": 2},
+    {
+        "env_raw": 2,
+        "env_torchrl": 2,
+        "skill_env": 6,
+        "collect": 3,
+        "train": 0,
+        "train_async": 0,
+        "skills_fit": 2,
+        "offpolicy": 2,
+    },
     collect_episodes=40,
     train_env_steps=4000,
 )
@@ -64,18 +74,20 @@ FULL = Plan(
         "train": 60,
         "train_async": 40,
         "skills_fit": 20,
+        "offpolicy": 30,
     },
     collect_episodes=400,
     train_env_steps=12_000,
     train_all_workers=True,
 )
-"""About 7-8 minutes on 2 cores (train_async adds 1.5); at most 10."""
+"""About 8-9 minutes on 2 cores (train_async adds 1.5); at most 10."""
 
 
 def stage_functions(
-    plan: Plan, min_rounds: int, train: TrainFn | None = None
+    plan: Plan, min_rounds: int, train: TrainFn | None = None, make_sac: SACFactory | None = None
 ) -> dict[str, Callable[[float], dict[str, dict]]]:
-    """Stage -> ``fn(budget_s) -> {row name: row}``; ``train`` is the ReSkill recipe's (the train stages)."""
+    """Stage -> ``fn(budget_s) -> {row name: row}``; ``train`` is the ReSkill recipe's (the train
+    stages), ``make_sac`` the SAC recipe's learner (``offpolicy``)."""
     return {
         "env_raw": lambda budget_s: bench_env_raw(budget_s, min_rounds),
         "env_torchrl": lambda budget_s: bench_env_torchrl(budget_s, min_rounds),
@@ -84,7 +96,15 @@ def stage_functions(
         "train": lambda budget_s: _train_rows(train, budget_s, plan),
         "train_async": lambda budget_s: _train_rows(train, budget_s, plan, collector="async"),
         "skills_fit": lambda budget_s: bench_skills_fit(budget_s, min_rounds),
+        "offpolicy": lambda budget_s: bench_offpolicy(budget_s, _given(make_sac, "make_sac"), min_rounds),
     }
+
+
+def _given(piece, name: str):
+    """``piece``, which the CLI passes from a recipe; ``ValueError`` naming ``name`` without it."""
+    if piece is None:
+        raise ValueError(f"this stage needs a recipe's piece: run_bench({name}=...)")
+    return piece
 
 
 def _train_rows(train: TrainFn | None, budget_s: float, plan: Plan, collector: str = "sync") -> dict[str, dict]:
@@ -104,13 +124,15 @@ def run_bench(
     stages: Sequence[str] | None = None,
     log: Callable[[str], None] | None = None,
     train: TrainFn | None = None,
+    make_sac: SACFactory | None = None,
 ) -> dict[str, Any]:
     """Measure ``stages`` (default all; run in :data:`STAGES` order) with the quick or the full :class:`Plan`.
 
     Returns ``{"meta": {...}, "stages": {row name: row}}``; every row has ``steps_per_s``,
     ``baseline_steps_per_s`` and ``ratio`` (see :func:`reskill_rl.bench.timing.result_row`).
     Progress goes to ``log`` (default: one line per stage on stderr). Torch runs one thread. The
-    train stages run ``train``, the ReSkill recipe's (``reskill bench`` passes it).
+    train stages run ``train``, the ReSkill recipe's, and ``offpolicy`` the SAC recipe's learner
+    ``make_sac`` (``reskill bench`` passes both).
 
     Raises:
         ValueError: an unknown stage, ``budget_scale < 0`` or ``min_rounds < 1``.
@@ -123,7 +145,7 @@ def run_bench(
         raise ValueError(f"need budget_scale >= 0 and min_rounds >= 1, got {budget_scale} and {min_rounds}")
     log = log or (lambda line: print(line, file=sys.stderr, flush=True))
     plan = (QUICK if quick else FULL).scaled(budget_scale)
-    functions = stage_functions(plan, min_rounds, train)
+    functions = stage_functions(plan, min_rounds, train, make_sac)
     chosen = [stage for stage in STAGES if stage in stages]
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
@@ -265,6 +287,8 @@ def _notes(row: dict[str, Any]) -> str:
         notes.append(f"{row['ratio_vs_ceiling']:.2f} of the zero-cost ceiling ({row['ceiling']:.2f} of raw)")
     if "updates" in row:
         notes.append(f"{row['env_steps']} steps, {row['updates']} PPO updates in {row['wall_time_s']:.1f} s")
+    if "time_ratio" in row:
+        notes.append(f"{row['time_ratio']:.2f}x the plain update's time, batch {row['batch_size']}")
     if "epoch_minutes" in row:
         notes.append(f"1.2M-window epoch {row['epoch_minutes']:.1f} min")
     return "; ".join(notes)

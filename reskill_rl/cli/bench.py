@@ -28,6 +28,20 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     bench.set_defaults(run=run)
 
 
+def _sac_learner(state_dim: int, action_dim: int):
+    """The SAC recipe's learner at its defaults, for the ``offpolicy`` stage: ``(loss, optimizer,
+    target updater, batch_size)``."""
+    from torchrl.objectives import SoftUpdate
+
+    from reskill_rl.cli.recipes import recipe
+    from reskill_rl.training.sac import make_optimizer
+
+    sac = recipe("sac")
+    config = sac.Config()
+    loss = sac.SACAgent(state_dim, action_dim, config).make_loss(config)
+    return loss, make_optimizer(loss, config.lr), SoftUpdate(loss, tau=config.tau), config.batch_size
+
+
 def run(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
@@ -45,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
         min_rounds=args.min_rounds,
         stages=stages,
         train=recipe("reskill").train,
+        make_sac=_sac_learner,
     )
     print(format_table(result))
     text = json.dumps(result, indent=2)
