@@ -1,19 +1,24 @@
 """Scripted controllers (appendix E.1) and the Perlin noise that perturbs them.
 
 ``CONTROLLERS`` maps the names the CLI takes to the controller classes; a controller is a
-reactive map from the flat state (numpy ``[S]``) to an unclipped action ``[4]``. For TorchRL,
-:class:`ControllerPolicy` runs one on the ``"state"`` key of a TensorDict.
+reactive map from the flat state (numpy ``[S]``) to an unclipped action: ``[4]`` for the Fetch
+controllers, ``[9]`` for the Franka Kitchen ones (:mod:`reskill_rl.controllers.kitchen`: one per
+sub-task, and ``kitchen``, which runs them one after another). For TorchRL,
+:class:`ControllerPolicy` runs a Fetch one on the ``"state"`` key of a TensorDict.
 """
 
 from reskill_rl.controllers.base import Controller
 from reskill_rl.controllers.block import PickPlaceController, PushController
 from reskill_rl.controllers.hook import HookController
+from reskill_rl.controllers.kitchen import KITCHEN_CONTROLLERS, KitchenSequenceController
 from reskill_rl.controllers.noise import PerlinNoise, PerlinNoiseConfig
 
 CONTROLLERS: dict[str, type[Controller]] = {
     "push": PushController,
     "pick_place": PickPlaceController,
     "hook": HookController,
+    **KITCHEN_CONTROLLERS,
+    "kitchen": KitchenSequenceController,
 }
 
 

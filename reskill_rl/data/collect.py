@@ -7,6 +7,10 @@ worker process collects whole shards and writes each one atomically (a temporary
 when complete), so a run killed at any moment loses at most the shards in progress and
 ``resume=True`` collects only the missing ones.
 
+On Franka Kitchen the one controller, ``kitchen``, runs the seven sub-tasks one after another in
+an order drawn per episode (:func:`for_episode`), never with the task's target sequence as a run of
+four, so no demonstration shows that sequence whole.
+
 Workers are processes of the standard library's ``ProcessPoolExecutor`` running plain
 gymnasium envs: a TorchRL collector would add its per-step TensorDict round trip (about 0.6 ms,
 as long as the simulator step itself) to work that needs no tensors until a shard is written.
@@ -21,6 +25,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
+from functools import cache
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -28,7 +33,8 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from reskill_rl.controllers import CONTROLLERS, make_controller
+from reskill_rl.controllers import CONTROLLERS, Controller, make_controller
+from reskill_rl.controllers.kitchen import KitchenSequenceController
 from reskill_rl.controllers.noise import PerlinNoiseConfig
 from reskill_rl.data.episodes import Episode, episode_rng, seeded_episode
 from reskill_rl.data.format import (
@@ -52,7 +58,8 @@ class CollectConfig:
     Attributes:
         env_id: a registered data-collection env, e.g. ``"reskill/FetchBlockSkills-v0"``.
         controllers: names from :data:`reskill_rl.controllers.CONTROLLERS`; each episode picks one
-            uniformly (the reference's 50/50 push and pick-and-place for blocks).
+            uniformly (the reference's 50/50 push and pick-and-place for blocks; ``kitchen`` for
+            Franka Kitchen's sub-task sequences).
         episodes: episodes attempted (the paper collects 40,000).
         seed: the run's seed.
         shard_size: episodes per shard (the unit of resumption).
@@ -302,7 +309,23 @@ def _only_leftovers(out: Path) -> bool:
 
 
 def _manifest(config: CollectConfig, shards: list[dict]) -> dict:
-    return build_manifest(config.to_dict(), config.env_id, 4, config.controllers, shards, config.num_shards)
+    return build_manifest(
+        config.to_dict(), config.env_id, env_action_dim(config.env_id), config.controllers, shards, config.num_shards
+    )
+
+
+@cache
+def env_action_dim(env_id: str) -> int:
+    """Size of ``env_id``'s action (4 on the Fetch tasks, 9 on Franka Kitchen), read from the env."""
+    import gymnasium as gym
+
+    import reskill_rl  # noqa: F401  (registers the ids, in a fresh worker too)
+
+    env = gym.make(env_id)
+    try:
+        return int(np.prod(env.action_space.shape))
+    finally:
+        env.close()
 
 
 def build_manifest(
@@ -360,7 +383,8 @@ def collect_shard(config_dict: dict, out: str, index: int) -> dict:
 
 def _write_scripted_shard(config_dict: dict, out: str | Path, kept: list, meta: dict) -> None:
     """Write the shard that :func:`run_shard` returned (``kept``, ``meta``) into ``out`` (:func:`write_shard`)."""
-    write_shard(Path(out), meta["index"], kept, meta, env_class(config_dict["env_id"]).layout.state_dim, 4)
+    env_id = config_dict["env_id"]
+    write_shard(Path(out), meta["index"], kept, meta, env_class(env_id).layout.state_dim, env_action_dim(env_id))
 
 
 def run_shard(config_dict: dict, index: int) -> tuple[list, dict]:
@@ -383,7 +407,7 @@ def run_shard(config_dict: dict, index: int) -> tuple[list, dict]:
     for episode_index in episodes:
         rng = episode_rng(config.seed, episode_index)
         choice = int(rng.integers(len(controllers)))
-        episode = seeded_episode(env, controllers[choice], rng, config.noise, stop_on_success=True)
+        episode = seeded_episode(env, for_episode(controllers[choice], rng), rng, config.noise, stop_on_success=True)
         env_steps += len(episode)
         name = config.controllers[choice]
         counts[name]["attempted"] += 1
@@ -403,6 +427,15 @@ def run_shard(config_dict: dict, index: int) -> tuple[list, dict]:
         "controllers": counts,
     }
     return kept, meta
+
+
+def for_episode(controller: Controller, rng: np.random.Generator) -> Controller:
+    """The controller for one episode: the kitchen's sequence controller with a sub-task order drawn
+    from the episode's ``rng`` (:func:`~reskill_rl.controllers.kitchen.draw_order`), any other as it is
+    (and ``rng`` untouched, so the Fetch data stays what it was)."""
+    if isinstance(controller, KitchenSequenceController):
+        return controller.for_episode(rng)
+    return controller
 
 
 def write_shard(out: Path, index: int, kept: list, meta: dict, state_dim: int, action_dim: int) -> None:
