@@ -19,25 +19,11 @@ from reskill_rl.cli import (
     explore,
     export,
     quickstart,
-    sweep,
     train,
     train_skills,
 )
 
-COMMANDS = (
-    envs,
-    collect,
-    controllers,
-    train_skills,
-    train,
-    evaluate,
-    export,
-    compare,
-    sweep,
-    quickstart,
-    explore,
-    bench,
-)
+COMMANDS = (envs, collect, controllers, train_skills, train, evaluate, export, compare, quickstart, explore, bench)
 """The subcommands' modules, in the order ``reskill --help`` lists them."""
 
 TRACEBACK_ENV = "RESKILL_TRACEBACK"
