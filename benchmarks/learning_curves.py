@@ -31,7 +31,6 @@ buffer of a SAC, SPiRL or HAC run is not in git: from another checkout, its resu
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import subprocess
@@ -41,28 +40,21 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from reskill_rl.analysis.results_store import slim_run
+from reskill_rl.cli import sweep
 from reskill_rl.cli.recipes import ALGOS, recipe
 from reskill_rl.cli.train import STOPPED, duration_s
 from reskill_rl.envs.registration import task_names
 from reskill_rl.training.checkpoints import has_checkpoint
-from reskill_rl.training.reskill_config import OVERLAYS_DIR
 
 
 def setting_arguments(setting: str) -> list[str]:
     """``reskill train`` arguments of a setting name ``SKILLS[+OVERLAY...]`` or ``ALGO[+OVERLAY...]``,
-    ``--workers 1`` included where the recipe has collector workers."""
-    first, *overlays = setting.split("+")
-    if first in ALGOS:
-        has_workers = "workers" in {f.name for f in dataclasses.fields(recipe(first).Config)}
-        arguments = ["--algo", first, *(["--workers", "1"] if has_workers else [])]
-    else:
-        arguments = ["--skills", first, "--workers", "1"]
-    for name in overlays:
-        path = OVERLAYS_DIR / f"{name}.yaml"
-        if not path.is_file():
-            raise SystemExit(f"setting {setting!r}: no overlay {path}")
-        arguments += ["--config", str(path)]
-    return arguments
+    ``--workers 1`` included where the recipe has collector workers (``reskill sweep``'s parsing,
+    :func:`reskill_rl.cli.sweep.setting_arguments`); an unknown overlay ends the script in one line."""
+    try:
+        return sweep.setting_arguments(setting)
+    except ValueError as error:
+        raise SystemExit(str(error)) from None
 
 
 def run(

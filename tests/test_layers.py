@@ -9,6 +9,7 @@ FLOORS = {
     "keys": 0,
     "files": 0,
     "ray_backend": 0,
+    "sweep": 0,  # Ray Tune's trials of reskill train processes: a trial's process loads no torch (cli/sweep.py)
     "deploy": 0,  # the exported policy's runner: nothing of reskill_rl below it to import (docs/deploy.md)
     "folder_lock": 1,
     "envs": 2,

@@ -19,11 +19,25 @@ from reskill_rl.cli import (
     explore,
     export,
     quickstart,
+    sweep,
     train,
     train_skills,
 )
 
-COMMANDS = (envs, collect, controllers, train_skills, train, evaluate, export, compare, quickstart, explore, bench)
+COMMANDS = (
+    envs,
+    collect,
+    controllers,
+    train_skills,
+    train,
+    evaluate,
+    export,
+    compare,
+    sweep,
+    quickstart,
+    explore,
+    bench,
+)
 """The subcommands' modules, in the order ``reskill --help`` lists them."""
 
 TRACEBACK_ENV = "RESKILL_TRACEBACK"
