@@ -2,7 +2,7 @@
 
 Each file reads top to bottom like TorchRL's ``sota-implementations/ppo/ppo_mujoco.py``: build the
 env, the modules, the collector or replay buffer, the losses and optimisers, then the loop. It
-defines ``Config`` (a subclass of :class:`~reskill_rl.training.reskill_config.RecipeConfig`) and
+defines ``Config`` (a subclass of :class:`~reskill_rl.training.config.RecipeConfig`) and
 ``train(config, out, *, resume, logger, progress_bar) -> summary``; the package supplies the
 building blocks and the run folder (:mod:`reskill_rl.training.runs`: evaluation schedule,
 logging, checkpoints, resume). Settings are ``configs/<algo>/default.yaml`` and

@@ -27,7 +27,7 @@ from reskill_rl.envs.registration import env_class
 from reskill_rl.modules import BehaviourPrior, load_behaviour_prior
 from reskill_rl.recipes import ppo
 from reskill_rl.shipped import resolve_behaviour_prior
-from reskill_rl.training.reskill_config import PPOConfig
+from reskill_rl.training.config import PPOConfig
 
 BASE_ACTION = "g"
 """The policy's action: a point of the behaviour prior's Gaussian base space, float32 ``[A]``."""
@@ -41,7 +41,7 @@ class BehaviourPriorConfig(ppo.PPORecipeConfig):
     Attributes:
         prior: a shipped behaviour prior (``behaviour_block``) or a ``behaviour_prior.pt``
             (``None``: the task family's shipped one).
-        ppo: PPO's :class:`~reskill_rl.training.reskill_config.PPOConfig`, its std starting at 1.
+        ppo: PPO's :class:`~reskill_rl.training.config.PPOConfig`, its std starting at 1.
     """
 
     ALGO = "behaviour_prior"

@@ -33,10 +33,10 @@ from torchrl.modules import ValueOperator
 from reskill_rl import keys
 from reskill_rl.agent.networks import GaussianHead, StateMLP, gaussian_actor
 from reskill_rl.modules import StateNormalizer
+from reskill_rl.training.config import PPOConfig, checked_dataclass
 from reskill_rl.training.evaluation import EVAL_SEED_OFFSET, Evaluator, eval_batch_size, evaluate_episodes
 from reskill_rl.training.flat import FlatConfig, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
-from reskill_rl.training.reskill_config import PPOConfig, _from_dict
 from reskill_rl.training.runs import RunFolder
 
 ACTION_LOG_PROB = "action_log_prob"
@@ -50,7 +50,7 @@ class PPORecipeConfig(FlatConfig):
     Attributes:
         frames_per_batch: env steps per PPO update over all envs (SpinningUp: 4000); a multiple
             of ``num_envs``.
-        ppo: the :class:`~reskill_rl.training.reskill_config.PPOConfig` (gamma per env step).
+        ppo: the :class:`~reskill_rl.training.config.PPOConfig` (gamma per env step).
     """
 
     ALGO = "ppo"
@@ -60,7 +60,7 @@ class PPORecipeConfig(FlatConfig):
 
     def __post_init__(self):
         if isinstance(self.ppo, dict):
-            self.ppo = _from_dict(PPOConfig, self.ppo, "ppo")
+            self.ppo = checked_dataclass(PPOConfig, self.ppo, "ppo")
         super().__post_init__()
         if (
             not isinstance(self.frames_per_batch, int)

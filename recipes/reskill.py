@@ -32,8 +32,6 @@ from typing import Any
 import torch
 
 from reskill_rl import keys
-from reskill_rl.agent.batches import high_level_batch, low_level_batch, valid_steps
-from reskill_rl.training.evaluation import EVAL_SEED_OFFSET, eval_batch_size
 from reskill_rl.training.ppo import make_loss, ppo_update
 from reskill_rl.training.reskill import (
     MIN_RESIDUAL_WEIGHT_TO_LEARN,
@@ -41,10 +39,12 @@ from reskill_rl.training.reskill import (
     check_inputs,
     evaluate,
     evaluator,
+    high_level_batch,
+    low_level_batch,
     make_collector,
+    make_eval_env,
     make_optimizers,
-    make_skill_env,
-    watch_workers,
+    valid_steps,
 )
 from reskill_rl.training.reskill_config import ReSkillConfig
 from reskill_rl.training.runs import RunFolder
@@ -80,10 +80,7 @@ def train(
     )
     ll_loss, ll_gae = make_loss(agent.ll_actor, agent.ll_critic, config.ll, keys.RESIDUAL, keys.RESIDUAL_LOG_PROB)
 
-    eval_seed = config.seed + EVAL_SEED_OFFSET
-    eval_env = make_skill_env(
-        config, skill_model, agent.residual, eval_seed, num_envs=eval_batch_size(config.eval_episodes, config.num_envs)
-    )
+    eval_env, eval_seed = make_eval_env(config, skill_model, agent.residual)
 
     def run_evaluation() -> dict[str, float]:
         agent.residual.gate.set_env_steps(progress["env_steps"])
@@ -108,7 +105,7 @@ def train(
 
     with run.training(
         collector,
-        batches=watch_workers(collector, config, out),
+        backend=config.backend,
         desc=f"reskill {config.task}",
         progress_bar=progress_bar,
         closing=(workers, eval_env),

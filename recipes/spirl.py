@@ -46,9 +46,9 @@ from reskill_rl.agent.networks import StateMLP
 from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.agent.spirl import PriorRatioTanhNormal
 from reskill_rl.modules import SkillModel
+from reskill_rl.training.config import RecipeConfig
 from reskill_rl.training.evaluation import EVAL_SEED_OFFSET, Evaluator, eval_batch_size
 from reskill_rl.training.reskill import check_inputs, evaluate
-from reskill_rl.training.reskill_config import RecipeConfig
 from reskill_rl.training.runs import RunFolder
 from reskill_rl.training.sac import SACSettings, make_optimizer, sac_update
 
@@ -66,7 +66,7 @@ TRANSITION_KEYS = (
 
 @dataclass
 class SPiRLConfig(SACSettings, RecipeConfig):
-    """SPiRL: :class:`~reskill_rl.training.reskill_config.RecipeConfig` and the high level's
+    """SPiRL: :class:`~reskill_rl.training.config.RecipeConfig` and the high level's
     :class:`~reskill_rl.training.sac.SACSettings`, whose steps are skills (``frames_per_batch``,
     ``utd_ratio`` per skill, ``batch_size`` and ``buffer_size`` in skill transitions, 100k: every
     skill of 1M env steps; ``gamma`` per skill; ``update_after`` still in env steps, while the

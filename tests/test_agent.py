@@ -11,7 +11,6 @@ from torchrl.collectors import MultiSyncCollector
 from torchrl.envs.utils import ExplorationType, check_env_specs, set_exploration_type
 
 from reskill_rl import keys
-from reskill_rl.agent.batches import high_level_batch, low_level_batch, valid_steps
 from reskill_rl.agent.gate import ResidualGate
 from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.agent.skill_transform import skill_transform_env
@@ -20,8 +19,16 @@ from reskill_rl.envs.params import resolve
 from reskill_rl.recipes.reskill import train as train_reskill
 from reskill_rl.shipped import load_shipped_skills
 from reskill_rl.training.checkpoints import read_checkpoint
-from reskill_rl.training.reskill import Agent, check_inputs, make_collector
-from reskill_rl.training.reskill_config import OVERLAYS_DIR, ReSkillConfig
+from reskill_rl.training.config import OVERLAYS_DIR
+from reskill_rl.training.reskill import (
+    Agent,
+    check_inputs,
+    high_level_batch,
+    low_level_batch,
+    make_collector,
+    valid_steps,
+)
+from reskill_rl.training.reskill_config import ReSkillConfig
 
 PUSH = "reskill/SlipperyPush-v0"
 
@@ -490,8 +497,8 @@ def test_a_std_pushed_past_its_range_stays_on_the_bound_and_can_come_back():
 
     from reskill_rl.agent.networks import GaussianHead, StateMLP, gaussian_actor
     from reskill_rl.modules import StateNormalizer
+    from reskill_rl.training.config import PPOConfig
     from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
-    from reskill_rl.training.reskill_config import PPOConfig
 
     torch.manual_seed(0)
     head = GaussianHead(StateMLP(StateNormalizer(3), 0, 2, out_init_scale=0.01), init_log_std=0.0, std_range=(0.2, 1.0))

@@ -21,10 +21,10 @@ from reskill_rl.cli import main, recipes
 from reskill_rl.recipes import behaviour_prior, ppo, sac, spirl
 from reskill_rl.training import checkpoints
 from reskill_rl.training.checkpoints import read_checkpoint
+from reskill_rl.training.config import PPOConfig
 from reskill_rl.training.evaluation import EVAL_SEED_OFFSET
 from reskill_rl.training.flat import flat_evaluator
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
-from reskill_rl.training.reskill_config import PPOConfig
 from reskill_rl.training.run_logger import read_scalars
 
 TINY = {

@@ -284,7 +284,7 @@ def test_train_killed_resumes_from_its_last_checkpoint(tmp_path, target, when, w
 def test_torchrls_failed_close_of_a_worker_still_reads_as_a_dead_worker():
     """TorchRL's dead-worker check closes the surviving workers 0.1 s after terminating them; on a
     loaded machine ``Process.close`` then raises a ValueError, which is renamed; others pass."""
-    from reskill_rl.training.runs import local_worker_failures
+    from reskill_rl.training.collectors import local_worker_failures
 
     def batches(error):
         yield 1
@@ -306,7 +306,7 @@ def test_torchrls_failed_close_of_a_worker_still_reads_as_a_dead_worker():
 
 
 def test_a_failing_shutdown_does_not_hide_the_error_that_ended_the_loop():
-    from reskill_rl.training.runs import shut_down
+    from reskill_rl.training.collectors import shut_down
 
     class Collector:
         def shutdown(self):

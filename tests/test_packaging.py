@@ -74,7 +74,7 @@ def test_a_wheel_in_a_fresh_venv_trains_reskill_from_its_own_recipe(tmp_path):
         [
             str(python),
             "-c",
-            "import reskill_rl.recipes.reskill as r, reskill_rl.training.reskill_config as c; "
+            "import reskill_rl.recipes.reskill as r, reskill_rl.training.config as c; "
             "print(r.__file__); print(c.CONFIGS_DIR)",
         ],
         cwd=work,

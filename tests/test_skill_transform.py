@@ -9,13 +9,12 @@ from torchrl.envs import SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 from reskill_rl import keys
-from reskill_rl.agent.batches import high_level_batch, low_level_batch, valid_steps
 from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.agent.skill_transform import SkillTransform, skill_transform_env
 from reskill_rl.envs import make_env
 from reskill_rl.shipped import load_shipped_skills
 from reskill_rl.training.ppo import make_loss, make_optimizer, ppo_update
-from reskill_rl.training.reskill import Agent
+from reskill_rl.training.reskill import Agent, high_level_batch, low_level_batch, valid_steps
 from reskill_rl.training.reskill_config import ReSkillConfig
 
 PUSH = "reskill/SlipperyPush-v0"

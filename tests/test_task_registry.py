@@ -28,7 +28,7 @@ from reskill_rl.envs import (
 )
 from reskill_rl.envs.tasks import SlipperyPushEnv
 from reskill_rl.shipped import SKILLS_DIR, family_of, resolve_behaviour_prior, resolve_skills
-from reskill_rl.training import reskill_config
+from reskill_rl.training import config as recipe_config
 from reskill_rl.training.reskill_config import ReSkillConfig
 
 NAME, ENV_ID, HORIZON = "gentle_push", "reskill/GentlePush-v0", 30
@@ -47,11 +47,11 @@ class GentlePushEnv(SlipperyPushEnv):
 def throwaway_task(configs_dir, monkeypatch):
     """The task registered and its yaml in ``configs_dir`` (a copy of the shipped configs) while
     inside; the registry, gymnasium's ids and the configs folder restored on leaving."""
-    shutil.copytree(reskill_config.CONFIGS_DIR, configs_dir)
+    shutil.copytree(recipe_config.CONFIGS_DIR, configs_dir)
     (configs_dir / "reskill" / f"{NAME}.yaml").write_text(TINY)
     before = dict(TASKS)
     with monkeypatch.context() as patch:
-        patch.setattr(reskill_config, "CONFIGS_DIR", configs_dir)
+        patch.setattr(recipe_config, "CONFIGS_DIR", configs_dir)
         try:
             register_task(Task(NAME, ENV_ID, GentlePushEnv, HORIZON, "block", "block", figure5=True))
             yield
@@ -102,10 +102,10 @@ def test_reskill_train_runs_the_new_task_and_results_file_it_in_order(gentle_pus
 
 
 def test_the_registry_is_restored_after_the_task(tmp_path, monkeypatch):
-    names, ids, configs_dir = task_names(), list(TASKS), reskill_config.CONFIGS_DIR
+    names, ids, configs_dir = task_names(), list(TASKS), recipe_config.CONFIGS_DIR
     with throwaway_task(tmp_path / "configs", monkeypatch):
         assert NAME in task_names()
-    assert (task_names(), list(TASKS), reskill_config.CONFIGS_DIR) == (names, ids, configs_dir)
+    assert (task_names(), list(TASKS), recipe_config.CONFIGS_DIR) == (names, ids, configs_dir)
     assert ENV_ID not in gym.registry
     with pytest.raises(ValueError, match=f"unknown task '{NAME}'"):
         ReSkillConfig.for_task(NAME)

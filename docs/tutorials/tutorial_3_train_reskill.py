@@ -78,15 +78,15 @@ print(data)
 # The two batches
 # ---------------
 # One batch is ``[num_envs, T]`` skills; under ``("next", "inner")`` each skill carries its
-# ``H = 10`` inner steps. [`high_level_batch`][reskill_rl.agent.batches.high_level_batch] drops the inner steps: one
+# ``H = 10`` inner steps. [`high_level_batch`][reskill_rl.training.reskill.high_level_batch] drops the inner steps: one
 # row per skill, rewarded with the sum of its inner rewards and discounted by
 # ``gamma ** skill_len`` (GAE reads ``skill_len`` as ``steps_to_next_obs``).
-# [`low_level_batch`][reskill_rl.agent.batches.low_level_batch] flattens the inner steps to ``[num_envs, T * H]``
-# residual transitions, time contiguous per env; [`valid_steps`][reskill_rl.agent.batches.valid_steps] drops the
+# [`low_level_batch`][reskill_rl.training.reskill.low_level_batch] flattens the inner steps to ``[num_envs, T * H]``
+# residual transitions, time contiguous per env; [`valid_steps`][reskill_rl.training.reskill.valid_steps] drops the
 # steps never taken after an episode ended inside a skill. So the two levels learn at two rates:
 # one high-level row per ten residual rows.
 from reskill_rl import keys
-from reskill_rl.agent import high_level_batch, low_level_batch, valid_steps
+from reskill_rl.training.reskill import high_level_batch, low_level_batch, valid_steps
 
 hl_data = high_level_batch(data)
 ll_data = low_level_batch(data)

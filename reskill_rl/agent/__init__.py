@@ -1,10 +1,11 @@
-"""The ReSkill agent's pieces: the skill env, the residual gate, policies and critics, the batches
+"""The ReSkill agent's pieces: the skill env, the residual gate, policies and critics
 (and HAC's two-level policy and hindsight transitions: :mod:`reskill_rl.agent.hac`, :mod:`reskill_rl.agent.hindsight`).
 
-The training loop that composes them is :mod:`reskill_rl.training.reskill`; see ``docs/agent.md``.
+The recipe that composes them is ``recipes/reskill.py``, its building blocks
+:mod:`reskill_rl.training.reskill`; see ``docs/agent.md``.
 """
 
-from reskill_rl.agent.batches import finished_episodes, high_level_batch, low_level_batch, valid_steps
+from reskill_rl.agent.episodes import finished_episodes
 from reskill_rl.agent.gate import ResidualGate
 from reskill_rl.agent.networks import GaussianHead, ResidualPolicy, StateMLP, high_level_actor, residual_actor
 from reskill_rl.agent.policy import ReSkillPolicy
@@ -21,9 +22,6 @@ __all__ = [
     "StateMLP",
     "finished_episodes",
     "high_level_actor",
-    "high_level_batch",
-    "low_level_batch",
     "residual_actor",
     "skill_transform_env",
-    "valid_steps",
 ]

@@ -22,7 +22,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from reskill_rl import keys
-from reskill_rl.agent.batches import finished_episodes
+from reskill_rl.agent.episodes import finished_episodes
 from reskill_rl.agent.skill_env import SkillEnv
 from reskill_rl.modules import SkillModel
 

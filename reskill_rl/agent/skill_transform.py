@@ -17,7 +17,7 @@ high-level action ``g`` and executes one skill per outer step through its parent
    ``done``/``terminated``/``truncated`` OR-ed over the skill, ``is_success`` at its last step,
    ``sim_unstable`` OR-ed, ``skill_len [*B, 1]`` and ``inner``, a TensorDict of batch
    ``[*B, H]`` with exactly the keys, shapes and masks of :class:`SkillEnv`'s, so
-   :func:`~reskill_rl.agent.batches.high_level_batch`, :func:`~reskill_rl.agent.batches.low_level_batch`
+   :func:`~reskill_rl.training.reskill.high_level_batch`, :func:`~reskill_rl.training.reskill.low_level_batch`
    and both PPO losses work unchanged.
 
 On the same seeds and actions it gives the same inner actions, rewards and done flags as

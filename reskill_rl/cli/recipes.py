@@ -1,7 +1,7 @@
 """Which recipe runs: the algorithms of ``reskill train --algo`` and recipe files given by path (``--recipe``).
 
 A recipe is a module with ``Config`` (a subclass of
-:class:`~reskill_rl.training.reskill_config.RecipeConfig`) and ``train(config, out, *, resume,
+:class:`~reskill_rl.training.config.RecipeConfig`) and ``train(config, out, *, resume,
 logger, progress_bar, missing_replay_buffer) -> summary``. The built-in ones are the package
 ``reskill_rl.recipes``, the top-level ``recipes/`` of a checkout. This module is the only place of
 the package that imports a recipe (``docs/design.md``): everything else gets what it needs from a
@@ -55,7 +55,7 @@ def load_recipe(path: str | Path) -> ModuleType:
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module  # dataclasses and pickling look the module up by name
     spec.loader.exec_module(module)
-    from reskill_rl.training.reskill_config import RecipeConfig
+    from reskill_rl.training.config import RecipeConfig
 
     config = getattr(module, "Config", None)
     if not (isinstance(config, type) and issubclass(config, RecipeConfig)) or not callable(getattr(module, "train", 0)):

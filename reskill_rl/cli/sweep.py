@@ -63,7 +63,7 @@ def setting_arguments(setting: str, workers: int = 1) -> list[str]:
     ``--workers`` included where the recipe has collector workers; ``ValueError`` for an overlay
     that is not in ``recipes/overlays/``."""
     from reskill_rl.cli.recipes import ALGOS, recipe
-    from reskill_rl.training.reskill_config import OVERLAYS_DIR
+    from reskill_rl.training.config import OVERLAYS_DIR
 
     first, *overlays = setting.split("+")
     if first in ALGOS:
@@ -273,7 +273,7 @@ def _check_setting(setting: str) -> None:
     its overlays are in ``recipes/overlays/``."""
     from reskill_rl.cli.recipes import ALGOS
     from reskill_rl.shipped import SHIPPED
-    from reskill_rl.training.reskill_config import OVERLAYS_DIR
+    from reskill_rl.training.config import OVERLAYS_DIR
 
     first, *overlays = setting.split("+")
     if first not in ALGOS and first not in SHIPPED:
@@ -333,7 +333,7 @@ def read_study(path: str | Path) -> Study:
 
 def study_path(name: str | Path) -> Path:
     """``name`` as a file, else the shipped study ``recipes/studies/<name>.yaml``."""
-    from reskill_rl.training.reskill_config import RECIPES_DIR
+    from reskill_rl.training.config import RECIPES_DIR
 
     path = Path(name)
     if path.is_file():

@@ -206,7 +206,7 @@ def config_from_args(args: argparse.Namespace, module=None):
         overrides["residual"] = False
     overlays = tuple(args.config or ())
     config = recipes.config_for(args.algo, args.task, overlays=overlays, module=module, **overrides)
-    from reskill_rl.training.reskill_config import read_yaml
+    from reskill_rl.training.config import read_yaml
 
     set_elsewhere = "workers" in overrides or any("workers" in read_yaml(path) for path in overlays)
     if hasattr(config, "workers") and not set_elsewhere:

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import gymnasium as gym
 
+from reskill_rl.envs.params import HORIZON, resolve
+
 
 @dataclass(frozen=True)
 class Task:
@@ -117,3 +119,13 @@ def env_class(env_id: str) -> type:
         return point
     module, name = point.split(":")
     return getattr(importlib.import_module(module), name)
+
+
+def check_env_overrides(env_id: str, env: dict) -> None:
+    """Check a run's task overrides ``env`` of ``env_id`` (known names, valid values, and the
+    ``horizon``) before anything is written; ``ValueError``/``TypeError`` naming the bad one."""
+    env = dict(env)
+    horizon = env.pop("horizon", None)
+    if horizon is not None:
+        HORIZON.validate("horizon", horizon)
+    resolve(env_class(env_id).params, env, env_id)

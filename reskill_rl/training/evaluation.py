@@ -16,7 +16,7 @@ import torch
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from reskill_rl.agent.batches import finished_episodes
+from reskill_rl.agent.episodes import finished_episodes
 
 EVAL_SEED_OFFSET = 1_000_003
 """Evaluation episodes are seeded ``seed + EVAL_SEED_OFFSET + i``, apart from training's."""

@@ -21,13 +21,13 @@ from torchrl.envs.utils import ExplorationType
 from reskill_rl import keys
 from reskill_rl.envs.torchrl_env import make_env
 from reskill_rl.modules import StateNormalizer
+from reskill_rl.training.config import RecipeConfig
 from reskill_rl.training.evaluation import Evaluator, eval_batch_size, evaluate_episodes
-from reskill_rl.training.reskill_config import RecipeConfig
 
 
 @dataclass
 class FlatConfig(RecipeConfig):
-    """A flat recipe's settings: :class:`~reskill_rl.training.reskill_config.RecipeConfig`'s and
+    """A flat recipe's settings: :class:`~reskill_rl.training.config.RecipeConfig`'s and
 
     Attributes:
         normalizer_steps: random-action env steps whose states fit the normaliser.

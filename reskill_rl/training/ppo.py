@@ -12,7 +12,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from reskill_rl.agent.networks import project_log_stds_
-from reskill_rl.training.reskill_config import PPOConfig
+from reskill_rl.training.config import PPOConfig
 
 
 def make_loss(actor, value, cfg: PPOConfig, action_key: str, log_prob_key: str, steps_key=None):

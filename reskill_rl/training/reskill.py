@@ -1,4 +1,5 @@
-"""ReSkill's building blocks: the agent, the skill env, the collector, evaluation and loading.
+"""ReSkill's building blocks: the agent, the skill env, the collector, the two rates' batches,
+evaluation and loading.
 
 The recipe (``recipes/reskill.py``) composes them and runs the loop; evaluation, video, the
 benchmarks and SPiRL's recipe use them too. Read it like TorchRL's ``sota-implementations/ppo``
@@ -17,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from tensordict import TensorDict, TensorDictBase
 from torch import nn
 from torchrl.collectors import Collector, MultiAsyncCollector, MultiSyncCollector
 from torchrl.envs.utils import ExplorationType
@@ -34,14 +36,14 @@ from reskill_rl.agent.networks import (
 )
 from reskill_rl.agent.policy import ReSkillPolicy
 from reskill_rl.agent.skill_env import SkillEnv
-from reskill_rl.envs.registration import env_class
+from reskill_rl.envs.registration import check_env_overrides, env_class
 from reskill_rl.modules import SkillModel, check_state_size, load_skill_model
 from reskill_rl.shipped import resolve_skills
 from reskill_rl.training.checkpoints import has_checkpoint, read_checkpoint
-from reskill_rl.training.evaluation import Evaluator, eval_batch_size, evaluate_episodes
+from reskill_rl.training.config import PPOConfig
+from reskill_rl.training.evaluation import EVAL_SEED_OFFSET, Evaluator, eval_batch_size, evaluate_episodes
 from reskill_rl.training.ppo import make_optimizer
-from reskill_rl.training.reskill_config import PPOConfig, ReSkillConfig
-from reskill_rl.training.runs import check_task_overrides, local_worker_failures
+from reskill_rl.training.reskill_config import ReSkillConfig
 
 __all__ = [
     "MIN_RESIDUAL_WEIGHT_TO_LEARN",
@@ -49,12 +51,15 @@ __all__ = [
     "check_inputs",
     "evaluate",
     "evaluator",
+    "high_level_batch",
     "load_agent",
+    "low_level_batch",
     "make_collector",
+    "make_eval_env",
     "make_optimizers",
     "make_skill_env",
     "record_episode",
-    "watch_workers",
+    "valid_steps",
 ]
 
 
@@ -133,12 +138,10 @@ def make_collector(
     (``workers == 1``, ``collector="sync"``), else ``workers`` processes of TorchRL's
     ``MultiSyncCollector`` (``"sync"``: every batch holds each worker's share, collected after the
     last update) or ``MultiAsyncCollector`` (``"async"``: each batch is one worker's, which collects
-    its next batch while the trainer updates on it).
-    Workers read the residual from the synced policy (:class:`~reskill_rl.agent.policy.ReSkillPolicy`).
-    Not TorchRL's ``track_policy_version``: it wraps the worker's env in a ``TransformedEnv``,
-    which the collector then registers with instead of the skill env, so the skill env would
-    silently run without a residual. With the Ray backend, ``session`` holds the Ray connection
-    (``RAY_ADDRESS``, else a local Ray) until it is closed; ``None``: the caller has connected Ray."""
+    its next batch while the trainer updates on it), or with ``backend="ray"`` ``RayCollector``
+    actors, ``session`` holding the Ray connection (``RAY_ADDRESS``, else a local Ray) until it is
+    closed (``None``: the caller has connected Ray). Workers read the residual from the synced
+    policy (:class:`~reskill_rl.agent.policy.ReSkillPolicy`; docs/agent.md, "Weights in the workers")."""
     if config.backend == "ray":
         if session is not None:
             from reskill_rl.ray_backend import connect
@@ -161,17 +164,10 @@ def make_collector(
 
 def _ray_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent, total_skills: int):
     """TorchRL's ``RayCollector``: ``workers`` remote ``Collector`` actors (one CPU each), each over
-    a skill env seeded as the local workers' are; synchronous (each batch holds every worker's
-    share, gathered after the same weights). Ray must be connected (:func:`reskill_rl.ray_backend.connect`).
-
-    Weights travel through TorchRL's ``RayWeightUpdater``: ``update_policy_weights_()`` puts the
-    policy's weights (high-level actor and residual) in Ray's object store once and queues them on
-    every actor, ahead of its next batch. Not RayCollector's default ``RayWeightSyncScheme``: that
-    one opens a torch.distributed (Gloo) group between the trainer and the workers with a fixed
-    60 s rendezvous, which also waits for a fresh Ray worker (its ``ConnectionInfo`` actor) to
-    import torch; on a loaded machine that passes 60 s and the run fails (``DistStoreError: wait
-    timeout``). The updater needs no extra process, port or timeout; TorchRL 0.14 marks it
-    deprecated, and torchrl is pinned (pyproject.toml)."""
+    a skill env seeded as the local workers' are; synchronous. Ray must be connected
+    (:func:`reskill_rl.ray_backend.connect`). Weights travel through TorchRL's ``RayWeightUpdater``
+    (the object store), not the default ``RayWeightSyncScheme``, whose 60 s Gloo rendezvous fails on
+    a loaded machine (docs/scaling.md, "Training")."""
     from torchrl.collectors.distributed import RayCollector
     from torchrl.collectors.weight_update import RayWeightUpdater
 
@@ -201,11 +197,71 @@ def _ray_collector(config: ReSkillConfig, skill_model: SkillModel, agent: Agent,
     return collector
 
 
+def make_eval_env(config: ReSkillConfig, skill_model: SkillModel, residual: ResidualPolicy) -> tuple[SkillEnv, int]:
+    """The periodic evaluations' skill env and the seed of their first episode (``seed +
+    EVAL_SEED_OFFSET``, apart from training's): as many sub-envs as ``eval_episodes`` fill in
+    rounds of at most ``num_envs`` (:func:`~reskill_rl.training.evaluation.eval_batch_size`)."""
+    seed = config.seed + EVAL_SEED_OFFSET
+    num_envs = eval_batch_size(config.eval_episodes, config.num_envs)
+    return make_skill_env(config, skill_model, residual, seed, num_envs=num_envs), seed
+
+
 def _worker_env(config: ReSkillConfig, skill_model: SkillModel, seed: int) -> SkillEnv:
     """A collector worker's env. One torch thread: two threads per process spin against the other
     workers on a small machine (a 40x slowdown was measured on 2 cores)."""
     torch.set_num_threads(1)
     return make_skill_env(config, skill_model, None, seed)
+
+
+# -- the two rates' batches: one row per skill, one row per inner step -----------------------------
+_NEXT_FROM_INNER = {
+    keys.STATE: keys.NEXT_STATE,
+    keys.SKILL_Z: keys.SKILL_Z,
+    keys.DECODED_ACTION: keys.NEXT_DECODED_ACTION,
+}
+_STEP_KEYS = ("reward", "done", "terminated", "truncated", keys.SUCCESS)
+
+
+def high_level_batch(data: TensorDictBase) -> TensorDictBase:
+    """The rollout without its inner steps: batch ``[N, T]`` (env, skill), the high-level
+    transitions ``(state, g, g_log_prob) -> next (state, reward, done, skill_len)``."""
+    return data.exclude(keys.INNER, ("next", keys.INNER))
+
+
+def low_level_batch(data: TensorDictBase) -> TensorDictBase:
+    """The inner steps as residual-policy transitions, batch ``[..., T * H]``, time contiguous per env.
+
+    Root: ``state``, ``z``, ``decoded_action`` (the residual's input), ``residual``,
+    ``residual_log_prob``, ``residual_weight``, ``valid``. ``"next"``: the next input (next
+    state, same ``z``, the decoder's action there), ``reward``, ``done``, ``terminated``,
+    ``truncated``, ``is_success``. Steps never taken have ``done = True``, so GAE run on this
+    batch never carries a value across them; drop them afterwards with :func:`valid_steps`.
+    """
+    inner = data.get(("next", keys.INNER))
+    *lead, t, h = inner.shape
+    shape = [*lead, t * h]
+    inner = inner.reshape(shape)
+    root = {
+        key: inner.get(key)
+        for key in (
+            keys.STATE,
+            keys.SKILL_Z,
+            keys.DECODED_ACTION,
+            keys.RESIDUAL,
+            keys.RESIDUAL_LOG_PROB,
+            keys.RESIDUAL_WEIGHT,
+            keys.VALID,
+        )
+    }
+    nxt = {key: inner.get(source) for key, source in _NEXT_FROM_INNER.items()}
+    nxt.update({key: inner.get(key) for key in _STEP_KEYS})
+    return TensorDict({**root, "next": TensorDict(nxt, batch_size=shape)}, batch_size=shape)
+
+
+def valid_steps(batch: TensorDictBase) -> TensorDictBase:
+    """The rows of a :func:`low_level_batch` that were taken, flattened: batch ``[M]``."""
+    flat = batch.reshape(-1)
+    return flat[flat.get(keys.VALID).reshape(-1)]
 
 
 # -- evaluation -----------------------------------------------------------------------------------
@@ -284,14 +340,14 @@ def load_agent(run_dir: str | Path) -> tuple[Agent, SkillModel, ReSkillConfig, d
 
 def check_inputs(config: ReSkillConfig) -> SkillModel:
     """The run's skill model, after checking everything a run reads before it writes anything:
-    the task overrides (:func:`~reskill_rl.training.runs.check_task_overrides`), the skill
+    the task overrides (:func:`~reskill_rl.envs.registration.check_env_overrides`), the skill
     checkpoint (readable, a skill model of the task's state size) and, for the Ray backend, that
     Ray is installed. SPiRL's runs check theirs so too.
 
     Raises:
         FileNotFoundError, SkillCheckpointError, ValueError, TypeError, ImportError: naming the bad input.
     """
-    check_task_overrides(config)
+    check_env_overrides(config.env_id, config.env)
     if getattr(config, "backend", "local") == "ray":
         from reskill_rl.ray_backend import import_ray
 
@@ -299,19 +355,3 @@ def check_inputs(config: ReSkillConfig) -> SkillModel:
     skill_model, _ = load_skill_model(skills_path(config))
     check_state_size(skill_model, env_class(config.env_id).layout.state_dim, f"{config.task} ({config.env_id})")
     return skill_model
-
-
-def watch_workers(collector, config: ReSkillConfig, out: str | Path):
-    """``collector``'s batches, a dead collector worker named with what to do (the run folder
-    keeps its last checkpoint); ``None`` passes through (nothing left to collect)."""
-    if collector is None:
-        return None
-    if config.backend == "ray":
-        from reskill_rl.ray_backend import named_failures
-
-        return named_failures(
-            collector,
-            "a Ray collector worker",
-            f"the run folder keeps its last checkpoint: continue with `reskill train --resume {out}`",
-        )
-    return local_worker_failures(collector)

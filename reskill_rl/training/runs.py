@@ -24,98 +24,35 @@ import json
 import subprocess
 import sys
 import time
-import warnings
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import torch
 from torch import nn
 from tqdm.auto import tqdm
 
 from reskill_rl import keys
-from reskill_rl.agent.batches import finished_episodes
+from reskill_rl.agent.episodes import finished_episodes
+from reskill_rl.envs.registration import check_env_overrides
 from reskill_rl.files import remove_stale_tmp, write_json_atomic
 from reskill_rl.folder_lock import FolderLock
 from reskill_rl.training import checkpoints
+from reskill_rl.training.collectors import shut_down, watch_workers
+from reskill_rl.training.config import RecipeConfig
 from reskill_rl.training.evaluation import FINAL_EVAL, EvaluatorFactory, final_evaluation
-from reskill_rl.training.run_logger import RunLogger
+from reskill_rl.training.run_logger import RunLogger, decimal
 from reskill_rl.training.stop import TrainingStopped, stop_reason
 
 CONFIG, METRICS, SUMMARY = "config.json", "metrics.csv", "summary.json"
 
 
-class RunConfig(Protocol):
-    """What the bookkeeping reads from a recipe's config (a dataclass)."""
-
-    task: str
-    env_id: str
-    env: dict[str, Any]
-    seed: int
-    env_steps: int
-    eval_every: int
-    checkpoint_every: int
-
-    def to_dict(self) -> dict[str, Any]: ...
-
-    @classmethod
-    def from_dict(cls, values: dict[str, Any], source: str = "config") -> RunConfig: ...
-
-
-def local_worker_failures(batches: Iterable) -> Iterator:
-    """Yield from ``batches`` (a local multi-process collector), naming a dead worker as TorchRL
-    means to. Its check for one terminates the other workers, waits 0.1 s and closes them; on a
-    loaded machine one may still be running then, and ``Process.close`` raises "Cannot close a
-    process while it is still running", a ``ValueError`` that would read as bad input, in place of
-    TorchRL's "At least one process failed". That error becomes the ``RuntimeError`` meant."""
-    try:
-        yield from batches
-    except ValueError as error:
-        if "Cannot close a process while it is still running" not in str(error):
-            raise
-        raise RuntimeError(
-            f"At least one process failed: a collector worker died, and closing the others failed ({error})"
-        ) from error
-
-
-def shut_down(collector) -> None:
-    """``collector.shutdown()`` (nothing for ``None``) at the end of a training loop. Where an error
-    is already on its way out (a worker died), a second one from the shutdown does not replace it:
-    TorchRL then closes the surviving workers, and on a loaded machine one may not have stopped
-    yet ("Cannot close a process while it is still running"), which would hide the error that
-    says what went wrong. That second error becomes a warning."""
-    if collector is None:
-        return
-    failing = sys.exc_info()[1] is not None  # inside a ``finally`` while an exception propagates
-    try:
-        collector.shutdown()
-    except Exception as error:
-        if not failing:
-            raise
-        warnings.warn(
-            f"the collector's shutdown failed too, after the error below: {error}", RuntimeWarning, stacklevel=2
-        )
-
-
-def check_task_overrides(config: RunConfig) -> None:
-    """Check the task overrides of ``config`` (its ``env`` entries: known names, valid values, and
-    the ``horizon``) before anything is written; ``ValueError``/``TypeError`` naming the bad one."""
-    from reskill_rl.envs.params import HORIZON, resolve
-    from reskill_rl.envs.registration import env_class
-
-    env = dict(config.env)
-    horizon = env.pop("horizon", None)
-    if horizon is not None:
-        HORIZON.validate("horizon", horizon)
-    resolve(env_class(config.env_id).params, env, config.env_id)
-
-
-def _start_command(config: RunConfig, out: Path) -> str:
+def _start_command(config: RecipeConfig, out: Path) -> str:
     algo = getattr(config, "algo", None)
     return f"`reskill train {f'--algo {algo} ' if algo else ''}--task TASK --out {out}`"
 
 
-def prepare_run(out: Path, config: RunConfig, resume: bool, what: str = "ReSkill") -> bool:
+def prepare_run(out: Path, config: RecipeConfig, resume: bool, what: str = "ReSkill") -> bool:
     """Check the run folder ``out`` and write its ``config.json``; returns whether there is a
     checkpoint to continue from. ``what`` names the algorithm in the messages.
 
@@ -195,7 +132,7 @@ class RunFolder:
     :meth:`finish` inside that ``with``.
 
     Args:
-        out: the run folder. config: the recipe's config (:class:`RunConfig`).
+        out: the run folder. config: the recipe's config (:class:`RecipeConfig`).
         resume: continue the run in ``out`` (:func:`prepare_run` checks the config). A folder
             without a checkpoint starts from the beginning, ``resume`` or not: read
             :attr:`resume` (whether a checkpoint is continued) after construction.
@@ -208,7 +145,7 @@ class RunFolder:
     def __init__(
         self,
         out: str | Path,
-        config: RunConfig,
+        config: RecipeConfig,
         resume: bool,
         what: str = "ReSkill",
         replay_buffers: dict[str, Any] | None = None,
@@ -220,10 +157,7 @@ class RunFolder:
                 f"missing_replay_buffer is one of {checkpoints.MISSING_REPLAY_BUFFER}; got {missing_replay_buffer!r}"
             )
         self.replay_buffers, self.missing_replay_buffer = dict(replay_buffers or {}), missing_replay_buffer
-        check_task_overrides(config)
-        final_episodes = getattr(config, "final_eval_episodes", 1)
-        if not isinstance(final_episodes, int) or isinstance(final_episodes, bool) or final_episodes < 1:
-            raise ValueError(f"final_eval_episodes must be an integer >= 1, got {final_episodes!r}")
+        check_env_overrides(config.env_id, config.env)
         self.lock = FolderLock(self.out, "run folder")  # one writer: released at the end of training()
         try:
             self.resume = prepare_run(self.out, config, resume, what)
@@ -286,15 +220,16 @@ class RunFolder:
         desc: str,
         progress_bar: bool = True,
         closing: Iterable = (),
-        batches: Iterable | None = None,
+        backend: str = "local",
     ) -> Iterator[Iterable]:
         """The frame of every recipe's loop: a progress bar of env steps (``desc``, hidden unless
         ``progress_bar``; :meth:`end_batch` moves it), the wall clock started (:meth:`start_clock`),
-        and the batches to loop over: ``batches`` if given (the collector's, wrapped), else
-        ``collector``'s (none when ``collector`` is ``None``: nothing left to collect). On the way
-        out, however the loop ends, the bar is closed, the collector shut down (:func:`shut_down`)
-        and each of ``closing`` closed in order (an env the collector's shutdown closed already,
-        ``is_closed``, is left alone). Call :meth:`finish` inside, while the evaluation env is open."""
+        and ``collector``'s batches (none for ``None``: nothing left to collect), a dead worker of
+        the ``backend``'s collector named in one line (:func:`~reskill_rl.training.collectors.watch_workers`).
+        On the way out, however the loop ends, the bar is closed, the collector shut down
+        (:func:`~reskill_rl.training.collectors.shut_down`) and each of ``closing`` closed in order
+        (one the collector's shutdown closed already, ``is_closed``, is left alone). Call
+        :meth:`finish` inside, while the evaluation env is open."""
         self.bar = tqdm(
             total=self.config.env_steps,
             initial=self.progress["env_steps"],
@@ -305,9 +240,7 @@ class RunFolder:
         )
         self.start_clock()
         try:
-            yield (
-                batches if batches is not None else (collector if collector is not None else ())
-            )  # not `or`: RayCollector has no len()
+            yield watch_workers(collector, backend, self.out) if collector is not None else ()
         finally:
             try:
                 self.bar.close()
@@ -451,14 +384,15 @@ class RunFolder:
         self.log.close()
         final = None
         if evaluator is not None:
-            episodes = getattr(self.config, "final_eval_episodes", 100)
-            final = final_evaluation(evaluator, self.config, agent.state_dict(), progress["env_steps"], episodes)
+            final = final_evaluation(
+                evaluator, self.config, agent.state_dict(), progress["env_steps"], self.config.final_eval_episodes
+            )
         rates = [row["success_rate"] for row in progress["evaluations"]]
         result = {
             "task": self.config.task,
             "env_steps": progress["env_steps"],
-            "final_success_rate": rates[-1],
-            "best_success_rate": max(rates),
+            "final_success_rate": float(decimal(rates[-1])),  # as metrics.csv writes it: 0.55, not float32's
+            "best_success_rate": float(decimal(max(rates))),
             "wall_time_s": round(progress["wall_time_s"], 2),
             "updates": progress["updates"],
             **summary,

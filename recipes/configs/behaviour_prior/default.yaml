@@ -1,7 +1,7 @@
 # Behaviour-prior RL, PARROT (reskill train --algo behaviour_prior --task TASK), the same for every task:
 # PPO acting in the single-step behaviour prior's base space.
 # Keys are BehaviourPriorConfig fields (recipes/behaviour_prior.py); ppo is a PPOConfig
-# (reskill_rl/training/reskill_config.py): SpinningUp's PPO, as the paper's ReSkill uses it.
+# (reskill_rl/training/config.py): SpinningUp's PPO, as the paper's ReSkill uses it.
 env_steps: 1000000
 num_envs: 8
 frames_per_batch: 4000     # SpinningUp's steps per epoch

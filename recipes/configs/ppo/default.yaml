@@ -1,6 +1,6 @@
 # Flat PPO on raw actions (reskill train --algo ppo --task TASK), the same for every task.
 # Keys are PPORecipeConfig fields (recipes/ppo.py); ppo is a PPOConfig
-# (reskill_rl/training/reskill_config.py): SpinningUp's PPO, as the paper's ReSkill uses it.
+# (reskill_rl/training/config.py): SpinningUp's PPO, as the paper's ReSkill uses it.
 env_steps: 1000000
 num_envs: 8
 frames_per_batch: 4000     # SpinningUp's steps per epoch

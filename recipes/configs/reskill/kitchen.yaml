@@ -1,5 +1,5 @@
 # ReSkill on Franka Kitchen (reskill train --task kitchen --skills RUN/skills.pt), appendix D.
-# Keys are ReSkillConfig fields (reskill_rl/training/reskill_config.py); nested hl/ll are PPOConfig.
+# Keys are ReSkillConfig fields (reskill_rl/training/reskill_config.py); nested hl/ll are PPOConfig (training/config.py).
 # The paper gives no kitchen-specific values: these are its Fetch settings (appendix B), with a
 # budget of 1M env steps (this project's choice: the appendix does not state Figure 8's scale).
 env_steps: 1000000

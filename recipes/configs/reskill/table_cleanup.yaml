@@ -1,5 +1,5 @@
 # ReSkill on Table Cleanup (reskill train --task table_cleanup): the paper's settings.
-# Keys are ReSkillConfig fields (reskill_rl/training/reskill_config.py); nested hl/ll are PPOConfig.
+# Keys are ReSkillConfig fields (reskill_rl/training/reskill_config.py); nested hl/ll are PPOConfig (training/config.py).
 env_steps: 2000000
 num_envs: 8
 skills_per_batch: 400      # 4000 env steps per PPO update
