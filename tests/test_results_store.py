@@ -2,6 +2,7 @@
 holds, the ``scalars.csv`` writer, and the slimming that converts an older run folder."""
 
 import csv
+import json
 import re
 from pathlib import Path
 
@@ -14,15 +15,17 @@ from reskill_rl.analysis.results_store import (
     CHECKPOINTS,
     HEADLINE,
     MAX_BYTES,
+    RATES,
     STORE_FILES,
     allowed,
     awaits_final_eval,
+    decimal_summary,
     slim_run,
     store_bytes,
     store_files,
 )
 from reskill_rl.training.checkpoints import has_checkpoint
-from reskill_rl.training.run_logger import SCALARS, RunLogger, ScalarsLogger, read_scalars
+from reskill_rl.training.run_logger import SCALARS, RunLogger, ScalarsLogger, decimal, read_scalars
 
 STORE = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
 RUN = re.compile(r"[^/]+/[^/]+/seed\d+")
@@ -231,3 +234,22 @@ def test_resuming_an_old_run_folder_moves_its_logs_into_scalars_csv(tmp_path):
         kept = before[key][0] <= 20000
         assert list(steps) == list(before[key][0][kept])
         assert np.array_equal(np.float32(values), np.float32(before[key][1][kept])), key
+
+
+def test_a_stored_summary_writes_its_rates_as_the_decimals_of_metrics_csv(stored):
+    """``0.55``, not float32's ``0.550000011920929``: a reader's ``>= 0.9`` then means what it says."""
+    noisy = {
+        f"{path.parent.relative_to(STORE)}:{key}": value
+        for path in stored
+        if path.name == "summary.json"
+        for key, value in json.loads(path.read_text()).items()
+        if key in RATES and value != float(decimal(value))
+    }
+    assert not noisy, f"summary rates in float32 noise (decimal_summary rewrites them): {noisy}"
+
+
+def test_decimal_summary_rewrites_the_rates_and_nothing_else(tmp_path):
+    path = tmp_path / "summary.json"
+    path.write_text(json.dumps({"best_success_rate": 0.550000011920929, "final_success_rate": 0.3, "seed": 1}))
+    decimal_summary(path)
+    assert json.loads(path.read_text()) == {"best_success_rate": 0.55, "final_success_rate": 0.3, "seed": 1}

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reskill_rl.files import TMP_SUFFIX, write_text_atomic
+from reskill_rl.files import TMP_SUFFIX, write_json_atomic, write_text_atomic
 from reskill_rl.folder_lock import LOCK_NAME, FolderLock
 from reskill_rl.training.run_logger import SCALARS, decimal, read_scalars, scalar_lines
 
@@ -118,12 +118,27 @@ def decimal_metrics(path: str | Path) -> None:
         write_text_atomic(path, text.getvalue())
 
 
+RATES = ("final_success_rate", "best_success_rate")
+"""The rates of ``summary.json`` taken from ``metrics.csv``'s rows, written as its decimals."""
+
+
+def decimal_summary(path: str | Path) -> None:
+    """Rewrite a ``summary.json``'s :data:`RATES` as :func:`~reskill_rl.training.run_logger.decimal`
+    writes them (``0.55``, not float32's ``0.550000011920929``), the rest unchanged."""
+    path = Path(path)
+    summary = json.loads(path.read_text())
+    rates = {key: float(decimal(summary[key])) for key in RATES if isinstance(summary.get(key), float)}
+    if any(summary[key] != value for key, value in rates.items()):
+        write_json_atomic(path, {**summary, **rates})
+
+
 def slim_run(run_dir: str | Path, window: int = WINDOW, keep_checkpoint: bool = False) -> list[str]:
     """Make ``run_dir`` a stored run folder, under its lock: ``scalars.csv`` from either log format
-    binned over ``window`` env steps (:func:`bin_scalars`; idempotent), ``metrics.csv`` in decimals
-    (:func:`decimal_metrics`), and everything removed but :data:`STORE_FILES`, the checkpoint and
-    replay buffers where :func:`allowed` keeps the checkpoint (or ``keep_checkpoint``), and the
-    ``*.tmp`` of a write under way. Returns the names removed (a folder's with a ``/``).
+    binned over ``window`` env steps (:func:`bin_scalars`; idempotent), ``metrics.csv`` and the
+    summary's rates in decimals (:func:`decimal_metrics`, :func:`decimal_summary`), and everything
+    removed but :data:`STORE_FILES`, the checkpoint and replay buffers where :func:`allowed` keeps
+    the checkpoint (or ``keep_checkpoint``), and the ``*.tmp`` of a write under way. Returns the
+    names removed (a folder's with a ``/``).
 
     Raises:
         FolderInUse: a process (a training run) holds the folder.
@@ -135,6 +150,8 @@ def slim_run(run_dir: str | Path, window: int = WINDOW, keep_checkpoint: bool = 
         binned = scalar_lines(bin_scalars(read_scalars(run_dir), window))
         write_text_atomic(run_dir / SCALARS, "env_steps,key,value\n" + binned)
         decimal_metrics(run_dir / "metrics.csv")
+        if (run_dir / "summary.json").is_file():
+            decimal_summary(run_dir / "summary.json")
         checkpoint = keep_checkpoint or CHECKPOINTS[0] in allowed(run_dir)
         removed = []
         for path in sorted(run_dir.iterdir()):
