@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import csv
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from reskill_rl.training.run_logger import SCALARS, read_scalars
-
-if TYPE_CHECKING:
-    from reskill_rl.analysis.seed_bands import SeedBand
 
 METRICS = "metrics.csv"
 
@@ -32,6 +29,28 @@ NO_BAND = "no committed seeds of this task and setting to compare to"
 """The legend line of a run drawn against the committed seeds (``expect_band``) that have none of its setting."""
 
 SUCCESS_LABELS = {SUCCESS: "success rate (deterministic policy)", TRAIN_SUCCESS: "success rate (training episodes)"}
+
+
+@dataclass(frozen=True)
+class SeedBand:
+    """The committed seeds' band behind a new run's curve (:mod:`~reskill_rl.analysis.seed_bands` makes
+    it): the seeds of one task and method: ``setting`` (their results folder), ``seeds`` (how many),
+    ``env_steps [T]`` (the evaluations all of them reached) and ``mean``, ``low``, ``high`` ``[T]``,
+    the mean, lowest and highest success rate over the seeds."""
+
+    task: str
+    method: str
+    skills: str
+    setting: str
+    seeds: int
+    env_steps: np.ndarray
+    mean: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+
+    @property
+    def label(self) -> str:
+        return f"committed seeds ({self.seeds}): mean, min-max"
 
 
 def read_metrics(
@@ -105,7 +124,7 @@ def plot_learning_curves(
     """One curve per label: the mean success rate over its run folders (one per seed), the band
     between the lowest and highest seed, and the residual weight ``w`` of the first run (dotted,
     right axis; runs without one, the baselines', draw none). Runs are compared on the env steps they
-    share. Behind them, the committed seeds' ``band`` (:class:`~reskill_rl.analysis.seed_bands.SeedBand`,
+    share. Behind them, the committed seeds' ``band`` (:class:`SeedBand`,
     grey, up to the runs' last evaluation) when given; without one, ``expect_band`` adds a legend
     line saying there is nothing to compare to. Returns the PNG's path."""
     import matplotlib

@@ -15,13 +15,12 @@ import csv
 import io
 import json
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from reskill_rl.analysis.figure5 import figure5_setting, finished_curves, finished_runs
-from reskill_rl.analysis.learning_curves import plot_learning_curves
+from reskill_rl.analysis.learning_curves import SeedBand, plot_learning_curves
 from reskill_rl.envs.registration import task_named
 
 BANDS = Path(__file__).resolve().parents[1] / "assets" / "seed_bands.csv"
@@ -29,27 +28,6 @@ BANDS = Path(__file__).resolve().parents[1] / "assets" / "seed_bands.csv"
 
 COLUMNS = ("task", "method", "skills", "setting", "seeds", "env_steps", "mean", "min", "max")
 """One row per band and evaluated env step; success rates to 4 decimals."""
-
-
-@dataclass(frozen=True)
-class SeedBand:
-    """The seeds of one task and method: ``setting`` (their results folder), ``seeds`` (how many),
-    ``env_steps [T]`` (the evaluations all of them reached) and ``mean``, ``low``, ``high`` ``[T]``,
-    the mean, lowest and highest success rate over the seeds."""
-
-    task: str
-    method: str
-    skills: str
-    setting: str
-    seeds: int
-    env_steps: np.ndarray
-    mean: np.ndarray
-    low: np.ndarray
-    high: np.ndarray
-
-    @property
-    def label(self) -> str:
-        return f"committed seeds ({self.seeds}): mean, min-max"
 
 
 def skills_of(config: Mapping) -> str:
