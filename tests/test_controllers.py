@@ -5,6 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 
 import reskill_rl  # noqa: F401
 from reskill_rl.controllers import ControllerPolicy, PerlinNoise, PerlinNoiseConfig, PushController, make_controller
@@ -91,11 +92,32 @@ def test_noise_is_smooth_starts_at_zero_and_differs_across_trajectories():
     assert np.abs(np.diff(values, axis=0)).max() < 0.25 < np.ptp(values, axis=0).max()
 
 
-def test_noise_is_seeded_and_leaves_the_gripper_alone():
-    a = PerlinNoise(50, np.random.default_rng(5)).action_noise(30)
-    b = PerlinNoise(50, np.random.default_rng(5)).action_noise(30)
-    np.testing.assert_array_equal(a, b)
-    assert a[3] == 0.0
+def test_noise_is_seeded():
+    a = PerlinNoise(50, np.random.default_rng(5)).values
+    np.testing.assert_array_equal(a, PerlinNoise(50, np.random.default_rng(5)).values)
+    assert a.shape == (50, 3)
+
+
+@pytest.mark.parametrize("action_dim", [4, 9])
+def test_controller_policy_adds_the_noise_to_the_first_three_entries_of_any_action_size(action_dim):
+    """Fetch's dx, dy, dz (not the gripper), the kitchen arm's first three joints: as collect does."""
+    from tensordict import TensorDict
+
+    policy = ControllerPolicy(lambda state: np.zeros(action_dim), PerlinNoiseConfig(amplitude=1.0), seed=3)
+    data = TensorDict(
+        {
+            "state": torch.zeros(2, 10),
+            "is_init": torch.ones(2, 1, dtype=torch.bool),
+            "step_count": torch.full((2, 1), 30),
+        },
+        batch_size=[2],
+    )
+    action = policy(data)["action"]
+    rng = np.random.default_rng(3)
+    expected = [PerlinNoise(1000, rng, PerlinNoiseConfig(amplitude=1.0)).values[30] for _ in range(2)]
+    assert action.shape == (2, action_dim)
+    np.testing.assert_allclose(action[:, :3].numpy(), np.clip(expected, -1, 1), rtol=1e-6)
+    assert (action[:, 3:] == 0).all() and action[:, :3].abs().sum() > 0
 
 
 def test_bad_noise_parameters_are_refused():

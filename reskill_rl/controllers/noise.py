@@ -86,7 +86,3 @@ class PerlinNoise:
             g1 = np.take_along_axis(gradients, left + 1, axis=0)
             total += config.persistence**octave * (g0 * frac + _fade(frac) * (g1 * (frac - 1) - g0 * frac))
         self.values = config.amplitude * total
-
-    def action_noise(self, step: int) -> np.ndarray:
-        """Noise ``[4]`` to add to the action at ``step`` (the gripper entry is 0)."""
-        return np.append(self.values[step], 0.0)

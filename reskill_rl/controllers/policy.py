@@ -13,11 +13,14 @@ from reskill_rl.controllers.noise import PerlinNoise, PerlinNoiseConfig
 
 
 class ControllerPolicy(TensorDictModuleBase):
-    """Reads ``"state"`` ``[*B, S]`` and writes ``"action"`` ``[*B, 4]``, clipped to ``[-1, 1]``.
+    """Reads ``"state"`` ``[*B, S]`` and writes ``"action"`` ``[*B, A]``, clipped to ``[-1, 1]``: ``A``
+    is the controller's action size (4 on Fetch, 9 on Franka Kitchen).
 
     With ``noise`` set, each env of the batch gets a fresh :class:`PerlinNoise` whenever its
     ``"is_init"`` flag is set (TorchRL's :class:`~torchrl.envs.InitTracker`, which
-    :func:`reskill_rl.envs.make_env` adds) and the noise is read at ``"step_count"``.
+    :func:`reskill_rl.envs.make_env` adds), read at ``"step_count"`` and added to the first three
+    action entries (Fetch's dx, dy, dz; the kitchen arm's first three joints), as the data
+    collection adds it (:func:`reskill_rl.data.episodes.run_episode`).
     A controller is plain numpy, so this loops over the batch; the data collection of
     :mod:`reskill_rl.data.collect` calls controllers directly and skips the TensorDict layer.
 
@@ -49,7 +52,7 @@ class ControllerPolicy(TensorDictModuleBase):
             for i in range(len(actions)):
                 if is_init[i] or i not in self._noises:
                     self._noises[i] = PerlinNoise(self.horizon, self._rng, self.noise)
-                actions[i] += self._noises[i].action_noise(min(int(steps[i]), self.horizon - 1))
+                actions[i, :3] += self._noises[i].values[min(int(steps[i]), self.horizon - 1)]
         actions = torch.as_tensor(np.clip(actions, -1.0, 1.0), dtype=torch.float32, device=states.device)
-        tensordict.set("action", actions.reshape(*states.shape[:-1], 4))
+        tensordict.set("action", actions.reshape(*states.shape[:-1], actions.shape[-1]))
         return tensordict

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reskill_rl.data.collect import build_manifest, write_shard
+from reskill_rl.data.collect import build_manifest, env_action_dim, write_shard
 from reskill_rl.data.episodes import Episode
 from reskill_rl.data.format import MANIFEST, SHARDS
 from reskill_rl.envs.registration import TASKS, env_class
@@ -77,7 +77,7 @@ def collect_from_minari(
         )
     layout = env_class(env_id).layout
     action_dim = int(np.prod(dataset.action_space.shape))
-    expected = _action_dim(env_id)
+    expected = env_action_dim(env_id)
     if layout.goal_dim or action_dim != expected:
         raise ValueError(
             f"{env_id} takes states of the observation alone and actions of size {expected}; "
@@ -129,13 +129,3 @@ def collect_from_minari(
 
 def _zero_counts() -> dict[str, int]:
     return {"attempted": 0, "kept": 0, "steps": 0, "env_steps": 0, "successes": 0}
-
-
-def _action_dim(env_id: str) -> int:
-    import gymnasium as gym
-
-    env = gym.make(env_id)
-    try:
-        return int(np.prod(env.action_space.shape))
-    finally:
-        env.close()
