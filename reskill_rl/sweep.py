@@ -332,13 +332,20 @@ QUIET_TUNE = {"RAY_AIR_NEW_OUTPUT": "0"}
 still draws the experiment's table)."""
 
 
-def fit(tuner: tune.Tuner) -> tune.ResultGrid:
-    """``tuner.fit()`` with Tune quiet (:data:`QUIET_TUNE`, its INFO logs off): :class:`TrialLines`
-    is the output."""
+def quiet_tune() -> None:
+    """Tune quiet (:data:`QUIET_TUNE`, its INFO logs off): :class:`TrialLines` is the output."""
     os.environ.update(QUIET_TUNE)
     logging.getLogger("ray.tune").setLevel(logging.WARNING)
     # a restored experiment's trials that never started have no results yet, and Tune warns of each
+    # (in Tuner.restore, so before fit)
     logging.getLogger("ray.tune.analysis.experiment_analysis").setLevel(logging.ERROR)
+    # a failed trial's traceback (about 30 lines) repeats TrialLines' line; the run's own log holds its error
+    logging.getLogger("ray.tune.execution.tune_controller").setLevel(logging.CRITICAL)
+
+
+def fit(tuner: tune.Tuner) -> tune.ResultGrid:
+    """``tuner.fit()`` with Tune quiet (:func:`quiet_tune`)."""
+    quiet_tune()
     return tuner.fit()
 
 
@@ -350,6 +357,7 @@ def can_restore(storage: Path) -> bool:
 def restored_tuner(storage: Path, cpus: int) -> tune.Tuner:
     """The experiment in ``storage`` as it was left: finished trials kept, running and failed ones
     started again (each continuing its run folder from its checkpoint)."""
+    quiet_tune()
     return tune.Tuner.restore(
         str((storage / EXPERIMENT).resolve()), trainable(cpus), resume_unfinished=True, resume_errored=True
     )
