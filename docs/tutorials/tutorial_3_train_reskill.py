@@ -21,7 +21,7 @@ what the steps below take apart. See [The agent](../../agent.md) for what each p
 # %%
 # The config
 # ----------
-# [`ReSkillConfig.for_task`][reskill_rl.training.reskill_config.ReSkillConfig.for_task]
+# [`ReSkillConfig.for_task`][reskill_rl.training.config.RecipeConfig.for_task]
 # reads the task's shipped yaml (``recipes/configs/reskill/table_cleanup.yaml``: the paper's settings)
 # and applies overrides. Here: 4 envs, 40 skills (400 env steps) per batch, short PPO epochs,
 # and a gate centred at 1,500 env steps instead of the paper's 10,000, so that the residual
