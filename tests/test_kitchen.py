@@ -1,5 +1,6 @@
 """Franka Kitchen (appendix D): the task, Minari demonstrations into skill windows, kitchen skills,
-and ReSkill and SPiRL on the task, end to end on a tiny Minari dataset the test makes itself."""
+and ReSkill and SPiRL on the task, end to end on a tiny Minari dataset the test makes itself and on
+two scripted demonstrations (``reskill collect --controllers kitchen``)."""
 
 from __future__ import annotations
 
@@ -188,12 +189,25 @@ TINY_ALGO = {
 
 
 @pytest.fixture(scope="module")
-def kitchen_skills(kitchen_data, tmp_path_factory):
-    """``reskill train-skills`` with recipes/configs/skills/kitchen.yaml, 40 steps: the skills.pt."""
+def scripted_kitchen_data(tmp_path_factory):
+    """``reskill collect --controllers kitchen`` of two episodes: the dataset folder."""
+    from reskill_rl.cli import main
+
+    out = tmp_path_factory.mktemp("data") / "kitchen_scripted"
+    command = ["collect", "--env", KITCHEN, "--controllers", "kitchen", "--episodes", "2", "--out", str(out)]
+    assert main([*command, "--shard-size", "2", "--workers", "1", "--seed", "0"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module", params=["minari", "scripted"])
+def kitchen_skills(request, tmp_path_factory):
+    """``reskill train-skills`` with recipes/configs/skills/kitchen.yaml, 40 steps, on the tiny Minari
+    dataset or the scripted demonstrations: the skills.pt."""
     from pathlib import Path
 
     from reskill_rl.cli import main
 
+    kitchen_data = request.getfixturevalue("kitchen_data" if request.param == "minari" else "scripted_kitchen_data")
     out = tmp_path_factory.mktemp("skills") / "kitchen"
     recipe = Path(__file__).resolve().parents[1] / "recipes" / "configs" / "skills" / "kitchen.yaml"
     assert (
