@@ -9,7 +9,8 @@ The composition, in the shape of TorchRL's ``sota-implementations/sac``:
     modules    TanhNormal actor (state-dependent std) and a Q-network Q(s, a), MLPs over normalised states
     collector  Collector(env, actor, frames_per_batch, init_random_frames): uniform actions at first
     buffer     TensorDictReplayBuffer(LazyTensorStorage(buffer_size)), uniform minibatches
-    loss       SACLoss (two Q-nets, learned temperature toward entropy -A), SoftUpdate of the targets
+    loss       SACLoss (two Q-nets, learned temperature toward entropy -A), SoftUpdate of the targets;
+               its forward captured into one graph (compile: aot_eager, the same arithmetic; see compile_loss)
     loop       per batch: extend the buffer, utd_ratio x frames updates; evaluate / log / checkpoint when due
 
 SpinningUp's SAC defaults. The replay buffer is saved with the checkpoint (TorchRL's ``dump``),
@@ -40,7 +41,7 @@ from reskill_rl.training.device import learner_device
 from reskill_rl.training.evaluation import EVAL_SEED_OFFSET, Evaluator, eval_batch_size, evaluate_episodes
 from reskill_rl.training.flat import FlatConfig, fit_normalizer, flat_dims, flat_evaluator, make_flat_env
 from reskill_rl.training.runs import RunFolder
-from reskill_rl.training.sac import SACSettings, make_optimizer, sac_update
+from reskill_rl.training.sac import LOSS_COMPILE, SACSettings, compile_loss, make_optimizer, sac_update
 
 TRANSITION_KEYS = (
     keys.STATE,
@@ -61,6 +62,9 @@ class SACRecipeConfig(SACSettings, FlatConfig):
     Attributes:
         init_random_frames: the first env steps take uniformly random actions (SpinningUp's
             ``start_steps``).
+        compile: how the loss runs in the updates (:func:`~reskill_rl.training.sac.compile_loss`):
+            ``"aot_eager"`` captured into one ATen graph at the first update, bit-identical to
+            ``"none"`` (eager) and faster.
     """
 
     ALGO = "sac"
@@ -69,12 +73,15 @@ class SACRecipeConfig(SACSettings, FlatConfig):
     algo: str = "sac"
     num_envs: int = 1
     init_random_frames: int = 10_000
+    compile: str = "aot_eager"
 
     def __post_init__(self):
         super().__post_init__()
         self.check_sac_settings(self.num_envs, "SAC")
         if self.init_random_frames < 0:
             raise ValueError(f"init_random_frames must be >= 0, got {self.init_random_frames}")
+        if self.compile not in LOSS_COMPILE:
+            raise ValueError(f"compile must be one of {LOSS_COMPILE}, got {self.compile!r}")
 
 
 Config = SACRecipeConfig
@@ -85,8 +92,8 @@ class SACAgent(nn.Module):
     """The normaliser, the actor (``state [S] -> action [A]`` in ``[-1, 1]``, TanhNormal) and the
     Q-network (``(state, action) -> state_action_value [1]``), and :attr:`loss`, TorchRL's
     ``SACLoss`` over them, which holds the two Q-nets, their targets and the temperature (all in
-    this module's ``state_dict``). Call :meth:`make_loss` once the normaliser is fitted: the
-    Q-nets the loss copies carry its statistics."""
+    this module's ``state_dict``), compiled per ``config.compile``. Call :meth:`make_loss` once the
+    normaliser is fitted: the Q-nets the loss copies carry its statistics."""
 
     def __init__(self, state_dim: int, action_dim: int, config: SACRecipeConfig) -> None:
         super().__init__()
@@ -120,7 +127,7 @@ class SACAgent(nn.Module):
         )
         self.loss.make_value_estimator(gamma=config.gamma)
         _ = self.loss.target_entropy  # registers its lazily made buffer now, so a checkpoint loads into a fresh loss
-        return self.loss
+        return compile_loss(self.loss, config.compile)  # lazily: an evaluator's loss, never called, costs nothing
 
 
 def train(

@@ -3,12 +3,13 @@
 SAC, SPiRL and HAC are bound by their updates (one per env step), so what TorchRL's pieces cost
 around the arithmetic is worth knowing. The subject is one round of the recipe's own update
 (:func:`~reskill_rl.training.sac.sac_update`: replay-buffer sample, ``SACLoss``, one Adam over
-actor, Q-nets and temperature, the targets' soft update) on the agent the SAC recipe builds; the
-baseline, :class:`PlainSAC`, is the same update written in plain PyTorch (index tensors, two
-Q-networks, three Adam steps, Polyak targets): the floor of what one thread's arithmetic allows
-for it. Both run on the same random transitions, alternating chunks (:mod:`.timing`), counted in
-updates per second. The row's ``ratio`` is the subject's rate over the plain one's, and
-``time_ratio`` its inverse (issue 42's target: at most 1.15).
+actor, Q-nets and temperature, the targets' soft update) on the agent the SAC recipe builds, its
+loss compiled as the recipe's config says (:func:`~reskill_rl.training.sac.compile_loss`; the
+untimed warm-up chunk makes the graph); the baseline, :class:`PlainSAC`, is the same update
+written in plain PyTorch (index tensors, two Q-networks, three Adam steps, Polyak targets): the
+floor of what one thread's arithmetic allows for it. Both run on the same random transitions,
+alternating chunks (:mod:`.timing`), counted in updates per second. The row's ``ratio`` is the
+subject's rate over the plain one's, and ``time_ratio`` its inverse (issue 42's target: at most 1.15).
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     bench.add_argument(
         "--stages",
         default=None,
-        help="comma-separated subset of env_raw,env_torchrl,skill_env,collect,train,train_async,skills_fit",
+        help="comma-separated subset of env_raw,env_torchrl,skill_env,collect,train,train_async,skills_fit,offpolicy",
     )
     bench.add_argument(
         "--budget-scale",

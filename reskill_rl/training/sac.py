@@ -1,8 +1,10 @@
 """SAC pieces every SAC recipe shares (flat SAC, SPiRL's high level): the settings of the learner,
-one Adam over TorchRL's ``SACLoss`` and the round of updates on a replay buffer."""
+one Adam over TorchRL's ``SACLoss``, the round of updates on a replay buffer and the loss's
+optional capture into one graph (:func:`compile_loss`)."""
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import torch
@@ -75,6 +77,31 @@ def sac_update(
         for key in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"):
             totals[key] = totals.get(key, 0.0) + float(out[key].detach())
     return {key: value / max(updates, 1) for key, value in totals.items()}
+
+
+LOSS_COMPILE = ("aot_eager", "none")
+"""What :func:`compile_loss` accepts."""
+
+
+def compile_loss(loss: SACLoss, mode: str) -> SACLoss:
+    """Capture ``loss``'s forward into one graph, in place (``nn.Module.compile``), per ``mode``; returns ``loss``.
+
+    ``"aot_eager"``: TorchDynamo traces ``SACLoss.forward`` (the TensorDict bookkeeping, the
+    functional calls, the vmap over the Q-nets) once into a graph of ATen ops, which AOTAutograd
+    runs forward and backward with the kernels eager mode calls: the same arithmetic in the same
+    order, bit-identical (``tests/test_sac_update.py``), less Python around it (benchmarks/README.md,
+    "the SAC update, captured"). The graph is made at the first call (seconds) and guarded, so a
+    change the trace depends on (shapes, keys, modules) makes a new one; ``state_dict`` and
+    checkpoints are unchanged. Not Inductor, TorchRL's ``sota-implementations/sac`` choice: its
+    fused kernels change the rounding, and on this CPU it was slower than eager. ``"none"``: eager."""
+    if mode not in LOSS_COMPILE:
+        raise ValueError(f"compile must be one of {LOSS_COMPILE}, got {mode!r}")
+    if mode != "none":
+        # tensordict 0.14 reads a Dynamo flag that torch 2.13 deprecated, and warns at every trace
+        deprecated_flag = r"torch\._dynamo\.config\.inline_inbuilt_nn_modules"
+        warnings.filterwarnings("ignore", message=deprecated_flag, category=FutureWarning)
+        loss.compile(backend=mode, isolate_recompiles=True)  # its own cache: other compiled modules don't count
+    return loss
 
 
 def make_optimizer(loss: SACLoss, lr: float) -> torch.optim.Adam:
