@@ -23,10 +23,11 @@ def family_of(env_id: str) -> str:
     return TASKS[env_id].family
 
 
-SHIPPED: dict[str, str] = {"block": "block", "block_ref": "block", "hook": "hook"}
+SHIPPED: dict[str, str] = {"block": "block", "block_ref": "block", "hook": "hook", "kitchen": "kitchen"}
 """Shipped model name -> the family it serves. ``block`` is the paper's setting (pick-and-place
 lifts at most 3 cm); ``block_ref`` learned from the reference code's pick-and-place, which carries
-the block 10 cm above the goal and drops it there. A task's default is its registry entry's
+the block 10 cm above the goal and drops it there; ``kitchen`` learned from the scripted kitchen
+controllers' demonstrations (docs/kitchen.md), not D4RL's. A task's default is its registry entry's
 ``skills`` (:data:`~reskill_rl.envs.registration.TASKS`)."""
 
 

@@ -262,9 +262,10 @@ def test_reskill_and_spirl_train_on_the_kitchen_from_its_skills(algo, kitchen_sk
     assert len(evaluations) >= 2  # every eval_every env steps, and at the end
 
 
-def test_kitchen_needs_its_skills_named(capsys, tmp_path):
+def test_the_kitchen_defaults_to_its_shipped_skills_and_refuses_another_familys(capsys, tmp_path):
     from reskill_rl.cli import main
+    from reskill_rl.shipped import SKILLS_DIR, resolve_skills
 
-    assert main(["train", "--task", "kitchen", "--out", str(tmp_path / "run")]) == 2
-    assert "no skill model is shipped for the kitchen tasks" in capsys.readouterr().err
+    assert resolve_skills(None, KITCHEN) == SKILLS_DIR / "kitchen.pt"
     assert main(["train", "--task", "kitchen", "--skills", "block", "--out", str(tmp_path / "run")]) == 2
+    assert "serves the block tasks" in capsys.readouterr().err

@@ -30,6 +30,16 @@ def test_the_hook_skill_model_is_shipped_and_serves_complex_hook():
     assert action.shape == (1, 4)
 
 
+def test_the_kitchen_skill_model_is_shipped_and_decodes_joint_velocities():
+    model, extra = load_shipped_skills(family_of("reskill/FrankaKitchen-v0"))
+    assert (model.state_dim, model.action_dim, model.horizon) == (59, 9, 10)
+    assert extra["val"]["loss_reconstruction"] < 0.05
+    state = make_env("reskill/FrankaKitchen-v0", seed=0).reset()["state"].unsqueeze(0)
+    with torch.no_grad():
+        action = model.decoder(model.prior.sample(state, torch.Generator().manual_seed(0)), state)
+    assert action.shape == (1, 9) and action.abs().max() <= 1
+
+
 def test_families_and_missing_models_are_named():
     assert family_of("reskill/ComplexHook-v0") == "hook"
     with pytest.raises(ValueError, match="no shipped skill family"):

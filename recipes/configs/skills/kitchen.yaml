@@ -1,4 +1,5 @@
-# Skill model for Franka Kitchen (appendix D) from D4RL's teleoperated demonstrations:
+# Skill model for Franka Kitchen (appendix D) from D4RL's teleoperated demonstrations (or the scripted
+# ones: reskill collect --env reskill/FrankaKitchen-v0 --controllers kitchen; the shipped kitchen.pt):
 # reskill collect --from-minari D4RL/kitchen/mixed-v2 --out data/kitchen
 # reskill train-skills --data data/kitchen --out runs/skills_kitchen --config recipes/configs/skills/kitchen.yaml
 # Fields: reskill_rl.training.skills.SkillTrainingConfig (paper values: Adam 1e-4, batch 128, H = 10).
