@@ -58,7 +58,9 @@ TASKS: dict[str, Task] = {
         Task("table_cleanup", "reskill/TableCleanup-v0", "TableCleanupEnv", 50, "block", "block", figure5=True),
         Task("pyramid_stack", "reskill/PyramidStack-v0", "PyramidStackEnv", 50, "block", "block", figure5=True),
         Task("complex_hook", "reskill/ComplexHook-v0", "ComplexHookEnv", 100, "hook", "hook", figure5=True),
-        Task("kitchen", "reskill/FrankaKitchen-v0", "reskill_rl.envs.kitchen:FrankaKitchenEnv", 280, "kitchen", "kitchen"),
+        Task(
+            "kitchen", "reskill/FrankaKitchen-v0", "reskill_rl.envs.kitchen:FrankaKitchenEnv", 280, "kitchen", "kitchen"
+        ),
     )
 }
 """Env id -> :class:`Task`, in table order (the order of ``reskill envs`` and of results)."""
